@@ -1,0 +1,41 @@
+# Aesthetic Edits: developer tasks. Needs only Python 3.11 (bpy 5.0.1 ships cp311 wheels only).
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.requirements-installed
+SCRIPTS := $(VENV)/lib/python3.11/site-packages/bpy/5.0/scripts
+EXT_TOOL := $(PY) $(SCRIPTS)/addons_core/bl_pkg/cli/blender_ext.py
+# Blender's own list of valid manifest tags (the standalone tool skips the tag check without it).
+EXT_TAGS := --valid-tags $(SCRIPTS)/modules/_bpy_internal/extensions/tags.py
+
+NO_PY311 = Python 3.11 is required ('$(PYTHON)' is missing or not 3.11): run make PYTHON=/path/to/python3.11 ...
+
+.PHONY: venv test demo bench validate extension clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null || { echo "$(NO_PY311)" >&2; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	touch $@
+
+test: venv
+	$(PY) -m pytest $(ARGS)
+
+demo: venv
+	$(PY) -m demo $(ARGS)
+
+bench: venv
+	$(PY) -m bench $(ARGS)
+
+validate: venv
+	$(EXT_TOOL) validate $(EXT_TAGS) .
+
+extension: validate
+	mkdir -p dist
+	$(EXT_TOOL) build $(EXT_TAGS) --source-dir . --output-dir dist
+
+clean:
+	rm -rf $(VENV) dist build .pytest_cache .hypothesis
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,250 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Extent (paper 3.3, 4.3.3): how far from the body the arms move; near, mid or far.
+
+SHOULDER: blend the arm poses with an arms-down pose close to the torso (derived from the rig), which varies the
+shoulder angle: pulled in (factor < 1) or pushed out into space, away from that pose (factor > 1).
+
+REACH: the distance from the hand to the shoulder. Over the edited poses the average distance is computed, and
+each pose's offset from it; the average is scaled and the offsets kept, so a whole wave comes nearer or goes
+farther without editing each pose. It is realised through the shoulder and elbow rotations (two-bone IK in the
+arm's own swivel plane), and the hand keeps its orientation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import rotations as rot
+from ..hierarchy import Action, Target
+from ..limbs import ArmChain, find_arm_chains
+from ..properties import EditReport, MovementProperty, Parameter, per_pose
+from ..representation import Script, UnderlyingRepresentation
+from ..tracks import Track
+from ._common import as_quaternions, from_quaternions, reshape, targeted
+
+ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
+
+
+class Extent(MovementProperty):
+    name = "extent"
+    stage = 20
+    description = "Bring the arms' movement nearer the body or farther out into space"
+    parameters = (
+        Parameter("method", "SHOULDER", choices=("SHOULDER", "REACH"),
+                  description="SHOULDER: blend with arms down; REACH: scale the hand-to-shoulder distance"),
+        Parameter("factor", 1.0, neutral=1.0, minimum=0.0, maximum=5.0,
+                  description="1 no change, < 1 nearer, > 1 farther; a number, {pose number: factor} or a Ramp"),
+        Parameter("chains", None, description="Arm chains to use (ArmChain list); None finds them by name"),
+    )
+
+    def apply(self, script: Script, target: Target) -> EditReport:
+        report = EditReport(self.name)
+        if self.is_neutral():
+            return report
+        for action in script.actions:
+            reached = dict(targeted(action, target))
+            if not reached:
+                continue
+            rep = action.representation
+            chains = self["chains"] or find_arm_chains(rep.skeleton)
+            if not chains:
+                raise ValueError("no arm chains found on this rig; name them (upper arm, forearm, hand)")
+            factor = per_pose(self["factor"], action, target.pose_mask(action))
+            for chain in chains:
+                if target.bones is not None and not (set(chain.bones) & target.bones):
+                    continue
+                if self["method"] == "SHOULDER":
+                    changed = _shoulder(action, rep, chain, reached, factor)
+                else:
+                    changed = _reach(action, rep, chain, reached, factor, report)
+                report.tracks_changed += changed
+        return report
+
+
+def _track_index(action: Action, track: Track | None) -> int | None:
+    for i, t in enumerate(action.tracks):
+        if t is track:
+            return i
+    return None
+
+
+def arms_down(rep: UnderlyingRepresentation, chain: ArmChain) -> np.ndarray:
+    """The upper arm's local rotation that hangs the arm straight down beside the torso (its parent at rest)."""
+    sk = rep.skeleton
+    up = _body_up(rep)
+    shoulder = sk.head(chain.upper)
+    centre = _body_centre(rep)
+    lateral = shoulder - centre
+    lateral -= up * np.dot(lateral, up)
+    norm = np.linalg.norm(lateral)
+    lateral = lateral / norm if norm > 1e-9 else np.zeros(3)
+    down = -up * np.cos(ARMS_DOWN_SPLAY) + lateral * np.sin(ARMS_DOWN_SPLAY)
+    rest_rot = sk.rest[sk.index(chain.upper), :3, :3]
+    local = rest_rot.T @ down
+    return rot.quat_between(np.array([0.0, 1.0, 0.0]), local)
+
+
+def _body_up(rep: UnderlyingRepresentation) -> np.ndarray:
+    sk = rep.skeleton
+    heads = sk.rest[:, :3, 3]
+    names = [n.lower() for n in sk.names]
+    top = [i for i, n in enumerate(names) if "head" in n and "hand" not in n]
+    low = [i for i, n in enumerate(names) if "hip" in n or "pelvis" in n]
+    if top and low:
+        v = heads[top[0]] - heads[low[0]]
+        if np.linalg.norm(v) > 1e-6:
+            return v / np.linalg.norm(v)
+    return np.array([0.0, 0.0, 1.0])
+
+
+def _body_centre(rep: UnderlyingRepresentation) -> np.ndarray:
+    sk = rep.skeleton
+    heads = sk.rest[:, :3, 3]
+    return heads.mean(axis=0)
+
+
+def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray) -> int:
+    track = rep.rotation_track(chain.upper)
+    i = _track_index(action, track)
+    if track is None or i not in reached:
+        return 0
+    mask = reached[i]
+    f = np.where(mask, np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0), 1.0)
+    down = arms_down(rep, chain)
+    q = as_quaternions(track)
+    pose_q = q[track.pose_keys]
+    # Each pose key blends with arms-down by the factor of the targeted transitions it belongs to.
+    k_factor = _pose_key_factor(track, mask, f)
+    new_q = rot.quat_blend(np.broadcast_to(down, pose_q.shape), pose_q, k_factor)
+    moved = k_factor != 1.0
+    new_q = np.where(moved[:, None], new_q, pose_q)
+    new_pose = from_quaternions(track, new_q, track.values[track.pose_keys])
+    new_pose = np.where(moved[:, None], new_pose, track.values[track.pose_keys])
+    sphere = track.dof.channel != "rotation_euler"
+    return int(reshape(track, new_pose, f, sphere=sphere))
+
+
+def _pose_key_factor(track: Track, mask: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """For each pose key, the mean factor of the targeted transitions it starts or ends (1 if none)."""
+    m = len(track.pose_keys)
+    total = np.zeros(m)
+    count = np.zeros(m)
+    on = np.flatnonzero(mask)
+    for side in (on, on + 1):
+        np.add.at(total, side, f[on])
+        np.add.at(count, side, 1)
+    # A hold after a pose keeps the pose's factor.
+    out = np.where(count > 0, total / np.maximum(count, 1), 1.0)
+    for s in np.flatnonzero(track.segment_pose < 0):
+        if count[s + 1] == 0:
+            out[s + 1] = out[s]
+    return out
+
+
+def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport) -> int:
+    tracks = [rep.rotation_track(b) for b in (chain.upper, chain.fore, chain.hand)]
+    if tracks[0] is None or tracks[1] is None:
+        return 0
+    idx = [_track_index(action, t) for t in tracks]
+    if idx[0] not in reached and idx[1] not in reached:
+        return 0
+    sk = rep.skeleton
+    for b in (chain.upper, chain.fore, chain.hand):
+        if sk.lengths[sk.index(b)] <= 1e-6:
+            raise ValueError(f"bone '{b}' has zero length; reach extent needs real arm bones")
+    rel_f = sk.rest_relative(chain.fore)
+    rel_h = sk.rest_relative(chain.hand) if chain.hand in sk else np.eye(4)
+    # Poses edited: ends of targeted transitions on the upper arm or forearm track.
+    ref = tracks[0] if idx[0] in reached else tracks[1]
+    mask = reached[_track_index(action, ref)]
+    f_seg = np.nan_to_num(factor[np.clip(ref.segment_pose, 0, None)], nan=1.0)
+    span_start = ref.times[ref.pose_keys[:-1][mask]]
+    span_end = ref.times[ref.pose_keys[1:][mask]]
+    pose_times = np.unique(np.concatenate([span_start, span_end]))
+
+    def solve(times: np.ndarray):
+        q = [rot.quat_normalize(as_quaternions(t, t.value_at(times))) if t is not None else
+             np.tile([1.0, 0, 0, 0], (len(times), 1)) for t in tracks]
+        return _arm_frames(q, rel_f, rel_h)
+
+    *_, dist_pose = solve(pose_times)
+    mean = float(dist_pose.mean())
+    # Every key inside a targeted span moves; its distance keeps its offset from the average.
+    # Solve every track's keys against the unedited arm first, then write, so no solve sees a half-edited arm.
+    updates = []
+    for which, track in enumerate(tracks):
+        if track is None:
+            continue
+        t = track.times
+        inside = np.zeros(len(t), dtype=bool)
+        k_factor = np.ones(len(t))
+        for a, b, fac in zip(span_start, span_end, f_seg[mask]):
+            sel = (t >= a - 1e-6) & (t <= b + 1e-6)
+            inside |= sel
+            k_factor = np.where(sel, fac, k_factor)
+        if not inside.any():
+            continue
+        q_u, q_f, q_h, S, E, H, dist = solve(t[inside])
+        goal = dist + (k_factor[inside] - 1.0) * mean
+        new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h)
+        if clipped and which == 0:
+            report.notes.append(f"{chain.side} arm: {clipped} key(s) held at full stretch or full bend")
+        updates.append((track, inside, (new_u, new_f, new_h)[which]))
+    changed = 0
+    for track, inside, new_q in updates:
+        before = track.values[inside]
+        new_vals = from_quaternions(track, new_q, before)
+        if not np.array_equal(new_vals, before):
+            delta = new_vals - before
+            track.values[inside] = new_vals
+            track.handle_left[inside, :, 1] += delta
+            track.handle_right[inside, :, 1] += delta
+            changed += 1
+    return changed
+
+
+def _arm_frames(q: list[np.ndarray], rel_f: np.ndarray, rel_h: np.ndarray):
+    """Shoulder, elbow and wrist positions in the upper arm's parent frame (upper arm head at the origin)."""
+    q_u, q_f, q_h = q
+    rel_f_q = rot.matrix_to_quat(rel_f[:3, :3])
+    Q_u = q_u  # the upper arm's rest orientation is a constant factor; distances do not depend on it
+    E = rot.quat_rotate(Q_u, np.broadcast_to(rel_f[:3, 3], q_u[:, 1:].shape))
+    Q_f = rot.quat_mul(rot.quat_mul(Q_u, np.broadcast_to(rel_f_q, q_f.shape)), q_f)
+    H = E + rot.quat_rotate(Q_f, np.broadcast_to(rel_h[:3, 3], q_u[:, 1:].shape))
+    S = np.zeros_like(E)
+    return q_u, q_f, q_h, S, E, H, np.linalg.norm(H - S, axis=1)
+
+
+def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h):
+    """New local rotations giving |H - S| = goal, keeping the shoulder-to-hand direction, the swivel plane and the
+    hand's orientation. Works in the upper arm's rest-oriented parent frame."""
+    a = np.linalg.norm(E - S, axis=1)
+    b = np.linalg.norm(H - E, axis=1)
+    lo, hi = np.abs(a - b) + 1e-4 * (a + b), (a + b) * (1 - 1e-4)
+    clipped = int(np.sum((goal < lo) | (goal > hi)))
+    goal = np.clip(goal, lo, hi)
+    to_s, to_h = S - E, H - E
+    normal = np.cross(to_s, to_h)
+    n_len = np.linalg.norm(normal, axis=1)
+    fallback = rot.quat_rotate(q_u, np.broadcast_to([1.0, 0.0, 0.0], E.shape))  # straight arm: bend about local X
+    normal = np.where(n_len[:, None] > 1e-8, normal / np.maximum(n_len, 1e-12)[:, None], fallback)
+    cos_now = np.clip(np.einsum("ij,ij->i", to_s, to_h) / np.maximum(a * b, 1e-12), -1, 1)
+    cos_new = np.clip((a * a + b * b - goal * goal) / np.maximum(2 * a * b, 1e-12), -1, 1)
+    # Opening the elbow angle: rotate the forearm about the plane normal, away from the upper arm.
+    bend = rot.quat_exp(normal * (np.arccos(cos_new) - np.arccos(cos_now))[:, None])
+    H_bent = E + rot.quat_rotate(bend, H - E)
+    align = rot.quat_between(H_bent - S, H - S)
+    new_u = rot.quat_mul(align, q_u)
+    # Forearm world rotation: align * bend * old; local = (Q_u' * rel_f)^-1 * world.
+    rel_f_q = rot.matrix_to_quat(rel_f[:3, :3])
+    Q_f_old = rot.quat_mul(rot.quat_mul(q_u, np.broadcast_to(rel_f_q, q_f.shape)), q_f)
+    Q_f_new = rot.quat_mul(rot.quat_mul(align, bend), Q_f_old)
+    parent_f = rot.quat_mul(new_u, np.broadcast_to(rel_f_q, q_f.shape))
+    new_f = rot.quat_mul(rot.quat_inverse(parent_f), Q_f_new)
+    # The hand keeps its orientation: same world rotation, new parent.
+    rel_h_q = rot.matrix_to_quat(rel_h[:3, :3])
+    Q_h = rot.quat_mul(rot.quat_mul(Q_f_old, np.broadcast_to(rel_h_q, q_h.shape)), q_h)
+    parent_h = rot.quat_mul(Q_f_new, np.broadcast_to(rel_h_q, q_h.shape))
+    new_h = rot.quat_mul(rot.quat_inverse(parent_h), Q_h)
+    return (rot.quat_match_sign(rot.quat_normalize(new_u), q_u), rot.quat_match_sign(rot.quat_normalize(new_f), q_f),
+            rot.quat_match_sign(rot.quat_normalize(new_h), q_h), clipped)

@@ -1,0 +1,338 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Actions, cycles, poses and transition elements over the tracks (paper, section 4.1, Figure 1).
+
+An action consists of cycles, a cycle of poses, a pose of the transition elements that end at it; cycles and
+poses are serial, the elements of a pose run in parallel. A pose may set any subset of DOFs, and different poses can
+be active on different DOFs at once. Labels follow the paper: `wave_0_1_23` is the transition element of DOF 23 in
+pose 1 of cycle 0 of the action `wave`; repeated cycles append the repetition number (`wave_0_1_23_2`).
+
+The hierarchy is a view over the tracks' key arrays: poses are a small table and each track knows, per segment
+between its pose keys, which pose the segment ends at (-1 for a hold). Properties set on any level flow down and are
+overridden below (`TransitionElement.get`).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .tracks import Track
+
+POSE_TIME_TOLERANCE = 1e-3  # frames: key columns closer than this are one pose
+
+
+@dataclass
+class Pose:
+    number: int  # position in the whole action
+    index: int  # position within its cycle
+    time: float  # frame at which its transitions end
+    cycle: "Cycle"
+    name: str | None = None
+    properties: dict = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        return self.cycle.action.label(self.cycle.index, self.index, repetition=self.cycle.repetition_label)
+
+
+@dataclass
+class Cycle:
+    number: int  # position in the whole action
+    index: int  # which distinct cycle this is a repetition of
+    repetition: int  # 0, 1, 2 ... among the repetitions of that cycle
+    action: "Action"
+    poses: list[Pose] = field(default_factory=list)
+    properties: dict = field(default_factory=dict)
+    repeated: bool = False
+
+    @property
+    def repetition_label(self) -> int | None:
+        return self.repetition if self.repeated else None
+
+    @property
+    def label(self) -> str:
+        return self.action.label(self.index, repetition=self.repetition_label)
+
+
+@dataclass
+class TransitionElement:
+    """A view of one transition on one track: keys `start_key`..`end_key`, ending at `pose`."""
+
+    action: "Action"
+    track_index: int
+    start_key: int
+    end_key: int
+    pose: Pose
+    hold: float  # frames the DOF stays put after the transition ends
+    properties: dict = field(default_factory=dict)
+
+    @property
+    def track(self) -> Track:
+        return self.action.tracks[self.track_index]
+
+    @property
+    def dof(self):
+        return self.track.dof
+
+    @property
+    def start(self) -> float:
+        return float(self.track.times[self.start_key])
+
+    @property
+    def duration(self) -> float:
+        return float(self.track.times[self.end_key] - self.track.times[self.start_key])
+
+    @property
+    def initial_value(self) -> np.ndarray:
+        """By definition the DOF's state when the element becomes active."""
+        return self.track.values[self.start_key].copy()
+
+    @property
+    def end_value(self) -> np.ndarray:
+        return self.track.values[self.end_key].copy()
+
+    @property
+    def curve(self) -> dict:
+        """The shaping curve: the start key's interpolation and easing, the handles of both ends."""
+        t, s, e = self.track, self.start_key, self.end_key
+        return dict(interpolation=t.interpolation[s].copy(), easing=t.easing[s].copy(),
+                    handle_out=t.handle_right[s].copy(), handle_in=t.handle_left[e].copy(), keys=e - s + 1)
+
+    @property
+    def tension(self) -> float | None:
+        value = self.track.tension[self.end_key]
+        return None if np.isnan(value) else float(value)
+
+    @property
+    def label(self) -> str:
+        c = self.pose.cycle
+        return self.action.label(c.index, self.pose.index, self.dof.index, c.repetition_label)
+
+    def get(self, name: str, default=None):
+        """A property as it flows down: element, then pose, cycle, action, script."""
+        if name == "tension" and self.tension is not None:
+            return self.tension
+        for level in (self.properties, self.pose.properties, self.pose.cycle.properties, self.action.properties,
+                      self.action.script_properties):
+            if name in level:
+                return level[name]
+        return default
+
+
+class Action:
+    """The paper's action over a set of tracks."""
+
+    def __init__(self, name: str, tracks: list[Track], pose_times: np.ndarray, *, pose_names: dict | None = None,
+                 cycle_starts: list[float] | None = None, hold_tolerance: float = 0.0,
+                 repeat_tolerance: float = 1e-4, script_properties: dict | None = None) -> None:
+        self.name = name
+        self.tracks = tracks
+        self.properties: dict = {}
+        self.script_properties = script_properties if script_properties is not None else {}
+        self.hold_tolerance = hold_tolerance
+        self.pose_times = np.asarray(pose_times, dtype=np.float64)
+        self.cycles: list[Cycle] = []
+        self.poses: list[Pose] = []
+        self._build_cycles(cycle_starts or [], pose_names or {}, repeat_tolerance)
+        for track in tracks:
+            track.segment_pose = self._segment_poses(track)
+
+    # -- structure -------------------------------------------------------------------------------------------
+    def _build_cycles(self, cycle_starts: list[float], pose_names: dict, repeat_tolerance: float) -> None:
+        bounds = np.asarray(sorted(cycle_starts), dtype=np.float64)
+        # A pose ending exactly at a cycle marker is the last pose of the cycle before it.
+        owner = np.searchsorted(bounds, self.pose_times - POSE_TIME_TOLERANCE, side="left")
+        groups = [np.flatnonzero(owner == c) for c in np.unique(owner)]
+        distinct: list[list[int]] = []  # pose-number lists of the first occurrence of each distinct cycle
+        reps: dict[int, int] = {}
+        for number, members in enumerate(groups):
+            index = len(distinct)
+            prev = self.cycles[-1] if self.cycles else None
+            if prev is not None and self._repeats(distinct[prev.index], list(members), repeat_tolerance):
+                index = prev.index
+                reps[index] += 1
+            else:
+                distinct.append(list(members))
+                reps[index] = 0
+            cycle = Cycle(number=number, index=index, repetition=reps[index], action=self)
+            for i, p in enumerate(members):
+                pose = Pose(number=int(p), index=i, time=float(self.pose_times[p]), cycle=cycle)
+                pose.name = pose_names.get(int(round(pose.time * 1000)))
+                cycle.poses.append(pose)
+                self.poses.append(pose)
+            self.cycles.append(cycle)
+        for cycle in self.cycles:
+            cycle.repeated = reps[cycle.index] > 0
+
+    def _repeats(self, first: list[int], other: list[int], tolerance: float) -> bool:
+        """Does a cycle bring every DOF to the same end values as the cycle it would repeat?"""
+        if len(first) != len(other):
+            return False
+        a = self.pose_times[first]
+        b = self.pose_times[other]
+        for track in self.tracks:
+            ka = np.searchsorted(track.times, a + POSE_TIME_TOLERANCE, side="right") - 1
+            kb = np.searchsorted(track.times, b + POSE_TIME_TOLERANCE, side="right") - 1
+            va = track.values[np.clip(ka, 0, None)]
+            vb = track.values[np.clip(kb, 0, None)]
+            if np.any((ka < 0) != (kb < 0)) or np.abs(va - vb).max(initial=0.0) > tolerance:
+                return False
+        return True
+
+    def label(self, cycle: int | None = None, pose: int | None = None, dof: int | None = None,
+              repetition: int | None = None) -> str:
+        parts = [self.name] + [str(x) for x in (cycle, pose, dof) if x is not None]
+        if repetition is not None:
+            parts.append(str(repetition))
+        return "_".join(parts)
+
+    def segment_poses(self, track: Track) -> np.ndarray:
+        """(m-1,) per segment between pose keys: the pose number it ends at, or -1 for a hold.
+
+        Worked out once when the action is built and carried along by the edits (a succession moves keys and
+        splits holds off), so a later edit in the same script still sees the poses the animator made.
+        """
+        if track.segment_pose is not None and len(track.segment_pose) == max(len(track.pose_keys) - 1, 0):
+            return track.segment_pose
+        return self._segment_poses(track)
+
+    def _segment_poses(self, track: Track) -> np.ndarray:
+        p = track.pose_keys
+        if len(p) < 2:
+            return np.zeros(0, dtype=np.int64)
+        flat = track.segment_is_flat(self.hold_tolerance if track.dense else 0.0)
+        ends = track.times[p[1:]]
+        idx = np.searchsorted(self.pose_times, ends - POSE_TIME_TOLERANCE)
+        idx = np.clip(idx, 0, max(len(self.pose_times) - 1, 0))
+        hit = (np.abs(self.pose_times[idx] - ends) <= POSE_TIME_TOLERANCE) if len(self.pose_times) else \
+            np.zeros(len(ends), dtype=bool)
+        return np.where(~flat & hit, idx, -1)
+
+    def elements(self, track_index: int) -> list[TransitionElement]:
+        """The transition elements of one track, in time order, with their holds."""
+        track = self.tracks[track_index]
+        seg = self.segment_poses(track)
+        p = track.pose_keys
+        out: list[TransitionElement] = []
+        for s in np.flatnonzero(seg >= 0):
+            hold_end = s + 1
+            while hold_end < len(seg) and seg[hold_end] < 0:
+                hold_end += 1
+            hold = float(track.times[p[hold_end]] - track.times[p[s + 1]])
+            out.append(TransitionElement(self, track_index, int(p[s]), int(p[s + 1]), self.poses[seg[s]], hold))
+        return out
+
+    def all_elements(self) -> list[TransitionElement]:
+        return [e for i in range(len(self.tracks)) for e in self.elements(i)]
+
+    def element_at(self, track_index: int, frame: float) -> TransitionElement | None:
+        """The element active on a track at a frame (in its transition or its hold), or None."""
+        for element in self.elements(track_index):
+            if element.start <= frame <= element.start + element.duration + element.hold:
+                return element
+        return None
+
+    def describe(self) -> list[str]:
+        """The action's poses with their labels, for people."""
+        lines = [f"action '{self.name}': {len(self.cycles)} cycle(s), {len(self.poses)} pose(s), "
+                 f"{len(self.tracks)} DOF track(s)"]
+        for cycle in self.cycles:
+            rep = f", repetition {cycle.repetition}" if cycle.repeated else ""
+            lines.append(f"  cycle {cycle.label} (cycle {cycle.index}{rep})")
+            for pose in cycle.poses:
+                count = sum(int(np.sum(self.segment_poses(t) == pose.number)) for t in self.tracks)
+                name = f" '{pose.name}'" if pose.name else ""
+                lines.append(f"    pose {pose.label}{name} at frame {pose.time:g}: sets {count} DOF(s)")
+        return lines
+
+
+# -- targets ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Target:
+    """What an edit applies to: any level of the hierarchy, by label, narrowed to a bone set.
+
+    `Target()` is the whole script; `Target.parse("wave_0")` cycle 0 of `wave` (all its repetitions);
+    `Target.parse("wave_0_1_*_2")` pose 1 of its third repetition; `*` matches anything at its level.
+    """
+
+    action: str | None = None
+    cycle: int | None = None
+    pose: int | None = None
+    dof: int | None = None
+    repetition: int | None = None
+    bones: frozenset[str] | None = None
+    pose_names: frozenset[str] | None = None
+
+    @staticmethod
+    def parse(label: str, action_names: list[str] | None = None, bones=None) -> "Target":
+        label = label.strip()
+        bones = frozenset(bones) if bones is not None else None
+        if not label or label == "*":
+            return Target(bones=bones)
+        names = sorted(action_names or [], key=len, reverse=True)
+        action, rest = None, label
+        for name in names:
+            if label == name or label.startswith(name + "_"):
+                action, rest = name, label[len(name) + 1:]
+                break
+        else:
+            head, _, rest = label.partition("_")
+            action = None if head == "*" else head
+        fields: list[int | None] = []
+        for part in [p for p in rest.split("_") if p != ""] if rest else []:
+            if part == "*":
+                fields.append(None)
+            elif re.fullmatch(r"\d+", part):
+                fields.append(int(part))
+            else:
+                raise ValueError(f"'{label}' is not a label like wave_0_1_23: '{part}' is not a number")
+        if len(fields) > 4:
+            raise ValueError(f"'{label}' has too many parts (action_cycle_pose_dof_repetition)")
+        fields += [None] * (4 - len(fields))
+        return Target(action, fields[0], fields[1], fields[2], fields[3], bones)
+
+    def matches_action(self, name: str) -> bool:
+        return self.action is None or fnmatch.fnmatchcase(name, self.action)
+
+    def with_bones(self, bones) -> "Target":
+        return Target(self.action, self.cycle, self.pose, self.dof, self.repetition,
+                      frozenset(bones) if bones is not None else None, self.pose_names)
+
+    def track_mask(self, action: Action) -> np.ndarray:
+        """(tracks,) which tracks the target reaches."""
+        out = np.ones(len(action.tracks), dtype=bool)
+        for i, track in enumerate(action.tracks):
+            if self.dof is not None and track.dof.index != self.dof:
+                out[i] = False
+            elif self.bones is not None and track.dof.bone not in self.bones:
+                out[i] = False
+        return out
+
+    def pose_mask(self, action: Action) -> np.ndarray:
+        """(poses,) which poses of the action the target reaches."""
+        out = np.zeros(len(action.poses), dtype=bool)
+        if not self.matches_action(action.name):
+            return out
+        for pose in action.poses:
+            c = pose.cycle
+            ok = (self.cycle is None or c.index == self.cycle) and (self.pose is None or pose.index == self.pose)
+            ok = ok and (self.repetition is None or c.repetition == self.repetition)
+            ok = ok and (self.pose_names is None or pose.name in self.pose_names)
+            out[pose.number] = ok
+        return out
+
+    def segment_masks(self, action: Action) -> list[np.ndarray]:
+        """Per track, (segments,) which transition segments the target reaches (holds never are)."""
+        tracks_on = self.track_mask(action)
+        poses_on = self.pose_mask(action)
+        out = []
+        for i, track in enumerate(action.tracks):
+            seg = action.segment_poses(track)
+            if not tracks_on[i] or not len(poses_on):
+                out.append(np.zeros(len(seg), dtype=bool))
+            else:
+                out.append((seg >= 0) & poses_on[np.clip(seg, 0, None)])
+        return out

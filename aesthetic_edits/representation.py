@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The underlying representation (paper, section 4.1 and Figure 2) and the movement script over it.
+
+`UnderlyingRepresentation` is what the Blender mapping produces from one armature and action: the skeleton, one track
+per DOF, the frame rate, and the rig's joint limits. `build_action` lays the paper's hierarchy over it: poses from key
+columns (or, for dense motion, from key poses found within a tolerance), cycles from pose markers named `cycle...`,
+pose names from the other pose markers. A `Script` holds one or more such actions; edits are applied to a script.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import keyposes
+from .hierarchy import POSE_TIME_TOLERANCE, Action
+from .skeleton import Skeleton
+from .tracks import Track
+
+
+@dataclass(frozen=True)
+class JointLimit:
+    """A rotation range from the rig (Limit Rotation constraint or IK limits), Euler angles in radians."""
+
+    order: str
+    minimum: tuple[float, float, float]
+    maximum: tuple[float, float, float]
+    use: tuple[bool, bool, bool]
+
+
+@dataclass
+class UnderlyingRepresentation:
+    skeleton: Skeleton
+    tracks: list[Track]
+    fps: float = 24.0
+    limits: dict[str, JointLimit] = field(default_factory=dict)
+
+    def track_for(self, bone: str, channel: str) -> Track | None:
+        for track in self.tracks:
+            if track.dof.bone == bone and track.dof.channel == channel:
+                return track
+        return None
+
+    def rotation_track(self, bone: str) -> Track | None:
+        """The bone's rotation track in its own rotation mode, if all of its components are animated."""
+        for track in self.tracks:
+            if track.dof.bone == bone and track.dof.is_whole_rotation:
+                expected = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(
+                    track.dof.rotation_mode, "rotation_euler")
+                if track.dof.channel == expected:
+                    return track
+        return None
+
+    def animated_bones(self) -> list[str]:
+        seen: list[str] = []
+        for track in self.tracks:
+            if track.dof.bone is not None and track.dof.bone not in seen:
+                seen.append(track.dof.bone)
+        return seen
+
+    def changed_tracks(self) -> list[Track]:
+        return [t for t in self.tracks if t.keys_changed()]
+
+
+def _cluster(times: np.ndarray) -> np.ndarray:
+    times = np.sort(times)
+    if len(times) == 0:
+        return times
+    keep = np.concatenate([[True], np.diff(times) > POSE_TIME_TOLERANCE])
+    return times[keep]
+
+
+def build_action(name: str, representation: UnderlyingRepresentation, markers: dict[float, str] | None = None, *,
+                 key_poses: str = "AUTO", tolerance: float = keyposes.DEFAULT_TOLERANCE,
+                 script_properties: dict | None = None) -> Action:
+    """Lay actions > cycles > poses > transition elements over the tracks.
+
+    key_poses: 'KEYS' (every key column is a pose), 'DETECT' (find key poses within `tolerance`), or 'AUTO'
+    (detect on dense tracks only). Markers named `cycle...` start cycles; any other marker names the pose at its frame.
+    """
+    markers = markers or {}
+    tracks = representation.tracks
+    for track in tracks:
+        track.dense = key_poses == "DETECT" or (key_poses == "AUTO" and keyposes.is_dense(track.times))
+    dense = [t for t in tracks if t.dense]
+    if dense:
+        # Locations count relative to the character's size: moving one body height weighs like one radian.
+        heads = representation.skeleton.rest[:, :3, 3]
+        size = float(np.ptp(heads, axis=0).max()) if len(heads) > 1 else 1.0
+        pose_times = keyposes.find_pose_times(dense, tolerance, location_weight=1.0 / max(size, 1e-6))
+        for track in dense:
+            track.pose_keys = keyposes.match_keys(track.times, pose_times)
+    for track in tracks:
+        if not track.dense:
+            track.pose_keys = np.arange(len(track.times))
+    cycle_starts = [f for f, n in markers.items() if n.lower().startswith("cycle")]
+    pose_names = {int(round(f * 1000)): n for f, n in markers.items() if not n.lower().startswith("cycle")}
+    # Poses are where transitions end; a column where every DOF only holds is not a pose.
+    ends = []
+    for track in tracks:
+        p = track.pose_keys
+        if len(p) > 1:
+            flat = track.segment_is_flat(tolerance if track.dense else 0.0)
+            ends.append(track.times[p[1:]][~flat])
+    pose_times = _cluster(np.concatenate(ends)) if ends else np.zeros(0)
+    action = Action(name, tracks, pose_times, pose_names=pose_names, cycle_starts=cycle_starts,
+                    hold_tolerance=tolerance, repeat_tolerance=max(1e-4, tolerance if dense else 1e-4),
+                    script_properties=script_properties)
+    action.representation = representation
+    return action
+
+
+@dataclass
+class Script:
+    """The movement script: the actions edits are applied to, and script-level properties."""
+
+    actions: list[Action]
+    properties: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for action in self.actions:
+            action.script_properties = self.properties
+
+    def action(self, name: str) -> Action:
+        for action in self.actions:
+            if action.name == name:
+                return action
+        raise KeyError(f"no action named '{name}' in the script")

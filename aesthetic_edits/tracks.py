@@ -1,0 +1,193 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Tracks: one time-ordered track per degree of freedom (paper, section 4.1).
+
+A DOF is a whole joint channel: a bone's quaternion is *one* rotational DOF with four components, an Euler rotation
+one DOF with three, a location one DOF with three. The track keeps the keys of all its components on shared times;
+key data stays in arrays (never one Python object per key) so dense motion-capture maps without blowing up.
+
+Key arrays follow Blender's F-curve model, so the Blender mapping is a copy, not a translation: `handle_left` and
+`handle_right` are absolute (frame, value) points, `interpolation`, `easing` and the handle types are Blender's int
+enums. A key's interpolation shapes the segment to its right.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+ROTATION_CHANNELS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
+TRANSFORM_CHANNELS = ROTATION_CHANNELS + ("location", "scale")
+EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+# Blender's int enums, as foreach_get returns them.
+CONSTANT, LINEAR, BEZIER = 0, 1, 2
+HANDLE_FREE, HANDLE_AUTO, HANDLE_VECTOR, HANDLE_ALIGNED, HANDLE_AUTO_CLAMPED = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True)
+class Dof:
+    """What a track animates: `pose.bones["upper_arm.L"].rotation_quaternion`, or any other animated property."""
+
+    index: int  # the DOF number used in labels (wave_0_1_23 is DOF 23)
+    data_path: str
+    components: tuple[int, ...]  # the F-curve array indices this track holds, in order
+    bone: str | None = None
+    channel: str | None = None  # rotation_quaternion, rotation_euler, ..., or None for other properties
+    rotation_mode: str | None = None  # QUATERNION, AXIS_ANGLE or an Euler order for rotation DOFs
+
+    @property
+    def is_rotation(self) -> bool:
+        return self.channel in ROTATION_CHANNELS
+
+    @property
+    def is_whole_rotation(self) -> bool:
+        """True when every component of the rotation is animated, so it can be edited as one joint."""
+        size = 3 if self.channel == "rotation_euler" else 4
+        return self.is_rotation and self.components == tuple(range(size))
+
+    @property
+    def name(self) -> str:
+        if self.bone is not None and self.channel is not None:
+            return f"{self.bone}.{self.channel}"
+        return self.data_path
+
+
+@dataclass
+class Track:
+    """The keys of one DOF, with the tension of each transition element and the key-pose structure."""
+
+    dof: Dof
+    times: np.ndarray  # (n,) float64 frames, strictly increasing
+    values: np.ndarray  # (n, c) float64
+    handle_left: np.ndarray  # (n, c, 2) float64 absolute (frame, value)
+    handle_right: np.ndarray  # (n, c, 2)
+    interpolation: np.ndarray  # (n, c) int32
+    easing: np.ndarray  # (n, c) int32
+    handle_left_type: np.ndarray  # (n, c) int32
+    handle_right_type: np.ndarray  # (n, c) int32
+    tension: np.ndarray = field(default=None)  # (n,) tension of the element ending at each key; NaN inherits
+    pose_keys: np.ndarray = field(default=None)  # (m,) indices of keys that are key poses (first key included)
+    resampled: bool = False  # components had different key times and were brought onto shared ones
+    segment_pose: np.ndarray = field(default=None)  # (m-1,) pose number each pose-to-pose segment ends at; -1 hold
+    source: np.ndarray = field(default=None)  # (n,) the F-curve key each key came from, -1 for a new key
+    dense: bool = False  # a key on every frame (mocap, bakes): holds are found within the key-pose tolerance
+    _original: tuple = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.times)
+        if self.tension is None:
+            self.tension = np.full(n, np.nan)
+        if self.pose_keys is None:
+            self.pose_keys = np.arange(n)
+        if self.source is None:
+            self.source = np.arange(n)
+        self._original = self._snapshot()
+
+    # -- basic shape -----------------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @property
+    def size(self) -> int:
+        return self.values.shape[1]
+
+    def _snapshot(self) -> tuple:
+        return tuple(a.copy() for a in (self.times, self.values, self.handle_left, self.handle_right,
+                                        self.interpolation, self.easing, self.handle_left_type,
+                                        self.handle_right_type))
+
+    def keys_changed(self) -> bool:
+        """True when the keys differ from what was read, so the curves must be written back."""
+        now = (self.times, self.values, self.handle_left, self.handle_right, self.interpolation, self.easing,
+               self.handle_left_type, self.handle_right_type)
+        return any(a.shape != b.shape or not np.array_equal(a, b) for a, b in zip(now, self._original))
+
+    def original(self) -> "Track":
+        """A copy of the track as it was read (before any edit)."""
+        t, v, hl, hr, it, ea, hlt, hrt = (a.copy() for a in self._original)
+        return Track(self.dof, t, v, hl, hr, it, ea, hlt, hrt, resampled=self.resampled, dense=self.dense)
+
+    def mark_read(self) -> None:
+        """Take the current keys as the unedited state (used after the mapping builds the track)."""
+        self._original = self._snapshot()
+
+    # -- queries ---------------------------------------------------------------------------------------------
+    def key_at_or_before(self, t: float | np.ndarray) -> np.ndarray:
+        """Index of the last key at or before t (-1 before the first key)."""
+        return np.searchsorted(self.times, t, side="right") - 1
+
+    def value_at(self, t: float | np.ndarray) -> np.ndarray:
+        """The DOF's value at t (Blender's interpolation, per component; rotations are not renormalised)."""
+        from . import curves
+
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        out = np.empty((len(t), self.size))
+        for c in range(self.size):
+            co = np.stack([self.times, self.values[:, c]], axis=1)
+            out[:, c] = curves.evaluate(co, self.handle_left[:, c], self.handle_right[:, c],
+                                        self.interpolation[:, c], self.easing[:, c], t)
+        return out
+
+    # -- structure -------------------------------------------------------------------------------------------
+    def segment_is_flat(self, tolerance: float = 0.0) -> np.ndarray:
+        """(m-1,) for each pose-to-pose segment: does the DOF stay (within tolerance) where it was? A hold."""
+        p = self.pose_keys
+        if len(p) < 2:
+            return np.zeros(0, dtype=bool)
+        # Max deviation of any key in the segment from the segment's first key.
+        start_vals = self.values[p[:-1]]
+        seg_id = np.searchsorted(p, np.arange(len(self.times)), side="right") - 1
+        seg_id = np.clip(seg_id, 0, len(p) - 2)
+        dev = np.abs(self.values - start_vals[seg_id]).max(axis=1)
+        worst = np.zeros(len(p) - 1)
+        np.maximum.at(worst, seg_id, dev)
+        # The segment's end key belongs to it too.
+        worst = np.maximum(worst, np.abs(self.values[p[1:]] - start_vals).max(axis=1))
+        return worst <= tolerance
+
+    def insert_keys(self, after: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """Insert a copy of key `after[i]` at `times[i]`, right after it (the hold keys a succession makes).
+
+        The copy keeps the key's value, shape and handles (shifted with it). Returns the new keys' indices.
+        """
+        after = np.asarray(after, dtype=np.int64)
+        times = np.asarray(times, dtype=np.float64)
+        if len(after) == 0:
+            return after
+        if len(np.unique(after)) != len(after):
+            raise ValueError("at most one inserted key per original key")
+        src = np.sort(np.concatenate([np.arange(len(self.times)), after]), kind="stable")
+        positions = np.searchsorted(src, after, side="right") - 1  # the second occurrence is the copy
+        for name in ("times", "values", "handle_left", "handle_right", "interpolation", "easing",
+                     "handle_left_type", "handle_right_type", "tension", "source"):
+            setattr(self, name, getattr(self, name)[src].copy())
+        shift = times - self.times[positions]
+        self.times[positions] = times
+        self.handle_left[positions, :, 0] += shift[:, None]
+        self.handle_right[positions, :, 0] += shift[:, None]
+        self.tension[positions] = np.nan
+        is_new = np.zeros(len(src), dtype=bool)
+        is_new[positions] = True
+        if self.segment_pose is not None:
+            # Each copy splits off a hold before the element it now starts.
+            at = np.searchsorted(self.pose_keys, after)
+            self.segment_pose = np.insert(self.segment_pose, at, -1)
+        # The copy starts the delayed element, so it bounds a segment: the hold before it.
+        self.pose_keys = np.union1d(np.flatnonzero(~is_new)[self.pose_keys], positions)
+        self._check()
+        return positions
+
+    def _check(self) -> None:
+        if len(self.times) > 1 and not np.all(np.diff(self.times) > 0):
+            raise AssertionError(f"{self.dof.name}: key times must stay strictly increasing")
+
+
+def empty_like_keys(n: int, c: int) -> dict[str, np.ndarray]:
+    """Blank key arrays for a new track with n keys and c components."""
+    return dict(
+        times=np.zeros(n), values=np.zeros((n, c)), handle_left=np.zeros((n, c, 2)),
+        handle_right=np.zeros((n, c, 2)), interpolation=np.full((n, c), BEZIER, np.int32),
+        easing=np.zeros((n, c), np.int32), handle_left_type=np.full((n, c), HANDLE_AUTO_CLAMPED, np.int32),
+        handle_right_type=np.full((n, c), HANDLE_AUTO_CLAMPED, np.int32),
+    )

@@ -1,0 +1,370 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The one place that touches F-curves: Blender action (slot + channelbag) <-> underlying representation.
+
+Reading groups each bone's channel F-curves into one DOF track (a quaternion's four curves are one rotational joint)
+with bulk `foreach_get`; writing puts back only the tracks an edit changed, with bulk `foreach_set`, so curves nobody
+touched are never rewritten and an unedited round trip is exact to the bit. Tension, which F-curves cannot hold, is
+kept on the action as an ID property. Before the first edit the action's original is kept as a fake-user copy so it
+can always be restored.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+from bpy_extras import anim_utils
+
+from ..aesthetic_edits.representation import JointLimit, UnderlyingRepresentation
+from ..aesthetic_edits.skeleton import Skeleton
+from ..aesthetic_edits.tracks import EULER_ORDERS, ROTATION_CHANNELS, TRANSFORM_CHANNELS, Dof, Track
+
+_BONE_PATH = re.compile(r'^pose\.bones\["((?:[^"\\]|\\.)*)"\]\.(\w+)$')
+_KEY_FLOATS = ("co", "handle_left", "handle_right")
+_KEY_INTS = ("interpolation", "easing", "handle_left_type", "handle_right_type")
+_KEY_EXTRA = (("type", np.int32), ("back", np.float32), ("amplitude", np.float32), ("period", np.float32))
+TENSION_PROP = "aesthetic_tension"
+ORIGINAL_PROP = "aesthetic_original"
+
+
+class MappingError(Exception):
+    """Bad input, said in words for the user; nothing has been changed when it is raised."""
+
+
+@dataclass
+class Mapping:
+    """An armature's action read into the representation, with what is needed to write it back."""
+
+    obj: bpy.types.Object
+    action: bpy.types.Action
+    channelbag: object
+    representation: UnderlyingRepresentation
+    curves: dict[tuple[str, int], object]  # (data_path, index) -> FCurve
+    markers: dict[float, str]
+    warnings: list[str] = field(default_factory=list)
+    _tension_read: dict = field(default_factory=dict)
+
+
+# -- checks ----------------------------------------------------------------------------------------------------
+def channelbag_of(obj) -> tuple[bpy.types.Action, object]:
+    """The assigned action and the channelbag of its assigned slot, or a MappingError saying what is missing."""
+    if obj is None:
+        raise MappingError("No active object: select an armature")
+    if obj.type != 'ARMATURE':
+        raise MappingError(f"'{obj.name}' is a {obj.type.lower()}, not an armature")
+    ad = obj.animation_data
+    if ad is None:
+        raise MappingError(f"'{obj.name}' has no animation data: key a pose first")
+    action = ad.action
+    if action is None:
+        raise MappingError(f"'{obj.name}' has no action assigned")
+    if ad.action_slot is None:
+        raise MappingError(f"Action '{action.name}' has no slot assigned to '{obj.name}' (Action Editor > Slot)")
+    if action.library is not None or not action.is_editable:
+        lib = action.library.filepath if action.library is not None else "a library"
+        raise MappingError(f"Action '{action.name}' is linked from {lib} and read-only; make it local first")
+    cb = anim_utils.action_get_channelbag_for_slot(action, ad.action_slot)
+    if cb is None or len(cb.fcurves) == 0:
+        raise MappingError(f"Action '{action.name}' has no F-curves for '{obj.name}'")
+    return action, cb
+
+
+def read_skeleton(obj) -> Skeleton:
+    bones = obj.data.bones
+    n = len(bones)
+    names = [b.name for b in bones]
+    index = {name: i for i, name in enumerate(names)}
+    parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones], dtype=np.int64)
+    flat = np.empty(n * 16, dtype=np.float32)
+    bones.foreach_get("matrix_local", flat)
+    rest = flat.reshape(n, 4, 4).transpose(0, 2, 1).astype(np.float64)  # foreach_get gives column-major
+    lengths = np.empty(n, dtype=np.float32)
+    bones.foreach_get("length", lengths)
+    bad = [names[i] for i in np.flatnonzero(~np.isfinite(rest).all(axis=(1, 2)))]
+    if bad:
+        raise MappingError(f"Bones with broken rest matrices (NaN): {', '.join(bad[:5])}")
+    return Skeleton(names, parents, rest, lengths.astype(np.float64))
+
+
+def read_limits(obj) -> dict[str, JointLimit]:
+    """Joint limits from Limit Rotation constraints (local space) and IK limits."""
+    out: dict[str, JointLimit] = {}
+    for pb in obj.pose.bones:
+        for con in pb.constraints:
+            if con.type == 'LIMIT_ROTATION' and not con.mute and con.owner_space == 'LOCAL' and con.influence > 0:
+                order = pb.rotation_mode if con.euler_order == 'AUTO' else con.euler_order
+                order = order if order in EULER_ORDERS else "XYZ"
+                out[pb.name] = JointLimit(order, (con.min_x, con.min_y, con.min_z),
+                                          (con.max_x, con.max_y, con.max_z),
+                                          (con.use_limit_x, con.use_limit_y, con.use_limit_z))
+                break
+        else:
+            if pb.use_ik_limit_x or pb.use_ik_limit_y or pb.use_ik_limit_z:
+                out[pb.name] = JointLimit("XYZ", (pb.ik_min_x, pb.ik_min_y, pb.ik_min_z),
+                                          (pb.ik_max_x, pb.ik_max_y, pb.ik_max_z),
+                                          (pb.use_ik_limit_x, pb.use_ik_limit_y, pb.use_ik_limit_z))
+    return out
+
+
+# -- reading ---------------------------------------------------------------------------------------------------
+def _read_keys(fc) -> dict[str, np.ndarray]:
+    kp = fc.keyframe_points
+    n = len(kp)
+    out = {}
+    for name in _KEY_FLOATS:
+        buf = np.empty(2 * n, dtype=np.float32)
+        kp.foreach_get(name, buf)
+        out[name] = buf.reshape(n, 2)
+    for name in _KEY_INTS:
+        buf = np.empty(n, dtype=np.int32)
+        kp.foreach_get(name, buf)
+        out[name] = buf
+    return out
+
+
+def _rotation_mode_channel(mode: str) -> str:
+    return {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(mode, "rotation_euler")
+
+
+def read(obj, *, skip_unusable: bool = False) -> Mapping:
+    """Read the armature's assigned action. Raises MappingError (nothing changed) on bad input."""
+    action, cb = channelbag_of(obj)
+    skeleton = read_skeleton(obj)
+    pose_bones = obj.pose.bones
+    grouped: dict[str, list] = {}
+    curves: dict[tuple[str, int], object] = {}
+    unusable: list[str] = []
+    for fc in cb.fcurves:
+        curves[(fc.data_path, fc.array_index)] = fc
+        grouped.setdefault(fc.data_path, []).append(fc)
+    warnings = []
+    tracks: list[Track] = []
+    for data_path, fcs in grouped.items():
+        match = _BONE_PATH.match(data_path)
+        bone = channel = mode = None
+        if match:
+            bone = match.group(1).replace('\\"', '"')
+            channel = match.group(2)
+            pb = pose_bones.get(bone)
+            if pb is None:
+                unusable.append(f"{data_path} (no bone '{bone}')")
+                continue
+            if channel in ROTATION_CHANNELS:
+                mode = pb.rotation_mode
+                if _rotation_mode_channel(mode) != channel:
+                    unusable.append(f"{data_path} (bone '{bone}' rotates in {mode} mode, so these keys do nothing)")
+                    continue
+            elif channel not in TRANSFORM_CHANNELS:
+                channel = None
+        fcs = sorted(fcs, key=lambda f: f.array_index)
+        keys = [_read_keys(fc) for fc in fcs]
+        for fc, k in zip(fcs, keys):
+            if not (np.isfinite(k["co"]).all() and np.isfinite(k["handle_left"]).all()
+                    and np.isfinite(k["handle_right"]).all()):
+                raise MappingError(f"F-curve {fc.data_path}[{fc.array_index}] has NaN or infinite keys; fix or "
+                                   "delete those keys first")
+        if any(len(k["co"]) == 0 for k in keys):
+            warnings.append(f"{data_path}: an F-curve without keys was left alone")
+            continue
+        dof = Dof(len(tracks), data_path, tuple(f.array_index for f in fcs), bone, channel, mode)
+        tracks.append(_track_from_keys(dof, fcs, keys))
+    if unusable and not skip_unusable:
+        shown = "; ".join(unusable[:4]) + (f"; and {len(unusable) - 4} more" if len(unusable) > 4 else "")
+        raise MappingError(f"Action '{action.name}' has F-curves that cannot be edited: {shown}. Delete them, fix "
+                           "the rotation mode, or enable 'Skip Unusable Channels'")
+    warnings += [f"skipped {u}" for u in unusable]
+    if not tracks:
+        raise MappingError(f"Action '{action.name}' has no keys to edit")
+    fps = obj.users_scene[0].render.fps / obj.users_scene[0].render.fps_base if obj.users_scene else 24.0
+    rep = UnderlyingRepresentation(skeleton, tracks, fps, read_limits(obj))
+    markers = {float(m.frame): m.name for m in action.pose_markers}
+    mapping = Mapping(obj, action, cb, rep, curves, markers, warnings)
+    _read_tension(mapping)
+    return mapping
+
+
+def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
+    times = [k["co"][:, 0] for k in keys]
+    aligned = all(len(t) == len(times[0]) and np.array_equal(t, times[0]) for t in times)
+    if aligned:
+        c = len(keys)
+        stack = lambda name: np.stack([k[name] for k in keys], axis=1)  # noqa: E731
+        co = stack("co").astype(np.float64)  # (n, c, 2)
+        return Track(dof, co[:, 0, 0].copy(), co[:, :, 1].copy(), stack("handle_left").astype(np.float64),
+                     stack("handle_right").astype(np.float64), stack("interpolation"), stack("easing"),
+                     stack("handle_left_type"), stack("handle_right_type"))
+    # Components keyed on different frames: bring them onto the union of their frames (the joint is one DOF).
+    union = np.unique(np.concatenate(times)).astype(np.float64)
+    n, c = len(union), len(keys)
+    values = np.array([[fc.evaluate(f) for fc in fcs] for f in union], dtype=np.float64).reshape(n, c)
+    third = np.gradient(union)[:, None] / 3.0 if n > 1 else np.ones((1, 1))
+    hl = np.stack([np.broadcast_to(union[:, None] - third, (n, c)), values], axis=2)
+    hr = np.stack([np.broadcast_to(union[:, None] + third, (n, c)), values], axis=2)
+    interp = np.stack([k["interpolation"][np.clip(np.searchsorted(t, union, "right") - 1, 0, None)]
+                       for k, t in zip(keys, times)], axis=1)
+    auto = np.full((n, c), 4, np.int32)
+    return Track(dof, union, values, hl, hr, interp, np.zeros((n, c), np.int32), auto, auto.copy(),
+                 resampled=True, source=np.full(n, -1))
+
+
+def _read_tension(mapping: Mapping) -> None:
+    stored = mapping.action.get(TENSION_PROP)
+    if stored is None:
+        return
+    for track in mapping.representation.tracks:
+        entry = stored.get(track.dof.data_path)
+        if entry is None:
+            continue
+        frames = np.asarray(entry.get("frames", []), dtype=np.float64)
+        values = np.asarray(entry.get("values", []), dtype=np.float64)
+        idx = np.clip(np.searchsorted(track.times, frames - 1e-3), 0, len(track.times) - 1)
+        hit = np.abs(track.times[idx] - frames) <= 1e-3
+        track.tension[idx[hit]] = values[hit]
+    mapping._tension_read = {t.dof.data_path: t.tension.copy() for t in mapping.representation.tracks}
+
+
+# -- writing ---------------------------------------------------------------------------------------------------
+def ensure_original(action: bpy.types.Action) -> bpy.types.Action:
+    """Keep an untouched copy of the action before its first edit, so the animator can always go back."""
+    original = action.get(ORIGINAL_PROP)
+    if isinstance(original, bpy.types.Action):
+        return original
+    copy = action.copy()
+    copy.name = f"{action.name} [original]"
+    copy.use_fake_user = True
+    if ORIGINAL_PROP in copy:
+        del copy[ORIGINAL_PROP]
+    action[ORIGINAL_PROP] = copy
+    return copy
+
+
+def write(mapping: Mapping, *, force: bool = False) -> list[str]:
+    """Write back the tracks whose keys changed (all tracks with force). Returns the data paths written."""
+    written = []
+    for track in mapping.representation.tracks:
+        changed = track.keys_changed()
+        # A resampled track's keys are not its curves' keys: it is written only when an edit changed it.
+        if changed or (force and not track.resampled):
+            for c, index in enumerate(track.dof.components):
+                _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, verbatim=not changed)
+            written.append(track.dof.data_path)
+    _write_tension(mapping)
+    return written
+
+
+def _write_curve(fc, track: Track, c: int, verbatim: bool) -> None:
+    """Write one component's keys. Arrays equal to what was read are not written again."""
+    kp = fc.keyframe_points
+    n_old, n = len(kp), len(track.times)
+    o_times, o_values, o_hl, o_hr, *o_ints = track._original
+    old = {"co": np.stack([o_times, o_values[:, c]], axis=1).astype(np.float32),
+           "handle_left": o_hl[:, c].astype(np.float32), "handle_right": o_hr[:, c].astype(np.float32)}
+    old.update({name: o[:, c].astype(np.int32) for name, o in zip(_KEY_INTS, o_ints)})
+    resized = n != n_old or track.resampled
+    if resized:
+        extra = {}
+        for name, dtype in _KEY_EXTRA:
+            buf = np.empty(n_old, dtype=dtype)
+            kp.foreach_get(name, buf)
+            src = np.clip(track.source, 0, max(n_old - 1, 0))
+            extra[name] = np.where(track.source >= 0, buf[src], buf[0] if n_old else 0).astype(dtype)
+        if n > n_old:
+            kp.add(n - n_old)
+        else:
+            while len(kp) > n:
+                kp.remove(kp[len(kp) - 1], fast=True)
+        for name, values in extra.items():
+            kp.foreach_set(name, values)
+    new = {"co": np.stack([track.times, track.values[:, c]], axis=1).astype(np.float32),
+           "handle_left": track.handle_left[:, c].astype(np.float32),
+           "handle_right": track.handle_right[:, c].astype(np.float32)}
+    new.update({name: np.ascontiguousarray(getattr(track, name)[:, c], dtype=np.int32) for name in _KEY_INTS})
+    for name, values in new.items():
+        if verbatim or resized or not np.array_equal(values, old[name]):
+            kp.foreach_set(name, values.ravel())
+    if verbatim:
+        return
+    fc.update()
+    if not resized:
+        _restore_untouched_handles(kp, new, old)
+
+
+def _restore_untouched_handles(kp, new: dict, old: dict) -> None:
+    """`update()` recomputes every auto handle (with float noise); put back the bits of handles the edit did not
+    change on keys whose neighbourhood did not move, so an edit changes only what it edits."""
+    same = np.all(new["co"] == old["co"], axis=1)
+    steady = same.copy()
+    steady[1:] &= same[:-1]
+    steady[:-1] &= same[1:]
+    if not steady.any():
+        return
+    for name in ("handle_left", "handle_right"):
+        keep = steady & np.all(new[name] == old[name], axis=1)
+        if not keep.any():
+            continue
+        now = np.empty(2 * len(keep), dtype=np.float32)
+        kp.foreach_get(name, now)
+        now = now.reshape(-1, 2)
+        now[keep] = old[name][keep]
+        kp.foreach_set(name, now.ravel())
+
+
+def _write_tension(mapping: Mapping) -> None:
+    tracks = mapping.representation.tracks
+    now = {t.dof.data_path: t.tension for t in tracks}
+    before = mapping._tension_read
+    if all(np.array_equal(v, before.get(k, np.full(len(v), np.nan)), equal_nan=True) for k, v in now.items()):
+        return
+    stored = {}
+    for track in tracks:
+        keep = ~np.isnan(track.tension)
+        if keep.any():
+            stored[track.dof.data_path] = {"frames": track.times[keep].tolist(),
+                                           "values": track.tension[keep].tolist()}
+    mapping.action[TENSION_PROP] = stored
+    mapping._tension_read = {k: v.copy() for k, v in now.items()}
+
+
+def restore_original(obj) -> bpy.types.Action:
+    """Put the keys of the kept original back into the assigned action, exactly."""
+    action, cb = channelbag_of(obj)
+    original = action.get(ORIGINAL_PROP)
+    if not isinstance(original, bpy.types.Action):
+        raise MappingError(f"Action '{action.name}' has no kept original: it has not been edited")
+    src_cb = anim_utils.action_get_channelbag_for_slot(original, original.slots[0]) if original.slots else None
+    for slot in original.slots:
+        if slot.identifier == obj.animation_data.action_slot.identifier:
+            src_cb = anim_utils.action_get_channelbag_for_slot(original, slot)
+    if src_cb is None:
+        raise MappingError(f"The kept original of '{action.name}' has no keys for this slot")
+    dst = {(f.data_path, f.array_index): f for f in cb.fcurves}
+    for fc in src_cb.fcurves:
+        target = dst.get((fc.data_path, fc.array_index))
+        if target is not None:
+            _copy_keys(fc, target)
+    if TENSION_PROP in action:
+        del action[TENSION_PROP]
+    if TENSION_PROP in original:
+        action[TENSION_PROP] = original[TENSION_PROP]
+    return action
+
+
+def _copy_keys(src, dst) -> None:
+    s, d = src.keyframe_points, dst.keyframe_points
+    n = len(s)
+    d.clear()
+    d.add(n)
+    for name in _KEY_FLOATS:
+        buf = np.empty(2 * n, dtype=np.float32)
+        s.foreach_get(name, buf)
+        d.foreach_set(name, buf)
+    for name in _KEY_INTS:
+        buf = np.empty(n, dtype=np.int32)
+        s.foreach_get(name, buf)
+        d.foreach_set(name, buf)
+    for name, dtype in _KEY_EXTRA:
+        buf = np.empty(n, dtype=dtype)
+        s.foreach_get(name, buf)
+        d.foreach_set(name, buf)
