@@ -27,7 +27,7 @@ class ArmChain:
     side: str
     upper: str
     fore: str
-    hand: str
+    hand: str | None = None  # without a hand bone the wrist is the forearm's tail
     collar: str | None = None
 
     @property
@@ -75,11 +75,10 @@ def find_arm_chains(skeleton: Skeleton, candidates: list[str] | None = None) -> 
                 if upper not in skeleton.ancestors(fore):
                     continue
                 hands = [h for h in best["hand"] if fore in skeleton.ancestors(h)]
-                if not hands:
-                    continue
                 collars = [c for c in best["collar"] if c in skeleton.ancestors(upper) or
                            skeleton.effective_parents([c, upper]).get(upper) == c]
-                chains.append(ArmChain(side, upper, fore, hands[0], collars[0] if collars else None))
+                chains.append(ArmChain(side, upper, fore, hands[0] if hands else None,
+                                       collars[0] if collars else None))
                 break
             else:
                 continue

@@ -108,7 +108,7 @@ def quat_normalize(q: ArrayLike) -> FloatArray:
     big = np.max(np.abs(q), axis=-1, keepdims=True)
     ok = big > 0.0
     scaled = q / np.where(ok, big, 1.0)
-    unit = scaled / np.sqrt(np.sum(scaled * scaled, axis=-1, keepdims=True))
+    unit = scaled / np.where(ok, np.sqrt(np.sum(scaled * scaled, axis=-1, keepdims=True)), 1.0)
     return np.where(ok, unit, np.array([1.0, 0.0, 0.0, 0.0]))
 
 
@@ -263,7 +263,7 @@ def quat_between(u: ArrayLike, v: ArrayLike) -> FloatArray:
     d = np.sum(uu * vv, axis=-1)
     far = d < 0.0
     c = np.cross(uu, np.where(far[..., None], vv + uu, vv - uu))
-    w = np.where(far, np.sum(c * c, axis=-1) / (1.0 - d), 1.0 + d)
+    w = np.where(far, np.sum(c * c, axis=-1) / np.where(far, 1.0 - d, 1.0), 1.0 + d)
     q = np.concatenate([w[..., None], c], axis=-1)
     opposite = far & (np.max(np.abs(c), axis=-1) == 0.0) & ~degenerate
     if np.any(opposite):
@@ -500,8 +500,9 @@ def axis_angle_from_quat(q: ArrayLike, compat: ArrayLike | None = None) -> Float
         dist = (a - ref_angle) ** 2 + np.sum((ax - ref_axis) ** 2, axis=-1)
         options.append((a, ax, dist))
     (a1, ax1, d1), (a2, ax2, d2) = options
-    pick2 = d2 < d1
-    return np.where(pick2[..., None], np.concatenate([a2[..., None], ax2], -1), np.concatenate([a1[..., None], ax1], -1))
+    first = np.concatenate([a1[..., None], ax1], axis=-1)
+    second = np.concatenate([a2[..., None], ax2], axis=-1)
+    return np.where((d2 < d1)[..., None], second, first)
 
 
 # -- rotation-mode dispatch ------------------------------------------------------------------------------------

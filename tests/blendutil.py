@@ -132,7 +132,9 @@ def differences(a: dict, b: dict, ignore_props: bool = False) -> list[str]:
         if isinstance(x, dict) and key not in ("__props__",):
             for name in x:
                 xv, yv = x[name], y.get(name)
-                same = np.array_equal(xv, yv) if isinstance(xv, np.ndarray) else xv == yv
+                # Bit for bit (NaN-safe): the bytes must match, not just the values.
+                same = (isinstance(yv, np.ndarray) and xv.shape == yv.shape and xv.tobytes() == yv.tobytes()) \
+                    if isinstance(xv, np.ndarray) else xv == yv
                 if not same:
                     diffs.append(f"{key} {name}")
         elif x != y:

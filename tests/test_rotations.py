@@ -375,8 +375,12 @@ def test_rotation_mode_rejects_unknown() -> None:
 
 @pytest.fixture(scope="module")
 def bpy() -> Iterator[ModuleType]:
-    """Blender as a module, with its user resources in a temporary folder (set before the first import)."""
-    if "bpy" not in sys.modules:
+    """Blender as a module; skipped when bpy is absent.
+
+    Its user resources must be a temporary folder before the first import: tests/conftest.py sets one for the
+    whole session, and this covers running the file on its own.
+    """
+    if "bpy" not in sys.modules and "BLENDER_USER_RESOURCES" not in os.environ:
         os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="blender_user_")
     yield pytest.importorskip("bpy")
 

@@ -142,18 +142,22 @@ def _pose_key_factor(track: Track, mask: np.ndarray, f: np.ndarray) -> np.ndarra
 
 
 def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport) -> int:
-    tracks = [rep.rotation_track(b) for b in (chain.upper, chain.fore, chain.hand)]
+    tracks = [rep.rotation_track(b) if b else None for b in (chain.upper, chain.fore, chain.hand)]
     if tracks[0] is None or tracks[1] is None:
         return 0
     idx = [_track_index(action, t) for t in tracks]
     if idx[0] not in reached and idx[1] not in reached:
         return 0
     sk = rep.skeleton
-    for b in (chain.upper, chain.fore, chain.hand):
+    for b in (chain.upper, chain.fore):
         if sk.lengths[sk.index(b)] <= 1e-6:
             raise ValueError(f"bone '{b}' has zero length; reach extent needs real arm bones")
     rel_f = sk.rest_relative(chain.fore)
-    rel_h = sk.rest_relative(chain.hand) if chain.hand in sk else np.eye(4)
+    if chain.hand is not None:
+        rel_h = sk.rest_relative(chain.hand)
+    else:  # the wrist is the forearm's tail
+        rel_h = np.eye(4)
+        rel_h[1, 3] = sk.lengths[sk.index(chain.fore)]
     # Poses edited: ends of targeted transitions on the upper arm or forearm track.
     ref = tracks[0] if idx[0] in reached else tracks[1]
     mask = reached[_track_index(action, ref)]

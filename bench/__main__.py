@@ -1,0 +1,374 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""`make bench`: how fast the mapping and the edits are, side by side with bulk F-curve access and Blender's own
+Graph Editor operators, on a 100-bone action with 2 M keys and on the shared dance take.
+
+Blender is started with the extension installed as a user installs it (demo.session). Every case is repeated and
+the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows all cases alike; medians are
+reported. The table goes to stdout and bench_output/bench.txt, a bar chart of the ratios to bench_output/bench.png.
+
+Options: --reps-mapping N (5), --reps-edits N (3), --keys N (2000 keys per F-curve), --profile (cProfile the
+adapter's read and write and print where the time goes), --no-chart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import gc
+import io
+import os
+import platform
+import pstats
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from demo import session
+
+OUTPUT_DIR = session.REPO_ROOT / "bench_output"
+MAPPING_GOAL = 2.0  # the mapping issue: ours / raw <= 2x
+_T0 = time.perf_counter()
+
+
+def progress(message: str) -> None:
+    print(f"[{time.perf_counter() - _T0:6.1f} s] {message}", flush=True)
+
+
+@dataclass
+class Case:
+    """One timed case: its samples (seconds) and, once checked, what it did to the keys."""
+
+    label: str
+    samples: list[float] = field(default_factory=list)
+    effect: str = ""
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.samples) if self.samples else float("nan")
+
+    @property
+    def low(self) -> float:
+        return min(self.samples) if self.samples else float("nan")
+
+
+def timed(fn: Callable[[], object]) -> float:
+    gc.collect()
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+# -- the machine --------------------------------------------------------------------------------------------------
+def machine_line(bpy) -> str:
+    model = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
+    return (f"machine: {model}, {cores} cores (load average at start {load}); Python {platform.python_version()}, "
+            f"bpy {bpy.app.version_string}, numpy {np.__version__}")
+
+
+# -- 1. mapping round trip ----------------------------------------------------------------------------------------
+def raw_round_trip(fcurves: list) -> None:
+    """The floor: bulk-read and bulk-write every key's (frame, value), one update() per curve."""
+    for fc in fcurves:
+        kp = fc.keyframe_points
+        buf = np.empty(2 * len(kp), dtype=np.float32)
+        kp.foreach_get("co", buf)
+        kp.foreach_set("co", buf)
+        fc.update()
+
+
+def raw_all_arrays(fcurves: list) -> None:
+    """Every array the adapter reads and writes (co, both handles, 4 int enums), bulk, without update()."""
+    for fc in fcurves:
+        kp = fc.keyframe_points
+        n = len(kp)
+        for name in ("co", "handle_left", "handle_right"):
+            buf = np.empty(2 * n, dtype=np.float32)
+            kp.foreach_get(name, buf)
+            kp.foreach_set(name, buf)
+        for name in ("interpolation", "easing", "handle_left_type", "handle_right_type"):
+            ibuf = np.empty(n, dtype=np.int32)
+            kp.foreach_get(name, ibuf)
+            kp.foreach_set(name, ibuf)
+
+
+def nudge(representation) -> None:
+    """Change every track slightly: values *= 1.0001, handles moved by the same delta."""
+    for track in representation.tracks:
+        delta = track.values * 1e-4
+        track.values += delta
+        track.handle_left[..., 1] += delta
+        track.handle_right[..., 1] += delta
+
+
+def bench_mapping(ext, obj, reps: int) -> dict[str, Case]:
+    fa = ext.operators.fcurve_adapter
+    fcurves = _fcurves(obj)
+    cases = {key: Case(label) for key, label in (
+        ("raw", "(a) raw: foreach_get/set 'co' + update() per curve"),
+        ("raw_all", "(a') raw, all 7 key arrays get/set, no update()"),
+        ("ours", "(b) ours unedited: write(read(obj), force=True)"),
+        ("ours_read", "    of which read(obj)"),
+        ("ours_write", "    of which write(force=True)"),
+        ("edited", "(c) ours edited: read, values*=1.0001, write"),
+        ("edited_read", "    of which read(obj)"),
+        ("edited_write", "    of which write() (update() per curve)"),
+    )}
+    for rep in range(reps):
+        progress(f"mapping, repetition {rep + 1}/{reps}")
+        cases["raw"].samples.append(timed(lambda: raw_round_trip(fcurves)))
+        cases["raw_all"].samples.append(timed(lambda: raw_all_arrays(fcurves)))
+        holder: dict = {}
+        read_s = timed(lambda: holder.setdefault("m", fa.read(obj)))
+        write_s = timed(lambda: fa.write(holder["m"], force=True))
+        cases["ours_read"].samples.append(read_s)
+        cases["ours_write"].samples.append(write_s)
+        cases["ours"].samples.append(read_s + write_s)
+        holder.clear()
+        read_s = timed(lambda: holder.setdefault("m", fa.read(obj)))
+        nudge(holder["m"].representation)
+        write_s = timed(lambda: holder.setdefault("w", fa.write(holder["m"])))
+        if len(holder["w"]) != len(holder["m"].representation.tracks):
+            raise RuntimeError(f"the edited write wrote {len(holder['w'])} tracks, expected all")
+        cases["edited_read"].samples.append(read_s)
+        cases["edited_write"].samples.append(write_s)
+        cases["edited"].samples.append(read_s + write_s)
+    return cases
+
+
+def profile_mapping(ext, obj) -> str:
+    """cProfile of read, force-write and edited write: the functions with the most own time."""
+    fa = ext.operators.fcurve_adapter
+    parts = []
+    for what, fn in (("read(obj)", lambda: fa.read(obj)),
+                     ("write(read(obj), force=True)", lambda: fa.write(fa.read(obj), force=True)),
+                     ("edited: read, nudge, write", lambda: _edited_once(fa, obj))):
+        profiler = cProfile.Profile()
+        profiler.runcall(fn)
+        stream = io.StringIO()
+        pstats.Stats(profiler, stream=stream).sort_stats("tottime").print_stats(12)
+        body = [line for line in stream.getvalue().splitlines() if line.strip()]
+        parts.append(f"--- profile: {what} (sorted by own time)\n" + "\n".join(body[2:]))
+    return "\n".join(parts)
+
+
+def _edited_once(fa, obj) -> None:
+    mapping = fa.read(obj)
+    nudge(mapping.representation)
+    fa.write(mapping)
+
+
+def _fcurves(obj) -> list:
+    from . import rig
+
+    return rig.fcurves_of(obj)
+
+
+# -- 2. edits ---------------------------------------------------------------------------------------------------
+def edit_cases(bpy, ext) -> list[tuple[str, str, Callable]]:
+    """(key, label, fn(obj)) for each edit through run.apply_to_object, the amplitude operator, and Blender's."""
+    run = ext.operators.run
+    E = ext.aesthetic_edits.edits
+    options = run.EditOptions(label="", bones=None)
+
+    def apply(edit) -> Callable:
+        return lambda obj: run.apply_to_object(obj, [edit], options)
+
+    def operator(obj) -> None:
+        bpy.context.view_layer.objects.active = obj
+        with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+            result = bpy.ops.aesthetic.amplitude(factor=1.3, only_selected=False)
+        if result != {'FINISHED'}:
+            raise RuntimeError(f"aesthetic.amplitude returned {result}")
+
+    return [
+        ("succession", "ours succession FORWARD 0.1 s", apply(E.Succession(direction='FORWARD', offset=0.1))),
+        ("amplitude", "ours amplitude 1.3", apply(E.Amplitude(factor=1.3))),
+        ("amplitude_op", "ours amplitude 1.3, bpy.ops.aesthetic", operator),
+        ("extent_shoulder", "ours extent SHOULDER 0.7", apply(E.Extent(method='SHOULDER', factor=0.7))),
+        ("extent_reach", "ours extent REACH 0.8", apply(E.Extent(method='REACH', factor=0.8))),
+        ("tension", "ours tension 0.8", apply(E.Tension(value=0.8))),
+        ("scale_average", "Blender graph.scale_average 1.3", None),
+        ("push_pull", "Blender graph.push_pull 1.3", None),
+    ]
+
+
+def bench_edits(bpy, ext, obj, source, reps: int, name: str) -> dict[str, Case]:
+    """Every case on a fresh copy of `source` each time (so all edit the same input), interleaved, `reps` times."""
+    from . import graph, rig
+
+    editor = graph.GraphEditor()
+    editor.show(obj)
+    specs = edit_cases(bpy, ext)
+    cases = {key: Case(label) for key, label, _ in specs}
+    for rep in range(reps):
+        for key, label, fn in specs:
+            progress(f"edits on {name}, repetition {rep + 1}/{reps}: {label}")
+            rig.fresh_copy(obj, source)
+            if fn is None:
+                editor.show(obj)
+                editor.select_all_keys()
+                if not editor.can_run(key):
+                    cases[key].effect = "NO-OP: the Graph Editor shows no F-curves (baseline meaningless)"
+                    continue
+                call = (lambda k=key: editor.run(k, factor=1.3))
+            else:
+                call = (lambda f=fn: f(obj))
+            before = graph.snapshot(obj) if rep == 0 else None
+            cases[key].samples.append(timed(call))
+            if before is not None:
+                change = graph.compare(before, graph.snapshot(obj))
+                cases[key].effect = change.describe()
+                if change.is_noop and key in ("scale_average", "push_pull"):
+                    cases[key].effect = "NO-OP: " + cases[key].effect + " (baseline meaningless)"
+    rig.fresh_copy(obj, source)
+    return cases
+
+
+# -- the table ----------------------------------------------------------------------------------------------------
+def _row(case: Case, ratio: str, width: int = 50) -> str:
+    return f"  {case.label:<{width}} {case.median:8.3f} {case.low:8.3f}  {ratio:>8}  {case.effect}".rstrip()
+
+
+def mapping_table(cases: dict[str, Case], summary: str, reps: int) -> list[str]:
+    base = cases["raw"].median
+    lines = [f"1. Mapping round trip: {summary}; median of {reps}",
+             f"  {'case':<50} {'median s':>8} {'min s':>8}  {'x (a)':>8}"]
+    for case in cases.values():
+        lines.append(_row(case, f"{case.median / base:.2f}x"))
+    return lines
+
+
+def edits_table(cases: dict[str, Case], title: str, reps: int) -> list[str]:
+    scale = cases["scale_average"]
+    lines = [f"  {title}; median of {reps}",
+             f"  {'case':<50} {'median s':>8} {'min s':>8}  {'x s.avg':>8}  keys changed (first repetition)"]
+    for case in cases.values():
+        ok = scale.samples and case.samples and "NO-OP" not in scale.effect
+        lines.append(_row(case, f"{case.median / scale.median:.2f}x" if ok else "-"))
+    return lines
+
+
+def ratio_lines(mapping: dict[str, Case], edits: dict[str, dict[str, Case]]) -> tuple[list[str], dict[str, float]]:
+    raw = mapping["raw"].median
+    ratios = {"mapping (b) unedited / raw": mapping["ours"].median / raw,
+              "mapping (c) edited / raw": mapping["edited"].median / raw}
+    for name, cases in edits.items():
+        for blender in ("scale_average", "push_pull"):
+            other = cases[blender]
+            if other.samples and "NO-OP" not in other.effect:
+                ratios[f"{name}: amplitude / {blender}"] = cases["amplitude"].median / other.median
+    lines = ["Ratios (medians; mapping goal <= 2x raw)"]
+    lines += [f"  {key:<50} {value:8.2f}x" for key, value in ratios.items()]
+    return lines, ratios
+
+
+def chart(ratios: dict[str, float], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = list(ratios)
+    values = [ratios[k] for k in labels]
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(labels) + 1.4))
+    colors = ["tab:blue" if k.startswith("mapping") else "tab:orange" for k in labels]
+    ax.barh(range(len(labels)), values, color=colors)
+    ax.set_yticks(range(len(labels)), labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.axvline(1.0, color="black", linewidth=0.8)
+    ax.axvline(MAPPING_GOAL, color="tab:red", linestyle="--", linewidth=0.8, label="mapping goal (2x raw)")
+    for i, v in enumerate(values):
+        ax.text(v, i, f" {v:.2f}x", va="center", fontsize=8)
+    ax.set_xlabel("time ratio (ours / baseline), median")
+    ax.set_title("Aesthetic Edits: ours vs raw F-curve I/O and Blender's Graph Editor operators", fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_xlim(0, max(values + [MAPPING_GOAL]) * 1.2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# -- main ---------------------------------------------------------------------------------------------------------
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--reps-mapping", type=int, default=5)
+    parser.add_argument("--reps-edits", type=int, default=3)
+    parser.add_argument("--keys", type=int, default=2000, help="keys per F-curve of the 100-bone action")
+    parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
+    parser.add_argument("--no-chart", action="store_true")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    progress("starting Blender with the extension installed (demo.session)")
+    bpy, ext = session.start()
+    from . import rig
+
+    lines = ["Aesthetic Edits benchmark, " + time.strftime("%Y-%m-%d %H:%M"), machine_line(bpy), ""]
+    progress(f"building the 100-bone armature and its action ({args.keys} keys per F-curve, in bulk)")
+    obj = rig.build_armature()
+    action = rig.build_dense_action(obj, n_keys=args.keys)
+    pristine = action.copy()  # the input of the edit benchmarks (the mapping benchmark writes to `action`)
+    n_curves, n_keys = rig.key_count(obj)
+    summary = f"{len(obj.pose.bones)} bones, {n_curves:,} F-curves, {n_keys:,} keys"
+    progress(f"built: {summary}")
+
+    mapping = bench_mapping(ext, obj, args.reps_mapping)
+    lines += mapping_table(mapping, summary, args.reps_mapping) + [""]
+    profile = profile_mapping(ext, obj) if args.profile else ""
+
+    edits: dict[str, dict[str, Case]] = {}
+    lines.append("2. Edits through run.apply_to_object (read, edit, write, keep the original), each on a fresh copy "
+                 "of the action, vs Blender's Graph Editor operators on all keys")
+    rig.fresh_copy(obj, pristine)
+    edits["100 bones"] = bench_edits(bpy, ext, obj, pristine, args.reps_edits, "100 bones")
+    lines += edits_table(edits["100 bones"], f"(i) the 100-bone action: {summary}", args.reps_edits)
+    lines.append("")
+
+    progress(f"importing the dance take {rig.DANCE_TAKE.name} with Blender's BVH importer")
+    dance = rig.import_dance()
+    if dance is None:
+        lines.append(f"  (ii) dance take skipped: {rig.DANCE_TAKE} not found")
+    else:
+        d_curves, d_keys = rig.key_count(dance)
+        d_summary = f"{len(dance.pose.bones)} bones, {d_curves:,} F-curves, {d_keys:,} keys"
+        progress(f"imported: {d_summary}")
+        d_source = dance.animation_data.action
+        d_source.use_fake_user = True
+        edits["dance"] = bench_edits(bpy, ext, dance, d_source, args.reps_edits, "dance")
+        lines += edits_table(edits["dance"], f"(ii) dance take {rig.DANCE_TAKE.name}: {d_summary}",
+                             args.reps_edits)
+    lines.append("")
+    ratio_text, ratios = ratio_lines(mapping, edits)
+    lines += ratio_text
+    lines += ["", "Notes: ours amplitude scales rotation channels only (its default); Blender's operators scale every "
+              "selected key", "(location and scale too). Tension is kept as an ID property: keys stay unchanged."]
+
+    OUTPUT_DIR.mkdir(exist_ok=True)
+    text = "\n".join(lines) + "\n" + (("\n" + profile + "\n") if profile else "")
+    (OUTPUT_DIR / "bench.txt").write_text(text)
+    if not args.no_chart:
+        chart(ratios, OUTPUT_DIR / "bench.png")
+    progress(f"done; wrote {OUTPUT_DIR / 'bench.txt'}" + ("" if args.no_chart else " and bench.png"))
+    print()
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

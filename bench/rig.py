@@ -1,0 +1,173 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The benchmark's inputs, built in code: a 100-bone armature with a dense action, and the shared dance take.
+
+The armature has a humanoid core with names the engine recognises as arms (hips > spine > chest > shoulder.L >
+upper_arm.L > forearm.L > hand.L and the .R mirror), legs, fingers, and a tail chain that brings it to 100 bones.
+Every bone is keyed on every frame on its 10 channels (quaternion 4, location 3, scale 3): 1,000 F-curves, all
+written in bulk with `foreach_set` and one `update()` per curve, as the adapter does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+from bpy_extras import anim_utils
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DANCE_TAKE = REPO_ROOT.parent / "shared" / "data" / "mocap" / "bandai_dance-short_normal_001.bvh"
+CHANNELS = (("rotation_quaternion", 4), ("location", 3), ("scale", 3))
+
+
+def _bone_layout(n_bones: int) -> list[tuple[str, str | None, tuple[float, float, float], tuple[float, ...]]]:
+    """(name, parent, head, tail) for every bone: the humanoid core, legs, fingers, then tail bones up to n_bones."""
+    bones: list[tuple[str, str | None, tuple[float, float, float], tuple[float, ...]]] = [
+        ("hips", None, (0, 0, 1.0), (0, 0, 1.1)),
+        ("spine", "hips", (0, 0, 1.1), (0, 0, 1.3)),
+        ("chest", "spine", (0, 0, 1.3), (0, 0, 1.5)),
+        ("neck", "chest", (0, 0, 1.5), (0, 0, 1.6)),
+        ("head", "neck", (0, 0, 1.6), (0, 0, 1.8)),
+    ]
+    for side, sx in (("L", 1.0), ("R", -1.0)):
+        bones += [
+            (f"shoulder.{side}", "chest", (0.02 * sx, 0, 1.45), (0.15 * sx, 0, 1.45)),
+            (f"upper_arm.{side}", f"shoulder.{side}", (0.15 * sx, 0, 1.45), (0.45 * sx, 0, 1.45)),
+            (f"forearm.{side}", f"upper_arm.{side}", (0.45 * sx, 0, 1.45), (0.72 * sx, 0, 1.45)),
+            (f"hand.{side}", f"forearm.{side}", (0.72 * sx, 0, 1.45), (0.8 * sx, 0, 1.45)),
+            (f"thigh.{side}", "hips", (0.1 * sx, 0, 1.0), (0.1 * sx, 0, 0.55)),
+            (f"shin.{side}", f"thigh.{side}", (0.1 * sx, 0, 0.55), (0.1 * sx, 0, 0.1)),
+            (f"foot.{side}", f"shin.{side}", (0.1 * sx, 0, 0.1), (0.1 * sx, -0.12, 0.02)),
+            (f"toe.{side}", f"foot.{side}", (0.1 * sx, -0.12, 0.02), (0.1 * sx, -0.18, 0.02)),
+        ]
+        for f, digit in enumerate(("thumb", "f_index", "f_middle", "f_ring", "f_pinky")):
+            parent = f"hand.{side}"
+            y = -0.03 + 0.015 * f
+            for seg in range(1, 4):
+                x0 = (0.8 + 0.025 * (seg - 1)) * sx
+                bones.append((f"{digit}.{seg:02d}.{side}", parent, (x0, y, 1.45), (x0 + 0.025 * sx, y, 1.45)))
+                parent = bones[-1][0]
+    parent = "hips"
+    for i in range(1, n_bones - len(bones) + 1):
+        z = 1.0 - 0.02 * i
+        bones.append((f"tail.{i:03d}", parent, (0, 0.05 + 0.02 * (i - 1), z), (0, 0.05 + 0.02 * i, z - 0.02)))
+        parent = bones[-1][0]
+    if len(bones) != n_bones:
+        raise ValueError(f"the layout has {len(bones)} bones, not {n_bones}")
+    return bones
+
+
+def build_armature(name: str = "Bench100", n_bones: int = 100) -> bpy.types.Object:
+    """A new armature object (active, selected, in object mode) with n_bones quaternion pose bones."""
+    data = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.scene.collection.objects.link(obj)
+    view_layer = bpy.context.view_layer
+    for other in view_layer.objects:
+        other.select_set(False)
+    view_layer.objects.active = obj
+    obj.select_set(True)
+    bpy.ops.object.mode_set(mode='EDIT')
+    for bone_name, parent, head, tail in _bone_layout(n_bones):
+        eb = data.edit_bones.new(bone_name)
+        eb.head, eb.tail = head, tail
+        if parent is not None:
+            eb.parent = data.edit_bones[parent]
+    bpy.ops.object.mode_set(mode='OBJECT')
+    for pb in obj.pose.bones:
+        pb.rotation_mode = 'QUATERNION'
+    return obj
+
+
+def _channel_values(bone: int, channel: str, size: int, frames: np.ndarray) -> np.ndarray:
+    """(n, size) smooth, bone-specific values: unit quaternions, small locations, scales near 1."""
+    phase = 0.37 * bone
+    t = frames / 24.0
+    if channel == "rotation_quaternion":
+        angle = 0.4 * np.sin(2.0 * np.pi * 0.5 * t + phase) + 0.15 * np.sin(2.0 * np.pi * 1.7 * t)
+        axis = np.array([np.cos(phase), np.sin(phase), 0.5])
+        axis /= np.linalg.norm(axis)
+        half = angle / 2.0
+        return np.concatenate([np.cos(half)[:, None], np.sin(half)[:, None] * axis[None, :]], axis=1)
+    base = np.stack([np.sin(2.0 * np.pi * (0.3 + 0.1 * k) * t + phase + k) for k in range(size)], axis=1)
+    return 0.05 * base if channel == "location" else 1.0 + 0.02 * base
+
+
+def build_dense_action(obj: bpy.types.Object, n_keys: int = 2000, name: str = "Bench100Action") -> bpy.types.Action:
+    """Key every bone's 10 channels on frames 1..n_keys (Bezier, auto-clamped), in bulk; assign the action."""
+    action = bpy.data.actions.new(name)
+    slot = action.slots.new(id_type='OBJECT', name=obj.name)
+    cb = action.layers.new("Layer").strips.new(type='KEYFRAME').channelbag(slot, ensure=True)
+    frames = np.arange(1, n_keys + 1, dtype=np.float64)
+    bezier = np.full(n_keys, 2, dtype=np.int32)
+    auto_clamped = np.full(n_keys, 4, dtype=np.int32)
+    for b, pb in enumerate(obj.pose.bones):
+        for channel, size in CHANNELS:
+            values = _channel_values(b, channel, size, frames)
+            path = f'pose.bones["{pb.name}"].{channel}'
+            for index in range(size):
+                fc = cb.fcurves.new(path, index=index, group_name=pb.name)
+                kp = fc.keyframe_points
+                kp.add(n_keys)
+                kp.foreach_set("co", np.stack([frames, values[:, index]], axis=1).astype(np.float32).ravel())
+                kp.foreach_set("interpolation", bezier)
+                kp.foreach_set("handle_left_type", auto_clamped)
+                kp.foreach_set("handle_right_type", auto_clamped)
+                fc.update()
+    if obj.animation_data is None:
+        obj.animation_data_create()
+    obj.animation_data.action = action
+    obj.animation_data.action_slot = slot
+    return action
+
+
+def import_dance(path: Path = DANCE_TAKE) -> bpy.types.Object | None:
+    """The shared dance take imported with Blender's BVH importer (quaternions), or None if the file is absent."""
+    import addon_utils  # importable only once bpy is
+
+    if not path.is_file():
+        return None
+    addon_utils.enable("io_anim_bvh", default_set=True)
+    before = set(bpy.data.objects.keys())
+    result = bpy.ops.import_anim.bvh(filepath=str(path), rotate_mode='QUATERNION')
+    if result != {'FINISHED'}:
+        raise RuntimeError(f"BVH import of {path} returned {result}")
+    new = [ob for ob in bpy.data.objects if ob.name not in before and ob.type == 'ARMATURE']
+    if len(new) != 1:
+        raise RuntimeError(f"BVH import of {path} made {len(new)} armatures")
+    return new[0]
+
+
+def fcurves_of(obj: bpy.types.Object) -> list[bpy.types.FCurve]:
+    """The F-curves of the object's assigned action slot."""
+    cb = anim_utils.animdata_get_channelbag_for_assigned_slot(obj.animation_data)
+    return list(cb.fcurves)
+
+
+def key_count(obj: bpy.types.Object) -> tuple[int, int]:
+    """(F-curves, keys) of the object's assigned action slot."""
+    curves = fcurves_of(obj)
+    return len(curves), sum(len(fc.keyframe_points) for fc in curves)
+
+
+def fresh_copy(obj: bpy.types.Object, source: bpy.types.Action) -> bpy.types.Action:
+    """Assign a copy of `source` (same slot), so each repetition edits the same input; drop the previous copy and
+    the original the adapter kept of it."""
+    ad = obj.animation_data
+    old = ad.action
+    copy = source.copy()
+    slot_id = ad.action_slot.identifier if ad.action_slot is not None else None
+    ad.action = copy
+    slot = next((s for s in copy.slots if s.identifier == slot_id), copy.slots[0])
+    ad.action_slot = slot
+    if old is not None and old != source:
+        drop_action(old)
+    return copy
+
+
+def drop_action(action: bpy.types.Action) -> None:
+    """Remove an action and the original the adapter kept of it (a fake-user copy)."""
+    kept = action.get("aesthetic_original")
+    bpy.data.actions.remove(action)
+    if isinstance(kept, bpy.types.Action):
+        bpy.data.actions.remove(kept)

@@ -1,0 +1,229 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The edit operators as users and batch jobs meet them: headless, bad input refused with nothing changed, neutral
+edits exact, unselected bones untouched, originals restorable, undo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+OPS = ("succession", "amplitude", "extent", "tension")
+
+
+@pytest.fixture
+def bu(scene):
+    import blendutil
+
+    return blendutil
+
+
+def keyed(bu, name="Rig"):
+    obj = bu.make_rig(name)
+    bu.new_action(obj, "Wave")
+    frames = np.array([1, 12, 20, 32], float)
+    q = np.array([[1, 0, 0, 0], [0.92388, 0.38268, 0, 0], [0.92388, 0.38268, 0, 0], [0.96593, 0, 0.25882, 0]])
+    for bone in ("hips", "upper_arm.L", "forearm.R", "upper_arm.R"):  # all QUATERNION in CHAIN_RIG
+        bu.key_bone(obj, bone, frames, q)
+    bu.key_bone(obj, "spine", frames, np.radians([[0, 0, 0], [20, 5, 0], [20, 5, 0], [-10, 0, 5]]))
+    bu.key_bone(obj, "forearm.L", frames, np.radians([[0, 0, 0], [40, 0, 0], [40, 0, 0], [10, 0, 0]]))
+    bu.key_bone(obj, "neck", frames, [[0, 0, 1, 0], [0.3, 1, 0, 0], [0.3, 1, 0, 0], [0.2, 0, 1, 0]])
+    return obj
+
+
+def call(bpy, op, obj, bones=None, **props):
+    bpy.context.view_layer.objects.active = obj
+    pbs = [obj.pose.bones[b] for b in bones] if bones is not None else list(obj.pose.bones)
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=pbs, active_pose_bone=pbs[0]
+                                   if pbs else None):
+        return getattr(bpy.ops.aesthetic, op)(**props)
+
+
+def strong(op):
+    return {"succession": dict(offset=0.2), "amplitude": dict(factor=1.5), "extent": dict(factor=0.5),
+            "tension": dict(value_=0.9)}[op]
+
+
+def test_operators_registered_with_stable_names(ext, blender):
+    for op in OPS + ("restore_original",):
+        cls = getattr(blender.types, f"AESTHETIC_OT_{op}")
+        assert cls.is_registered
+        assert cls.bl_idname == f"aesthetic.{op}"
+        assert {"REGISTER", "UNDO"} <= set(cls.bl_options)
+    def props(op):
+        return getattr(blender.ops.aesthetic, op).get_rna_type().properties
+
+    assert props("succession")["direction"].enum_items.keys() == ["FORWARD", "REVERSE"]
+    assert {"offset", "only_selected", "target"} <= set(props("succession").keys())
+    assert {"factor", "reference"} <= set(props("amplitude").keys())
+    assert props("extent")["method"].enum_items.keys() == ["SHOULDER", "REACH"] and "factor" in props("extent")
+    assert "value_" in props("tension")
+
+
+@pytest.mark.parametrize("op", OPS)
+def test_each_operator_runs_headless_and_changes_only_selected(ext, bu, blender, op):
+    obj = keyed(bu)
+    action = obj.animation_data.action
+    before = bu.snapshot(action)
+    bones = ["hips", "spine", "upper_arm.L", "forearm.L"]
+    assert call(blender, op, obj, bones=bones, only_selected=True, **strong(op)) == {"FINISHED"}
+    after = bu.snapshot(action)
+    changed = [k for k in before if isinstance(k, tuple) and bu.differences({k: before[k]}, {k: after[k]})]
+    untouched = [k for k in before if isinstance(k, tuple) and not any(f'"{b}"' in k[1] for b in bones)]
+    for key in untouched:
+        assert bu.differences({key: before[key]}, {key: after[key]}) == [], f"unselected {key} changed"
+    if op == "tension":
+        assert "aesthetic_tension" in action and not changed
+    else:
+        assert changed, f"{op} changed nothing"
+    assert isinstance(action["aesthetic_original"], blender.types.Action)
+
+
+@pytest.mark.parametrize("op,neutral", [("succession", dict(offset=0.0)), ("amplitude", dict(factor=1.0)),
+                                        ("extent", dict(factor=1.0)), ("extent", dict(factor=1.0, method="REACH"))])
+def test_neutral_edits_change_nothing(ext, bu, blender, op, neutral):
+    obj = keyed(bu)
+    before = bu.snapshot(obj.animation_data.action)
+    n_actions = len(blender.data.actions)
+    assert call(blender, op, obj, only_selected=False, **neutral) == {"FINISHED"}
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action)) == []
+    assert len(blender.data.actions) == n_actions, "a neutral edit must not even make a backup"
+
+
+def test_restore_original_is_bit_exact_after_several_edits(ext, bu, blender, tmp_path):
+    obj = keyed(bu)
+    action = obj.animation_data.action
+    before = bu.snapshot(action)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.7) == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offsets="0.2, 0.3") == {"FINISHED"}
+    assert call(blender, "tension", obj, only_selected=False, value_=0.2) == {"FINISHED"}
+    assert bu.differences(before, bu.snapshot(action), ignore_props=True)
+    path = tmp_path / "edited.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))  # the original survives a save (fake user)
+    blender.ops.wm.open_mainfile(filepath=str(path))
+    obj = blender.data.objects["Rig"]
+    assert call(blender, "restore_original", obj) == {"FINISHED"}
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action), ignore_props=True) == []
+    assert "aesthetic_tension" not in obj.animation_data.action
+
+
+def test_undo_restores_keys(ext, bu, blender):
+    obj = keyed(bu)
+    before = bu.snapshot(obj.animation_data.action)
+    blender.ops.ed.undo_push(message="before")
+    blender.context.view_layer.objects.active = obj
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        assert blender.ops.aesthetic.amplitude('EXEC_DEFAULT', True, factor=2.0, only_selected=False) == {"FINISHED"}
+    obj = blender.data.objects["Rig"]
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action), ignore_props=True)
+    blender.ops.ed.undo()
+    obj = blender.data.objects["Rig"]
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action)) == []
+
+
+# -- bad input -------------------------------------------------------------------------------------------------
+def refused(ext, bpy, obj, expect: str, op="amplitude", **props):
+    """The operator cancels, the adapter names the problem, and nothing in the file changed."""
+    fa = ext.operators.fcurve_adapter
+    import blendutil
+
+    snaps = {a.name: blendutil.snapshot(a) for a in bpy.data.actions}
+    n = len(bpy.data.actions)
+    if obj is not None and obj.type == "ARMATURE":
+        try:
+            result = call(bpy, op, obj, only_selected=False, **(props or strong(op)))
+        except RuntimeError as error:  # bpy.ops raises on an operator's ERROR report
+            assert "Error" in str(error) or "poll()" in str(error)
+            result = "raised"
+    else:
+        bpy.context.view_layer.objects.active = obj
+        with bpy.context.temp_override(object=obj, active_object=obj):
+            result = getattr(bpy.ops.aesthetic, op).poll() and getattr(bpy.ops.aesthetic, op)(**strong(op))
+    assert result in ({"CANCELLED"}, False, "raised")
+    with pytest.raises((fa.MappingError, ValueError), match=expect):
+        ext.operators.run.apply_to_object(obj, [ext.aesthetic_edits.edits.Amplitude(factor=1.5)],
+                                          ext.operators.run.EditOptions())
+    assert len(bpy.data.actions) == n
+    for a in bpy.data.actions:
+        assert blendutil.differences(snaps[a.name], blendutil.snapshot(a)) == [], f"{a.name} changed"
+
+
+def test_refuses_non_armature(ext, bu, blender):
+    mesh = blender.data.objects.new("Box", blender.data.meshes.new("Box"))
+    blender.context.scene.collection.objects.link(mesh)
+    refused(ext, blender, mesh, "not an armature")
+
+
+def test_refuses_missing_animation_action_slot_or_keys(ext, bu, blender):
+    obj = bu.make_rig()
+    refused(ext, blender, obj, "no animation data")
+    obj.animation_data_create()
+    refused(ext, blender, obj, "no action")
+    act = blender.data.actions.new("Empty")
+    obj.animation_data.action = act
+    refused(ext, blender, obj, "no slot|no F-curves")
+    slot = act.slots.new(id_type='OBJECT', name="Other")
+    obj.animation_data.action_slot = slot
+    refused(ext, blender, obj, "no F-curves")
+
+
+def test_refuses_nan_keys(ext, bu, blender):
+    obj = keyed(bu)
+    fc = bu.channelbag(obj).fcurves[0]
+    fc.keyframe_points[1].co.y = float("nan")
+    refused(ext, blender, obj, "NaN or infinite")
+
+
+def test_refuses_curves_of_missing_bones_unless_skipped(ext, bu, blender):
+    obj = keyed(bu)
+    bu.write_curve(obj, 'pose.bones["gone"].rotation_quaternion', 0, [1, 10], [1, 0.5], "gone")
+    refused(ext, blender, obj, "no bone 'gone'")
+    before = bu.snapshot(obj.animation_data.action)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, skip_unusable=True) == {"FINISHED"}
+    after = bu.snapshot(obj.animation_data.action)
+    key = next(k for k in before if isinstance(k, tuple) and "gone" in k[1])
+    assert bu.differences({key: before[key]}, {key: after[key]}) == []
+
+
+def test_refuses_keys_in_an_inactive_rotation_mode(ext, bu, blender):
+    obj = keyed(bu)
+    bu.write_curve(obj, 'pose.bones["hips"].rotation_euler', 0, [1, 10], [0, 0.5], "hips")  # hips is QUATERNION
+    refused(ext, blender, obj, "rotates in QUATERNION mode")
+
+
+def test_refuses_linked_read_only_action(ext, bu, blender, tmp_path):
+    obj = keyed(bu, "Lib")
+    lib_action = obj.animation_data.action
+    lib_action.use_fake_user = True
+    lib_action.name = "LibWave"
+    path = tmp_path / "library.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))
+    blender.ops.wm.read_homefile(use_empty=True)
+    with blender.data.libraries.load(str(path), link=True) as (src, dst):
+        dst.actions = ["LibWave"]
+    linked = blender.data.actions["LibWave"]
+    assert linked.library is not None
+    rig = bu.make_rig()
+    rig.animation_data_create()
+    rig.animation_data.action = linked
+    if rig.animation_data.action_slot is None and len(linked.slots):
+        rig.animation_data.action_slot = linked.slots[0]
+    refused(ext, blender, rig, "linked from")
+
+
+def test_refuses_unknown_target_label(ext, bu, blender):
+    obj = keyed(bu)
+    before = bu.snapshot(obj.animation_data.action)
+    with pytest.raises(RuntimeError, match="matches no pose"):  # bpy.ops raises on an operator's ERROR report
+        call(blender, "amplitude", obj, only_selected=False, factor=1.5, target="Wave_3_9")
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action)) == []
+    with pytest.raises(ValueError, match="matches no pose"):
+        ext.operators.run.apply_to_object(obj, [ext.aesthetic_edits.edits.Amplitude(factor=1.5)],
+                                          ext.operators.run.EditOptions(label="Wave_3_9"))
+
+
+def test_no_selection_is_refused(ext, bu, blender):
+    obj = keyed(bu)
+    before = bu.snapshot(obj.animation_data.action)
+    with pytest.raises(RuntimeError, match="No pose bones selected"):
+        call(blender, "amplitude", obj, bones=[], only_selected=True, factor=1.5)
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action)) == []
