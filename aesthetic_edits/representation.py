@@ -18,6 +18,8 @@ from .hierarchy import POSE_TIME_TOLERANCE, Action
 from .skeleton import Skeleton
 from .tracks import Track
 
+HOLD_FRACTION = 0.125
+
 
 @dataclass(frozen=True)
 class JointLimit:
@@ -81,6 +83,9 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
     """
     markers = markers or {}
     tracks = representation.tracks
+    # On dense curves a DOF holds where it stays within a fraction of the key-pose tolerance: slow drifts still
+    # count as movement (and are delayed by a succession), only real stillness absorbs delays.
+    hold_tolerance = tolerance * HOLD_FRACTION
     for track in tracks:
         track.dense = key_poses == "DETECT" or (key_poses == "AUTO" and keyposes.is_dense(track.times))
     dense = [t for t in tracks if t.dense]
@@ -101,11 +106,11 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
     for track in tracks:
         p = track.pose_keys
         if len(p) > 1:
-            flat = track.segment_is_flat(tolerance if track.dense else 0.0)
+            flat = track.segment_is_flat(hold_tolerance if track.dense else 0.0)
             ends.append(track.times[p[1:]][~flat])
     pose_times = _cluster(np.concatenate(ends)) if ends else np.zeros(0)
     action = Action(name, tracks, pose_times, pose_names=pose_names, cycle_starts=cycle_starts,
-                    hold_tolerance=tolerance, repeat_tolerance=max(1e-4, tolerance if dense else 1e-4),
+                    hold_tolerance=hold_tolerance, repeat_tolerance=max(1e-4, tolerance if dense else 1e-4),
                     script_properties=script_properties)
     action.representation = representation
     return action

@@ -407,7 +407,8 @@ def euler_make_continuous(e: ArrayLike, order: str = "XYZ", axis: int = 0) -> Fl
     Equivalent to calling ``euler_from_quat(quat, order, compat=previous_result)`` frame after frame, but
     without a Python loop: each frame's choice between Blender's two solutions depends only on the previous
     frame's choice, a two-state map that composes with a log-depth scan; the whole-turn unwrapping then
-    becomes a cumulative sum of wrapped differences.
+    becomes a cumulative sum of wrapped differences. A step of exactly half a turn is a tie (+pi and -pi are
+    equally near); there the result may sit a whole turn away from the frame-by-frame one, equally continuous.
     """
     _check_order(order)
     e = _as_float(e)

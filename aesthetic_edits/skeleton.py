@@ -22,6 +22,8 @@ _SIDE_PATTERNS = (
 )
 _RIGIFY_MECHANISM = ("ORG-", "MCH-", "DEF-", "VIS_", "WGT-")
 _CONTROL_SUFFIXES = ("_fk", "_ik", "_tweak", "_master", "_parent", "_target")
+# Rigify's torso controls do not share a name with the spine bones they drive (human metarig spine, .003 = chest).
+_RIGIFY_TORSO = {"hips": "ORG-spine", "chest": "ORG-spine.003", "neck": "ORG-spine.004", "head": "ORG-spine.006"}
 
 
 def side_of(name: str) -> str | None:
@@ -130,19 +132,31 @@ class Skeleton:
             twin = self._twin(name)
             if twin is not None:
                 twin_of.setdefault(twin, name)
-        out: dict[str, str | None] = {}
-        for name in joints:
-            start = self._twin(name) or name
-            found = None
+        def nearest(start: str, name: str) -> str | None:
             for ancestor in self.ancestors(start):
                 if ancestor in joint_set and ancestor != name:
-                    found = ancestor
-                    break
+                    return ancestor
                 alias = twin_of.get(ancestor)
                 if alias is not None and alias != name:
-                    found = alias
+                    return alias
+            return None
+
+        out: dict[str, str | None] = {}
+        for name in joints:
+            twin = self._twin(name)
+            found = nearest(twin, name) if twin is not None else None
+            out[name] = found if found is not None else nearest(name, name)
+        # Twins can point two controls at each other; such joints fall back on the plain hierarchy.
+        for name in joints:
+            seen = {name}
+            p = out[name]
+            while p is not None:
+                if p in seen:
+                    for member in seen:
+                        out[member] = next((a for a in self.ancestors(member) if a in joint_set), None)
                     break
-            out[name] = found
+                seen.add(p)
+                p = out[p]
         return out
 
     def _twin(self, name: str) -> str | None:
@@ -150,6 +164,8 @@ class Skeleton:
         if is_mechanism(name):
             return None
         candidates = ["ORG-" + name]
+        if name in _RIGIFY_TORSO and "ORG-spine" in self._index:
+            candidates.insert(0, _RIGIFY_TORSO[name])
         base, dot, suffix = name.partition(".")
         for tag in _CONTROL_SUFFIXES:
             if base.endswith(tag):

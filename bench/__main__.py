@@ -6,7 +6,7 @@ Blender is started with the extension installed as a user installs it (demo.sess
 the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows all cases alike; medians are
 reported. The table goes to stdout and bench_output/bench.txt, a bar chart of the ratios to bench_output/bench.png.
 
-Options: --reps-mapping N (5), --reps-edits N (3), --keys N (2000 keys per F-curve), --profile (cProfile the
+Options: --reps-mapping N (5), --reps-edits N (5), --keys N (2000 keys per F-curve), --profile (cProfile the
 adapter's read and write and print where the time goes), --no-chart.
 """
 
@@ -14,25 +14,33 @@ from __future__ import annotations
 
 import argparse
 import cProfile
+import functools
 import gc
 import io
 import os
 import platform
 import pstats
+import re
 import statistics
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
 from demo import session
 
+if TYPE_CHECKING:  # bpy may only be imported once session.start() has set up the user resources
+    from bpy.types import Action, FCurve, Object
+
 OUTPUT_DIR = session.REPO_ROOT / "bench_output"
 MAPPING_GOAL = 2.0  # the mapping issue: ours / raw <= 2x
 _T0 = time.perf_counter()
+T = TypeVar("T")
 
 
 def progress(message: str) -> None:
@@ -56,15 +64,20 @@ class Case:
         return min(self.samples) if self.samples else float("nan")
 
 
-def timed(fn: Callable[[], object]) -> float:
+def timed_result(fn: Callable[[], T]) -> tuple[float, T]:
+    """(seconds, result) of one call, after a garbage collection so earlier garbage is not charged to it."""
     gc.collect()
     start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
+    result = fn()
+    return time.perf_counter() - start, result
+
+
+def timed(fn: Callable[[], object]) -> float:
+    return timed_result(fn)[0]
 
 
 # -- the machine --------------------------------------------------------------------------------------------------
-def machine_line(bpy) -> str:
+def machine_line(bpy: ModuleType) -> str:
     model = platform.processor() or "unknown CPU"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -80,7 +93,7 @@ def machine_line(bpy) -> str:
 
 
 # -- 1. mapping round trip ----------------------------------------------------------------------------------------
-def raw_round_trip(fcurves: list) -> None:
+def raw_round_trip(fcurves: list[FCurve]) -> None:
     """The floor: bulk-read and bulk-write every key's (frame, value), one update() per curve."""
     for fc in fcurves:
         kp = fc.keyframe_points
@@ -90,7 +103,7 @@ def raw_round_trip(fcurves: list) -> None:
         fc.update()
 
 
-def raw_all_arrays(fcurves: list) -> None:
+def raw_all_arrays(fcurves: list[FCurve]) -> None:
     """Every array the adapter reads and writes (co, both handles, 4 int enums), bulk, without update()."""
     for fc in fcurves:
         kp = fc.keyframe_points
@@ -105,7 +118,7 @@ def raw_all_arrays(fcurves: list) -> None:
             kp.foreach_set(name, ibuf)
 
 
-def nudge(representation) -> None:
+def nudge(representation: object) -> None:
     """Change every track slightly: values *= 1.0001, handles moved by the same delta."""
     for track in representation.tracks:
         delta = track.values * 1e-4
@@ -114,7 +127,7 @@ def nudge(representation) -> None:
         track.handle_right[..., 1] += delta
 
 
-def bench_mapping(ext, obj, reps: int) -> dict[str, Case]:
+def bench_mapping(ext: ModuleType, obj: Object, reps: int) -> dict[str, Case]:
     fa = ext.operators.fcurve_adapter
     fcurves = _fcurves(obj)
     cases = {key: Case(label) for key, label in (
@@ -131,63 +144,102 @@ def bench_mapping(ext, obj, reps: int) -> dict[str, Case]:
         progress(f"mapping, repetition {rep + 1}/{reps}")
         cases["raw"].samples.append(timed(lambda: raw_round_trip(fcurves)))
         cases["raw_all"].samples.append(timed(lambda: raw_all_arrays(fcurves)))
-        holder: dict = {}
-        read_s = timed(lambda: holder.setdefault("m", fa.read(obj)))
-        write_s = timed(lambda: fa.write(holder["m"], force=True))
+        read_s, mapping = timed_result(lambda: fa.read(obj))
+        write_s = timed(lambda: fa.write(mapping, force=True))
         cases["ours_read"].samples.append(read_s)
         cases["ours_write"].samples.append(write_s)
         cases["ours"].samples.append(read_s + write_s)
-        holder.clear()
-        read_s = timed(lambda: holder.setdefault("m", fa.read(obj)))
-        nudge(holder["m"].representation)
-        write_s = timed(lambda: holder.setdefault("w", fa.write(holder["m"])))
-        if len(holder["w"]) != len(holder["m"].representation.tracks):
-            raise RuntimeError(f"the edited write wrote {len(holder['w'])} tracks, expected all")
+        read_s, mapping = timed_result(lambda: fa.read(obj))
+        nudge(mapping.representation)
+        write_s, written = timed_result(lambda: fa.write(mapping))
+        if len(written) != len(mapping.representation.tracks):
+            raise RuntimeError(f"the edited write wrote {len(written)} tracks, expected all")
         cases["edited_read"].samples.append(read_s)
         cases["edited_write"].samples.append(write_s)
         cases["edited"].samples.append(read_s + write_s)
     return cases
 
 
-def profile_mapping(ext, obj) -> str:
-    """cProfile of read, force-write and edited write: the functions with the most own time."""
+def profile_call(what: str, fn: Callable[[], object], sort: str = "tottime", limit: int = 12) -> str:
+    """cProfile of one call: the `limit` functions first by `sort`, with shortened paths."""
+    profiler = cProfile.Profile()
+    profiler.runcall(fn)
+    stream = io.StringIO()
+    pstats.Stats(profiler, stream=stream).sort_stats(sort).print_stats(limit)
+    body = [line for line in stream.getvalue().splitlines() if line.strip() and "List reduced" not in line]
+    text = "\n".join(body[2:])
+    text = re.sub(r"\S*/extensions/user_default/aesthetic_edits/", "", text)
+    text = re.sub(r"\S*/site-packages/", "", text)
+    return f"--- profile: {what} (sorted by {sort})\n{text}"
+
+
+def profile_mapping(ext: ModuleType, obj: Object) -> str:
+    """Where the adapter's read, force-write and edited write spend their time."""
     fa = ext.operators.fcurve_adapter
-    parts = []
-    for what, fn in (("read(obj)", lambda: fa.read(obj)),
-                     ("write(read(obj), force=True)", lambda: fa.write(fa.read(obj), force=True)),
-                     ("edited: read, nudge, write", lambda: _edited_once(fa, obj))):
-        profiler = cProfile.Profile()
-        profiler.runcall(fn)
-        stream = io.StringIO()
-        pstats.Stats(profiler, stream=stream).sort_stats("tottime").print_stats(12)
-        body = [line for line in stream.getvalue().splitlines() if line.strip()]
-        parts.append(f"--- profile: {what} (sorted by own time)\n" + "\n".join(body[2:]))
-    return "\n".join(parts)
+    return "\n".join([
+        profile_call("read(obj)", lambda: fa.read(obj)),
+        profile_call("write(read(obj), force=True)", lambda: fa.write(fa.read(obj), force=True)),
+        profile_call("edited: read, nudge, write", lambda: _edited_once(fa, obj)),
+    ])
 
 
-def _edited_once(fa, obj) -> None:
+def profile_edit(ext: ModuleType, obj: Object, source: Action) -> str:
+    """Where an amplitude edit through run.apply_to_object spends its time (on a fresh copy of the input)."""
+    from . import rig
+
+    run = ext.operators.run
+    edit = ext.aesthetic_edits.edits.Amplitude(factor=1.3)
+    rig.fresh_copy(obj, source)
+    text = profile_call("run.apply_to_object(obj, [Amplitude(1.3)]) on the 100-bone action",
+                        lambda: run.apply_to_object(obj, [edit], run.EditOptions()), sort="cumtime", limit=25)
+    rig.fresh_copy(obj, source)
+    return text
+
+
+def array_costs(obj: Object, reps: int = 3) -> str:
+    """Seconds to foreach_get / foreach_set each key array the adapter moves, over every F-curve (median)."""
+    fcurves = _fcurves(obj)
+    arrays = (("co", 2, np.float32), ("handle_left", 2, np.float32), ("handle_right", 2, np.float32),
+              ("interpolation", 1, np.int32), ("easing", 1, np.int32), ("handle_left_type", 1, np.int32),
+              ("handle_right_type", 1, np.int32), ("co", 2, np.float64), ("back", 1, np.float32))
+    lines = ["--- per key array, all F-curves, median of 3 (s)", f"  {'array':<26} {'foreach_get':>11} "
+             f"{'foreach_set':>11}"]
+    for name, width, dtype in arrays:
+        bufs = [np.empty(width * len(fc.keyframe_points), dtype) for fc in fcurves]
+        gets, sets = [], []
+        for _ in range(reps):
+            gets.append(timed(lambda: [fc.keyframe_points.foreach_get(name, b) for fc, b in zip(fcurves, bufs)]))
+            sets.append(timed(lambda: [fc.keyframe_points.foreach_set(name, b) for fc, b in zip(fcurves, bufs)]))
+        label = f"{name} ({np.dtype(dtype).name})"
+        lines.append(f"  {label:<26} {statistics.median(gets):11.3f} {statistics.median(sets):11.3f}")
+    updates = [timed(lambda: [fc.update() for fc in fcurves]) for _ in range(reps)]
+    lines.append(f"  {'update() per curve':<26} {statistics.median(updates):11.3f}")
+    return "\n".join(lines)
+
+
+def _edited_once(fa: ModuleType, obj: Object) -> None:
     mapping = fa.read(obj)
     nudge(mapping.representation)
     fa.write(mapping)
 
 
-def _fcurves(obj) -> list:
+def _fcurves(obj: Object) -> list[FCurve]:
     from . import rig
 
     return rig.fcurves_of(obj)
 
 
 # -- 2. edits ---------------------------------------------------------------------------------------------------
-def edit_cases(bpy, ext) -> list[tuple[str, str, Callable]]:
+def edit_cases(bpy: ModuleType, ext: ModuleType) -> list[tuple[str, str, Callable[[Object], object] | None]]:
     """(key, label, fn(obj)) for each edit through run.apply_to_object, the amplitude operator, and Blender's."""
     run = ext.operators.run
-    E = ext.aesthetic_edits.edits
+    edits = ext.aesthetic_edits.edits
     options = run.EditOptions(label="", bones=None)
 
-    def apply(edit) -> Callable:
+    def apply(edit: object) -> Callable[[Object], object]:
         return lambda obj: run.apply_to_object(obj, [edit], options)
 
-    def operator(obj) -> None:
+    def operator(obj: Object) -> None:
         bpy.context.view_layer.objects.active = obj
         with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
             result = bpy.ops.aesthetic.amplitude(factor=1.3, only_selected=False)
@@ -195,18 +247,19 @@ def edit_cases(bpy, ext) -> list[tuple[str, str, Callable]]:
             raise RuntimeError(f"aesthetic.amplitude returned {result}")
 
     return [
-        ("succession", "ours succession FORWARD 0.1 s", apply(E.Succession(direction='FORWARD', offset=0.1))),
-        ("amplitude", "ours amplitude 1.3", apply(E.Amplitude(factor=1.3))),
+        ("succession", "ours succession FORWARD 0.1 s", apply(edits.Succession(direction='FORWARD', offset=0.1))),
+        ("amplitude", "ours amplitude 1.3", apply(edits.Amplitude(factor=1.3))),
         ("amplitude_op", "ours amplitude 1.3, bpy.ops.aesthetic", operator),
-        ("extent_shoulder", "ours extent SHOULDER 0.7", apply(E.Extent(method='SHOULDER', factor=0.7))),
-        ("extent_reach", "ours extent REACH 0.8", apply(E.Extent(method='REACH', factor=0.8))),
-        ("tension", "ours tension 0.8", apply(E.Tension(value=0.8))),
+        ("extent_shoulder", "ours extent SHOULDER 0.7", apply(edits.Extent(method='SHOULDER', factor=0.7))),
+        ("extent_reach", "ours extent REACH 0.8", apply(edits.Extent(method='REACH', factor=0.8))),
+        ("tension", "ours tension 0.8", apply(edits.Tension(value=0.8))),
         ("scale_average", "Blender graph.scale_average 1.3", None),
         ("push_pull", "Blender graph.push_pull 1.3", None),
     ]
 
 
-def bench_edits(bpy, ext, obj, source, reps: int, name: str) -> dict[str, Case]:
+def bench_edits(bpy: ModuleType, ext: ModuleType, obj: Object, source: Action, reps: int, name: str
+                ) -> dict[str, Case]:
     """Every case on a fresh copy of `source` each time (so all edit the same input), interleaved, `reps` times."""
     from . import graph, rig
 
@@ -224,9 +277,9 @@ def bench_edits(bpy, ext, obj, source, reps: int, name: str) -> dict[str, Case]:
                 if not editor.can_run(key):
                     cases[key].effect = "NO-OP: the Graph Editor shows no F-curves (baseline meaningless)"
                     continue
-                call = (lambda k=key: editor.run(k, factor=1.3))
+                call = functools.partial(editor.run, key, factor=1.3)
             else:
-                call = (lambda f=fn: f(obj))
+                call = functools.partial(fn, obj)
             before = graph.snapshot(obj) if rep == 0 else None
             cases[key].samples.append(timed(call))
             if before is not None:
@@ -262,7 +315,8 @@ def edits_table(cases: dict[str, Case], title: str, reps: int) -> list[str]:
     return lines
 
 
-def ratio_lines(mapping: dict[str, Case], edits: dict[str, dict[str, Case]]) -> tuple[list[str], dict[str, float]]:
+def ratio_lines(mapping: dict[str, Case], edits: dict[str, dict[str, Case]]
+                ) -> tuple[list[str], dict[str, float]]:
     raw = mapping["raw"].median
     ratios = {"mapping (b) unedited / raw": mapping["ours"].median / raw,
               "mapping (c) edited / raw": mapping["edited"].median / raw}
@@ -295,7 +349,7 @@ def chart(ratios: dict[str, float], path: Path) -> None:
         ax.text(v, i, f" {v:.2f}x", va="center", fontsize=8)
     ax.set_xlabel("time ratio (ours / baseline), median")
     ax.set_title("Aesthetic Edits: ours vs raw F-curve I/O and Blender's Graph Editor operators", fontsize=9)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper right")
     ax.set_xlim(0, max(values + [MAPPING_GOAL]) * 1.2)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -306,7 +360,7 @@ def chart(ratios: dict[str, float], path: Path) -> None:
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
     parser.add_argument("--reps-mapping", type=int, default=5)
-    parser.add_argument("--reps-edits", type=int, default=3)
+    parser.add_argument("--reps-edits", type=int, default=5)
     parser.add_argument("--keys", type=int, default=2000, help="keys per F-curve of the 100-bone action")
     parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
     parser.add_argument("--no-chart", action="store_true")
@@ -330,12 +384,18 @@ def main(argv: list[str] | None = None) -> int:
 
     mapping = bench_mapping(ext, obj, args.reps_mapping)
     lines += mapping_table(mapping, summary, args.reps_mapping) + [""]
-    profile = profile_mapping(ext, obj) if args.profile else ""
+    profile = ""
+    if args.profile:
+        progress("profiling the adapter (cProfile) and timing each key array")
+        profile = profile_mapping(ext, obj) + "\n" + array_costs(obj)
 
     edits: dict[str, dict[str, Case]] = {}
     lines.append("2. Edits through run.apply_to_object (read, edit, write, keep the original), each on a fresh copy "
                  "of the action, vs Blender's Graph Editor operators on all keys")
     rig.fresh_copy(obj, pristine)
+    if args.profile:
+        progress("profiling an amplitude edit (cProfile)")
+        profile += "\n" + profile_edit(ext, obj, pristine)
     edits["100 bones"] = bench_edits(bpy, ext, obj, pristine, args.reps_edits, "100 bones")
     lines += edits_table(edits["100 bones"], f"(i) the 100-bone action: {summary}", args.reps_edits)
     lines.append("")
@@ -343,6 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     progress(f"importing the dance take {rig.DANCE_TAKE.name} with Blender's BVH importer")
     dance = rig.import_dance()
     if dance is None:
+        progress(f"NOTE: {rig.DANCE_TAKE} not found: the dance take is skipped")
         lines.append(f"  (ii) dance take skipped: {rig.DANCE_TAKE} not found")
     else:
         d_curves, d_keys = rig.key_count(dance)
@@ -364,6 +425,7 @@ def main(argv: list[str] | None = None) -> int:
     (OUTPUT_DIR / "bench.txt").write_text(text)
     if not args.no_chart:
         chart(ratios, OUTPUT_DIR / "bench.png")
+    progress(f"{len(bpy.data.actions)} actions left in the file (copies are removed as the benchmark goes)")
     progress(f"done; wrote {OUTPUT_DIR / 'bench.txt'}" + ("" if args.no_chart else " and bench.png"))
     print()
     print(text)

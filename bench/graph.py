@@ -27,6 +27,7 @@ class KeyChange:
     keys: int
     keys_changed: int
     max_delta: float
+    max_shift: float
 
     @property
     def is_noop(self) -> bool:
@@ -34,7 +35,7 @@ class KeyChange:
 
     def describe(self) -> str:
         return (f"{self.keys_changed:,}/{self.keys:,} keys on {self.curves_changed}/{self.curves} curves changed "
-                f"(max |dv| {self.max_delta:.3g})")
+                f"(max |dv| {self.max_delta:.3g}, max |dframe| {self.max_shift:.3g})")
 
 
 def snapshot(obj: bpy.types.Object) -> list[np.ndarray]:
@@ -51,7 +52,7 @@ def snapshot(obj: bpy.types.Object) -> list[np.ndarray]:
 def compare(before: list[np.ndarray], after: list[np.ndarray]) -> KeyChange:
     """Keys whose frame or value differs between two snapshots (a curve whose key count changed counts whole)."""
     curves_changed = keys_changed = 0
-    max_delta = 0.0
+    max_delta = max_shift = 0.0
     for a, b in zip(before, after):
         if a.shape != b.shape:
             curves_changed += 1
@@ -62,7 +63,8 @@ def compare(before: list[np.ndarray], after: list[np.ndarray]) -> KeyChange:
             curves_changed += 1
             keys_changed += int(moved.sum())
             max_delta = max(max_delta, float(np.abs(a[:, 1] - b[:, 1]).max()))
-    return KeyChange(len(before), curves_changed, sum(len(a) for a in before), keys_changed, max_delta)
+            max_shift = max(max_shift, float(np.abs(a[:, 0] - b[:, 0]).max()))
+    return KeyChange(len(before), curves_changed, sum(len(a) for a in before), keys_changed, max_delta, max_shift)
 
 
 class GraphEditor:

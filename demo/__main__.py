@@ -41,13 +41,13 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
 
-    step("building and installing the extension, starting Blender")
-    from demo import session
+    step("building the extension zip from this checkout, installing it into a fresh Blender and enabling it")
+    from . import session
 
     bpy, ext = session.start()
     import numpy as np
 
-    from demo import character, pictures
+    from . import character, pictures
 
     written: list[Path] = []
     summary: list[str] = []
@@ -69,15 +69,18 @@ def main(argv: list[str] | None = None) -> int:
         obj.animation_data.action = act
         obj.animation_data.action_slot = act.slots[0]
 
-    def run(obj, op_name: str, **props) -> bool:
-        """Run bpy.ops.aesthetic.<op_name> on every bone of obj, as a batch script does; report the outcome."""
+    def run(obj, op_name: str, bones: list[str] | None = None, **props) -> bool:
+        """Run bpy.ops.aesthetic.<op_name> as a batch script does, on every bone of obj or on the selected `bones`;
+        report the outcome."""
         bpy.context.view_layer.objects.active = obj
         shown = ", ".join(f"{k}={v!r}" for k, v in props.items())
-        step(f"aesthetic.{op_name}({shown}) on '{obj.animation_data.action.name}'")
+        where = "every bone" if bones is None else f"{len(bones)} selected bones"
+        step(f"aesthetic.{op_name}({shown}) on '{obj.animation_data.action.name}', {where}")
         op = getattr(bpy.ops.aesthetic, op_name)
+        selected = list(obj.pose.bones) if bones is None else [obj.pose.bones[b] for b in bones]
         try:
-            with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
-                result = op(only_selected=False, **props)
+            with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=selected):
+                result = op(only_selected=bones is not None, **props)
         except RuntimeError as error:  # an operator that reports an error raises in background mode
             result, reason = {'CANCELLED'}, str(error).strip()
         else:
@@ -89,14 +92,16 @@ def main(argv: list[str] | None = None) -> int:
             return False
         return True
 
-    def quat_curves(obj, act, bone):
+    def quat_curves(act, bone):
+        """The bone's four rotation_quaternion F-curves in the action (None where missing)."""
         cb = act.layers[0].strips[0].channelbag(act.slots[0])
         path = f'pose.bones["{bone}"].rotation_quaternion'
         fcs = {fc.array_index: fc for fc in cb.fcurves if fc.data_path == path}
         return [fcs.get(i) for i in range(4)]
 
-    def quats(obj, act, bone, frames):
-        fcs = quat_curves(obj, act, bone)
+    def quats(act, bone, frames):
+        """Unit quaternions of the bone at the frames, from its F-curves (fcurve.evaluate)."""
+        fcs = quat_curves(act, bone)
         q = np.array([[fc.evaluate(f) if fc is not None else float(i == 0) for i, fc in enumerate(fcs)]
                       for f in frames])
         return q / np.linalg.norm(q, axis=1, keepdims=True)
@@ -104,13 +109,25 @@ def main(argv: list[str] | None = None) -> int:
     def angle_between(q, q0):
         return np.degrees(2.0 * np.arccos(np.clip(np.abs(q @ q0), 0.0, 1.0)))
 
-    def onset(obj, act, bone, start, end, threshold=0.5):
-        """First frame (0.25 frame steps) in [start, end] where the bone has turned `threshold` degrees away
-        from where it was at `start`; None if it never does."""
-        frames = np.arange(start, end + 1e-9, 0.25)
-        q = quats(obj, act, bone, frames)
-        moved = np.flatnonzero(angle_between(q, q[0]) > threshold)
-        return float(frames[moved[0]]) if len(moved) else None
+    def onsets(source, edited, bone, starts):
+        """Measured onset delay (s) of each transition of `bone` in `edited` against `source`: a transition's onset
+        is the first frame (0.25 frame steps) at which the bone has turned 0.5 deg away from the pose it held when
+        the transition began in the source (at frame `starts[k]`), after having arrived at that pose."""
+        end = max(action_end(source), action_end(edited))
+        frames = np.arange(1.0, end + 1e-9, 0.25)
+        q_src, q_edit = quats(source, bone, frames), quats(edited, bone, frames)
+        out = []
+        for start in starts:
+            ref = q_src[np.searchsorted(frames, start)]
+            times = []
+            for q in (q_src, q_edit):
+                dev = angle_between(q, ref)
+                at = np.flatnonzero(dev < 0.05)
+                moved = np.flatnonzero(dev > 0.5)
+                later = moved[moved > at[0]] if len(at) else moved[:0]
+                times.append(frames[later[0]] if len(later) else None)
+            out.append(None if None in times else float(times[1] - times[0]) / character.FPS)
+        return out
 
     def action_end(act):
         return max(fc.range()[1] for fc in act.layers[0].strips[0].channelbag(act.slots[0]).fcurves)
@@ -122,16 +139,6 @@ def main(argv: list[str] | None = None) -> int:
             return pictures.pose_positions(obj, frames)
         finally:
             assign(obj, old)
-
-    def yaw_deg(pos, left, right):
-        """Heading (deg) of the line from right to left head of two bones, per frame, in the ground plane."""
-        d = pos[left][:, 0] - pos[right][:, 0]
-        return np.degrees(np.arctan2(d[:, 1], d[:, 0]))
-
-    def roll_deg(pos, left, right):
-        """Tilt (deg) of the line between the heads of two bones, seen from the front."""
-        d = pos[left][:, 0] - pos[right][:, 0]
-        return np.degrees(np.arctan2(d[:, 2], d[:, 0]))
 
     # -- 0: the structure ------------------------------------------------------------------------------------
     header("0. The default character and the structure the edits work on")
@@ -156,39 +163,44 @@ def main(argv: list[str] | None = None) -> int:
     # -- 1: Bow --------------------------------------------------------------------------------------------------
     header("1. Bow: forward succession, 0.2 s for the first transition and 0.3 s for the second")
     bow_edit = edited_copy(obj, bow, "Bow edited")
-    run(obj, "succession", direction='FORWARD', offsets="0.2, 0.3")
+    # The upper body only: in the paper a balance controller drives the legs; here the legs keep their timing, so
+    # the thighs still cancel the pelvis pitch at every frame and the feet stay planted.
+    upper = [b for b in rep.animated_bones() if not b.startswith(("thigh", "shin", "foot", "toe"))]
+    run(obj, "succession", bones=upper, direction='FORWARD', offsets="0.2, 0.3")
     end_edit = action_end(bow_edit)
-    step(f"Bow lasts frames 1-{action_end(bow):g}, the edited copy 1-{end_edit:g}")
-    bow_sheets = []
-    for n, (a, b) in enumerate(((1, 37), (37, 80)), start=1):
-        # Figure 3: frames evenly spaced within the transition (through the edited copy's later arrivals)
-        b_edit = max(b, min(end_edit, b + 0.3 * 6 * 24 if n == 2 else b))
-        frames = np.round(np.linspace(a, b_edit, 9)).astype(int)
+    # where each joint ends its bow: the second key of its curves (every bone is keyed on the same 5 frames)
+    w_curves = [quat_curves(bow_edit, bone)[0] for bone in rep.animated_bones()]
+    t1_end = max(sorted(kp.co[0] for kp in fc.keyframe_points)[1] for fc in w_curves if fc is not None)
+    step(f"the original Bow lasts frames 1-{action_end(bow):g}; in the edited copy the last joint ends the bow at "
+         f"frame {t1_end:g} and the gesture at {end_edit:g} (the holds absorb what they can of the delays, the "
+         "rest makes the action longer)")
+    # Figure 3: the same frames of both, evenly spaced within each transition: the bow through its hold (where the
+    # original has settled and the edited copy is still arriving), the gesture up to the edited copy's last arrival
+    starts = [min(e.start for e in structure.all_elements() if e.pose.number == p.number) for p in structure.poses]
+    for n, (a, b) in enumerate(((starts[0], starts[1]), (starts[1], end_edit)), start=1):
+        frames = np.round(np.linspace(a, b, 9)).astype(int)
         path = out / f"bow_transition{n}_contact_sheet.png"
-        pictures.contact_sheet(obj, [bow, bow_edit], frames, str(path), titles=["original", "succession"],
-                               view="three_quarter")
+        pictures.contact_sheet(obj, [bow, bow_edit], frames, str(path),
+                               titles=["original", f"succession\n{(0.2, 0.3)[n - 1]} s"], view="three_quarter")
         picture(path)
-        bow_sheets.append(path)
     path = out / "bow_curves.png"
     pictures.curve_plot(obj, [bow, bow_edit],
                         [(b, "angle") for b in ("hips", "chest", "head", "upper_arm.R", "forearm.R", "hand.R")],
-                        str(path), labels=["original", "succession 0.2 s / 0.3 s"],
+                        str(path), labels=["original", "forward succession 0.2 s / 0.3 s"],
                         title="Bow: joint angles (deg from rest); the edit staggers the onsets from the hips out")
     picture(path)
-    delays = []
-    for bone in ("hips", "spine", "chest", "neck", "head", "shoulder.R", "upper_arm.R", "forearm.R", "hand.R"):
-        row = []
-        for a, b in ((1, 37), (37, 80)):
-            t0 = onset(obj, bow, bone, a, b)
-            t1 = onset(obj, bow_edit, bone, a, end_edit)
-            row.append(None if t0 is None or t1 is None else (t1 - t0) / character.FPS)
-        delays.append((bone, row))
-    print("measured onset delay of each joint (s), transition 1 / transition 2:")
+    chain = ("hips", "spine", "chest", "neck", "head", "shoulder.R", "upper_arm.R", "forearm.R", "hand.R")
+    delays = [(bone, onsets(bow, bow_edit, bone, starts)) for bone in chain]
+    depth = rep.skeleton.depths(rep.animated_bones())
+    print("measured onset delay of each joint (s) in the bow / the gesture; expected depth x 0.2 / depth x 0.3:")
     for bone, row in delays:
-        print(f"  {bone:<12} " + " / ".join("  -  " if d is None else f"{d:+.2f}" for d in row))
-    summary.append("Bow: onsets delayed " + ", ".join(
-        f"{bone} {'/'.join('-' if d is None else f'{d:.2f}' for d in row)}s" for bone, row in delays
-        if bone in ("hips", "chest", "head", "upper_arm.R", "hand.R")) + " (transition 1/2)")
+        got = " / ".join("  -  " if d is None else f"{d:4.2f}" for d in row)
+        print(f"  {bone:<12} depth {depth[bone]}: {got}   "
+              f"(expected {depth[bone] * 0.2:4.2f} / {depth[bone] * 0.3:4.2f})")
+    summary.append("Bow: onset delays (bow/gesture) " + ", ".join(
+        f"{bone} {'/'.join('-' if d is None else f'{d:.2f}' for d in row)} s" for bone, row in delays
+        if bone in ("hips", "chest", "head", "upper_arm.R", "hand.R"))
+        + f"; the action grows from {action_end(bow):g} to {end_edit:.0f} frames")
 
     # -- 2: Twist ------------------------------------------------------------------------------------------------
     header("2. Twist: two poses cycled 6 times, built up to a crescendo and reduced to a shy bob")
@@ -202,76 +214,90 @@ def main(argv: list[str] | None = None) -> int:
     run(obj, "extent", method='SHOULDER', factor=1.0, factor_to=0.4, ramp='REPETITION')
     run(obj, "succession", direction='REVERSE', offset=0.03)
     cycles = sorted(m.frame for m in twist.pose_markers if m.name == "cycle")
-    per_pose = (cycles[1] - cycles[0]) // 2
+    rep_len = cycles[1] - cycles[0]
     # one frame per repetition at the same phase: the twist_right key in the middle of each repetition
-    frames = [c + per_pose for c in cycles]
+    frames = [c + rep_len // 2 for c in cycles]
     path = out / "twist_contact_sheet.png"
     pictures.contact_sheet(obj, [twist, crescendo, shy], frames, str(path),
-                           titles=["original", "crescendo", "shy bob"], view="three_quarter")
+                           titles=["original", "crescendo", "shy bob"], view="front")
     picture(path)
     path = out / "twist_curves.png"
     pictures.curve_plot(obj, [twist, crescendo, shy],
                         [('pose.bones["hips"].rotation_quaternion', 2), ('pose.bones["chest"].rotation_quaternion', 2),
-                         ("upper_arm.L", "angle"), ("forearm.L", "angle")],
+                         ("upper_arm.R", "angle"), ("shin.R", "angle")],
                         str(path), labels=["original", "crescendo (amplitude 0.5->1.6, extent 0.6->1.4)",
-                                           "shy bob (amplitude 1->0.3, extent 1->0.4, reverse succession)"],
-                        title="Twist: the ramps grow or shrink the swing repetition by repetition")
+                                           "shy bob (amplitude 1->0.3, extent 1->0.4, reverse succession 0.03 s)"],
+                        title="Twist: the ramps grow or shrink the swing repetition by repetition "
+                              "(quaternion y = turn about the spine)")
     picture(path)
-    all_frames = np.arange(1, action_end(twist) + 1)
-    rep_len = cycles[1] - cycles[0]
+    end = max(action_end(a) for a in (twist, crescendo, shy))
+    all_frames = np.arange(1.0, end + 1e-9, 0.5)
 
-    def twist_ranges(act):
-        pos = world_positions(obj, act, all_frames)
-        yaw = yaw_deg(pos, "upper_arm.L", "upper_arm.R")
-        spans = []
-        for c in cycles:
-            sel = (all_frames >= c) & (all_frames <= c + rep_len)
-            spans.append(float(np.ptp(yaw[sel])))
-        return spans
+    def twist_ranges(act, bone):
+        """Peak-to-peak turn (deg) of `bone` about its own long axis in each repetition (phase shifts of the
+        succession do not change it)."""
+        y = np.degrees(2.0 * np.arcsin(np.clip(quats(act, bone, all_frames)[:, 2], -1.0, 1.0)))
+        return [float(np.ptp(y[(all_frames >= c) & (all_frames <= c + rep_len)])) for c in cycles]
 
+    original_range = twist_ranges(twist, "chest")
     for act, label in ((twist, "original"), (crescendo, "crescendo"), (shy, "shy bob")):
-        spans = twist_ranges(act)
-        print(f"  {label:<10} shoulder-line swing per repetition (deg): " + " ".join(f"{s:5.1f}" for s in spans))
+        spans = twist_ranges(act, "chest")
+        print(f"  {label:<10} chest turn per repetition (deg): " + " ".join(f"{s:5.1f}" for s in spans))
         if act is not twist:
-            summary.append(f"Twist {label}: shoulder-line swing {spans[0]:.0f} deg in the first repetition, "
-                           f"{spans[-1]:.0f} deg in the last (original {twist_ranges(twist)[0]:.0f} deg each)")
+            summary.append(f"Twist {label}: chest turn {spans[0]:.0f} deg in the first repetition -> {spans[-1]:.0f} "
+                           f"deg in the last (original {original_range[0]:.0f} deg throughout)")
 
     # -- 3: Twitch -----------------------------------------------------------------------------------------------
     header("3. Twitch: a broad tilting dance reduced by amplitude, extent and succession")
     twitch = character.make_twitch(obj)
     twitch.use_fake_user = True
     subtle = edited_copy(obj, twitch, "Twitch subtle")
-    run(obj, "amplitude", factor=0.25)
+    # Scaled towards its own "open" pose (a pose marker) so the twitch starts and ends where the dance does;
+    # the weight shift (hips location) is scaled too.
+    run(obj, "amplitude", factor=0.25, reference="open", include_location=True)
     run(obj, "extent", method='SHOULDER', factor=0.5)
     run(obj, "succession", direction='FORWARD', offset=0.08)
-    frames = [1, 8, 14, 21, 28, 35, 42, 49, 56, 64, 73]
+    # every pose and the moments half-way between them, then the end of the settle
+    keys = sorted({m.frame for m in twitch.pose_markers})
+    frames = sorted(set(keys) | {round((a + b) / 2) for a, b in zip(keys, keys[1:])} | {keys[-1] + 7})
     path = out / "twitch_contact_sheet.png"
     pictures.contact_sheet(obj, [twitch, subtle], frames, str(path), titles=["original", "twitch"], view="front")
     picture(path)
     path = out / "twitch_curves.png"
     pictures.curve_plot(obj, [twitch, subtle],
-                        [('pose.bones["chest"].rotation_quaternion', 3), ('pose.bones["spine"].rotation_quaternion', 3),
-                         ("upper_arm.L", "angle"), ('pose.bones["hips"].location', 0)],
-                        str(path), labels=["original", "twitch (amplitude 0.25, extent 0.5, succession 0.08 s)"],
-                        title="Twitch: the same rhythm, a fraction of the range")
+                        [('pose.bones["chest"].rotation_quaternion', 3), ("upper_arm.L", "angle"),
+                         ("upper_arm.R", "angle"), ('pose.bones["hips"].location', 0)],
+                        str(path), labels=["original", "twitch (amplitude 0.25 about 'open', extent 0.5, "
+                                                       "succession 0.08 s)"],
+                        title="Twitch: the same rhythm, a fraction of the range "
+                              "(chest quaternion z = sideways tilt; hips location x = weight shift)")
     picture(path)
-    frames = np.arange(1, max(action_end(twitch), action_end(subtle)) + 1)
-    tilt = {}
+    frames = np.arange(1.0, max(action_end(twitch), action_end(subtle)) + 1e-9, 0.5)
+    measured = {}
     for act in (twitch, subtle):
+        tilt = np.degrees(2.0 * np.arcsin(np.clip(quats(act, "chest", frames)[:, 3], -1.0, 1.0)))
         pos = world_positions(obj, act, frames)
-        tilt[act.name] = (float(np.ptp(roll_deg(pos, "upper_arm.L", "upper_arm.R"))),
-                          float(np.ptp(pos["hand.L"][:, 1, 2])))
-    summary.append(f"Twitch: shoulder-line tilt range {tilt[twitch.name][0]:.0f} -> {tilt[subtle.name][0]:.0f} deg, "
-                   f"left hand height range {100 * tilt[twitch.name][1]:.0f} -> {100 * tilt[subtle.name][1]:.0f} cm")
+        measured[act.name] = (float(np.ptp(tilt)), float(np.ptp(pos["hand.L"][:, 1, 2])),
+                              float(np.ptp(pos["hips"][:, 0, 0])))
+    (t0, h0, s0), (t1, h1, s1) = measured[twitch.name], measured[subtle.name]
+    print(f"  chest tilt range {t0:.1f} -> {t1:.1f} deg, left hand height range {100 * h0:.0f} -> {100 * h1:.0f} cm, "
+          f"hip sway {100 * s0:.1f} -> {100 * s1:.1f} cm")
+    summary.append(f"Twitch: chest tilt range {t0:.0f} -> {t1:.0f} deg, left hand height range {100 * h0:.0f} -> "
+                   f"{100 * h1:.0f} cm, hip sway {100 * s0:.0f} -> {100 * s1:.1f} cm")
 
     # -- 4: save -------------------------------------------------------------------------------------------------
     header("4. Saving")
     assign(obj, bow_edit)
     bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, int(math.ceil(end_edit))
     path = out / "aesthetic_edits_demo.blend"
+    for old in (path, path.with_suffix(".blend1")):  # no .blend1 backups piling up
+        old.unlink(missing_ok=True)
     pictures.side_by_side_blend(str(path))
+    path.with_suffix(".blend1").unlink(missing_ok=True)
     picture(path)
-    print("actions in the .blend: " + ", ".join(sorted(a.name for a in bpy.data.actions)))
+    print("actions in the .blend (fake users; '[original]' are the copies the extension keeps for Restore "
+          "Original): " + ", ".join(sorted(a.name for a in bpy.data.actions)))
+    print(f"the armature plays '{bow_edit.name}'; switch actions in the Action Editor to compare")
 
     header("Summary")
     for line in summary:

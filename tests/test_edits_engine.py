@@ -329,15 +329,19 @@ def _hand_world(rep, chain):
 def test_shoulder_extent_blends_towards_arms_down():
     rep, action = posed_humanoid(seed=2)
     chain = next(c for c in find_arm_chains(rep.skeleton) if c.side == "R")
-    down = arms_down(rep, chain)
     upper = rep.rotation_track(chain.upper)
+    down = arms_down(rep, chain, upper.times)
     before = angles_to(upper.values, down)
     run(action, Extent(factor=0.5))
     after = angles_to(upper.values, down)
     np.testing.assert_allclose(after, 0.5 * before, atol=1e-9)
-    direction = rot.quat_rotate(rot.quat_mul(rot.matrix_to_quat(rep.skeleton.rest[rep.skeleton.index(chain.upper),
-                                                                                   :3, :3]), down), [0, 1, 0])
-    assert direction[2] < -0.95, "arms-down points the arm down beside the torso"
+    # On a still body (the rest pose) arms-down hangs the arm along the torso, a little out to its side.
+    still, _ = posed_humanoid(seed=2, bones=["hips"])
+    (q,) = arms_down(still, chain, np.array([1.0]))
+    sk = rep.skeleton
+    rest = rot.matrix_to_quat(sk.rest[sk.index(chain.upper), :3, :3])
+    direction = rot.quat_rotate(rot.quat_mul(rest, q), [0.0, 1.0, 0.0])
+    assert -0.99 < direction[2] < -0.95 and direction[0] < 0, direction
 
 
 def angles_to(q, ref):

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""What the edits share: moving key poses in value (`reshape`) and in time (`retime`), carrying the keys between
-key poses (the in-between detail of dense motion, Bezier handles) along, and never touching keys an edit does not
-reach, so untargeted keys stay bit-identical."""
+"""What the edits share: finding what a target reaches, rotation-mode conversions, joint limits, and moving
+transitions in time (`retime`, for succession) while never touching keys an edit does not reach, so untargeted keys
+stay bit-identical. Scaling in value lives in `_scale`."""
 
 from __future__ import annotations
 
@@ -31,10 +31,13 @@ def segment_of_keys(track: Track) -> tuple[np.ndarray, np.ndarray]:
     return left, right
 
 
-def runs(track: Track) -> tuple[np.ndarray, np.ndarray]:
-    """Pose keys joined by holds form runs; returns the run of each pose key and whether each segment is a
-    transition (so transition k joins run k-1 to run k, counting only transitions)."""
+def runs(track: Track, merge_holds: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Pose keys joined by holds form runs (a pose and its holds); returns the run of each pose key and whether each
+    segment is a transition (transition k joins run k to run k+1, counting only transitions). With
+    `merge_holds=False` every segment counts as a transition and every pose key is its own run."""
     is_transition = track.segment_pose >= 0
+    if not merge_holds:
+        is_transition = np.ones(len(track.segment_pose), dtype=bool)
     run = np.concatenate([[0], np.cumsum(is_transition)])
     return run, is_transition
 
@@ -49,84 +52,6 @@ def from_quaternions(track: Track, q: np.ndarray, reference: np.ndarray) -> np.n
     if track.dof.rotation_mode == "QUATERNION":
         return rot.quat_match_sign(rot.quat_normalize(q), reference)
     return rot.quat_to_rotation_mode(q, track.dof.rotation_mode, compat=reference)
-
-
-def reshape(track: Track, new_pose_values: np.ndarray, factor: np.ndarray, sphere: bool) -> bool:
-    """Move the pose keys to `new_pose_values` and carry every other key along.
-
-    Keys between two pose keys follow the straight blend between the new poses, plus their own detail (their offset
-    from the old blend) scaled by the segment's `factor`; handles keep their offsets scaled the same way. On the
-    sphere the blend is a slerp and the detail a rotation. Segments whose ends did not move and whose factor is 1
-    keep their keys bit for bit. Returns True if anything changed.
-    """
-    p = track.pose_keys
-    old = track.values
-    pose_old = old[p]
-    if sphere and track.dof.channel != "rotation_quaternion":
-        ref_q = as_quaternions(track)
-        new_q = reshape_quaternions(ref_q, p, track.times, as_quaternions(track, new_pose_values), factor)
-        new = from_quaternions(track, new_q, old)
-    elif sphere:
-        new = reshape_quaternions(old, p, track.times, new_pose_values, factor)
-        new = rot.quat_match_sign(new, old)
-    else:
-        new = _reshape_linear(old, p, track.times, new_pose_values, factor)
-    moved_pose = np.any(new_pose_values != pose_old, axis=1)
-    steady = ~(moved_pose[:-1] | moved_pose[1:]) & (factor == 1.0)
-    left, right = segment_of_keys(track)
-    keep = steady[left] & steady[right]
-    keep[p] = ~moved_pose
-    new[keep] = old[keep]
-    new[p[~moved_pose]] = old[p[~moved_pose]]
-    if np.array_equal(new, old):
-        return False
-    delta_left = factor[left][:, None]
-    delta_right = factor[right][:, None]
-    hl = track.handle_left[:, :, 1] - old
-    hr = track.handle_right[:, :, 1] - old
-    track.handle_left[:, :, 1] = np.where(keep[:, None], track.handle_left[:, :, 1], new + delta_left * hl)
-    track.handle_right[:, :, 1] = np.where(keep[:, None], track.handle_right[:, :, 1], new + delta_right * hr)
-    track.values = new
-    return True
-
-
-def _blend_weights(p: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = len(times)
-    seg = np.clip(np.searchsorted(p, np.arange(n), side="right") - 1, 0, max(len(p) - 2, 0))
-    if len(p) < 2:
-        return seg, np.zeros(n)
-    t0, t1 = times[p[seg]], times[p[seg + 1]]
-    w = np.where(t1 > t0, (times - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0)
-    return seg, np.clip(w, 0.0, 1.0)
-
-
-def _reshape_linear(values: np.ndarray, p: np.ndarray, times: np.ndarray, new_pose: np.ndarray,
-                    factor: np.ndarray) -> np.ndarray:
-    if len(p) < 2:
-        return new_pose[:1].repeat(len(values), axis=0) if len(p) else values.copy()
-    seg, w = _blend_weights(p, times)
-    w = w[:, None]
-    old_line = values[p[seg]] * (1 - w) + values[p[seg + 1]] * w
-    new_line = new_pose[seg] * (1 - w) + new_pose[seg + 1] * w
-    out = new_line + factor[seg][:, None] * (values - old_line)
-    out[p] = new_pose
-    return out
-
-
-def reshape_quaternions(q: np.ndarray, p: np.ndarray, times: np.ndarray, new_pose: np.ndarray,
-                        factor: np.ndarray) -> np.ndarray:
-    """`reshape` for unit quaternions: blends are slerps, detail is the rotation away from the old blend."""
-    q = rot.quat_normalize(q)
-    new_pose = rot.quat_normalize(new_pose)
-    if len(p) < 2:
-        return np.broadcast_to(new_pose[:1], q.shape).copy() if len(p) else q.copy()
-    seg, w = _blend_weights(p, times)
-    old_line = rot.quat_slerp(q[p[seg]], q[p[seg + 1]], w)
-    new_line = rot.quat_slerp(new_pose[seg], new_pose[seg + 1], w)
-    detail = rot.quat_log(rot.quat_mul(rot.quat_inverse(old_line), q))
-    out = rot.quat_mul(new_line, rot.quat_exp(factor[seg][:, None] * detail))
-    out[p] = new_pose
-    return rot.quat_normalize(out)
 
 
 def clamp_to_limits(track: Track, limit, before: np.ndarray) -> int:
@@ -214,5 +139,24 @@ def retime(track: Track, delay: np.ndarray) -> bool:
         copies = track.insert_keys(keys, s[1:][shared] + shift[1:][shared])
         originals = copies - 1
         track.interpolation[originals] = CONSTANT
+    if track.dof.channel == "rotation_quaternion":
+        make_sign_continuous(track)
     track._check()
     return bool(np.any(moved != 0) or len(shared))
+
+
+def make_sign_continuous(track: Track) -> None:
+    """Flip quaternion keys (and their handles) so neighbours share a hemisphere.
+
+    Blender interpolates quaternion F-curves component by component: between a key and a sign-flipped neighbour
+    (the same rotation, common in motion capture) it passes near zero and the bone whips around. Sampled on the
+    original frames that never shows; once a succession moves keys between frames it would.
+    """
+    q = track.values
+    flips = np.concatenate([[False], np.sum(q[1:] * q[:-1], axis=1) < 0])
+    sign = np.where(np.cumsum(flips) % 2 == 1, -1.0, 1.0)
+    if np.all(sign > 0):
+        return
+    track.values = q * sign[:, None]
+    for h in (track.handle_left, track.handle_right):
+        h[:, :, 1] *= sign[:, None]

@@ -18,7 +18,8 @@ from ..hierarchy import Target
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script
 from ..tracks import Track
-from ._common import as_quaternions, clamp_to_limits, reshape, runs, targeted
+from ._common import as_quaternions, clamp_to_limits, runs, targeted
+from ._scale import run_endpoints, scale_about
 
 REST_VALUES = {"rotation_quaternion": (1.0, 0.0, 0.0, 0.0), "rotation_axis_angle": (0.0, 0.0, 1.0, 0.0),
                "rotation_euler": (0.0, 0.0, 0.0), "location": (0.0, 0.0, 0.0), "scale": (1.0, 1.0, 1.0)}
@@ -68,15 +69,19 @@ class Amplitude(MovementProperty):
                 seg_factor = np.where(mask, a, 1.0)
                 sphere = track.dof.is_whole_rotation and track.dof.channel != "rotation_euler"
                 if reference == "AVERAGE":
-                    new_pose = _about_averages(track, mask, seg_factor, sphere)
+                    # On dense motion a held stretch can last seconds: its reference moves from the average of the
+                    # transition before it to that of the one after, instead of one average for the whole hold.
+                    ref = inter_pose_averages(track, mask, sphere, spread_holds=track.dense)
                 else:
-                    if named is not None:
-                        ref = track.value_at(named[0].time)[0]
-                    else:
-                        ref = np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]
-                    new_pose = _about_reference(track, mask, seg_factor, sphere, ref)
+                    value = track.value_at(named[0].time)[0] if named is not None else \
+                        np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]
+                    if sphere:
+                        value = rot.quat_from_rotation_mode(value[None], track.dof.rotation_mode)[0]
+                    ref = np.broadcast_to(value, (len(track.pose_keys), len(value))).copy()
+                run, _ = runs(track)
+                _, run_factor = run_endpoints(track, mask, seg_factor)
                 before = track.values.copy()
-                if reshape(track, new_pose, seg_factor, sphere):
+                if scale_about(track, ref, run_factor[run], mask, sphere):
                     clamped += clamp_to_limits(track, action.representation.limits.get(track.dof.bone), before)
                     report.tracks_changed += 1
         if clamped:
@@ -84,87 +89,41 @@ class Amplitude(MovementProperty):
         return report
 
 
-def _suggestions(track: Track, mask: np.ndarray, seg_factor: np.ndarray):
-    """Per pose key: the transitions on either side that are targeted, with their factors."""
+def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool, spread_holds: bool = False) -> np.ndarray:
+    """Per pose key, the paper's reference: the average of the start and end values of each targeted transition it
+    starts or ends; a pose between two such transitions gets the mean of both averages (so its two suggestions
+    are averaged). Quaternion averages are slerps."""
     p = track.pose_keys
-    m = len(p)
     run, is_transition = runs(track)
-    # Transition segments in order; transition k joins runs k-1 and k.
     seg_ids = np.flatnonzero(is_transition)
-    first_key_of_run = np.zeros(run[-1] + 1, dtype=np.int64)
-    first_key_of_run[run[::-1]] = np.arange(m)[::-1]
-    return run, seg_ids, first_key_of_run
-
-
-def _about_averages(track: Track, mask: np.ndarray, seg_factor: np.ndarray, sphere: bool) -> np.ndarray:
-    p = track.pose_keys
-    run, seg_ids, head = _suggestions(track, mask, seg_factor)
     values = as_quaternions(track) if sphere else track.values
+    head = np.zeros(run[-1] + 1, dtype=np.int64)
+    head[run[::-1]] = np.arange(len(p))[::-1]
     u = values[p][head]  # one value per run
+    start, end = u[:-1], u[1:]  # transition k goes from run k to run k+1
+    mid = rot.quat_slerp(start, end, 0.5) if sphere else 0.5 * (start + end)
     on = mask[seg_ids]
-    a = seg_factor[seg_ids]
-    start, end = u[:-1], u[1:]  # transition k (index into seg_ids) goes from run k to run k+1
-    if sphere:
-        mid = rot.quat_slerp(start, end, 0.5)
-        as_end = rot.quat_blend(mid, end, a)
-        as_start = rot.quat_blend(mid, start, a)
-    else:
-        mid = 0.5 * (start + end)
-        as_end = mid + a[:, None] * (end - mid)
-        as_start = mid + a[:, None] * (start - mid)
-    new_u = u.copy()
-    from_left = np.concatenate([[False], on])  # run r is the end of transition r-1
-    from_right = np.concatenate([on, [False]])  # run r is the start of transition r
-    left = np.concatenate([u[:1], as_end])
-    right = np.concatenate([as_start, u[-1:]])
-    both = from_left & from_right
-    if sphere:
-        new_u[both] = rot.quat_slerp(left[both], right[both], 0.5)
-    else:
-        new_u[both] = 0.5 * (left[both] + right[both])
-    new_u[from_left & ~both] = left[from_left & ~both]
-    new_u[from_right & ~both] = right[from_right & ~both]
-    return _spread_runs(track, values, run, head, u, new_u, sphere)
-
-
-def _about_reference(track: Track, mask: np.ndarray, seg_factor: np.ndarray, sphere: bool,
-                     ref: np.ndarray) -> np.ndarray:
-    p = track.pose_keys
-    run, seg_ids, head = _suggestions(track, mask, seg_factor)
-    values = as_quaternions(track) if sphere else track.values
-    u = values[p][head]
-    on = mask[seg_ids]
-    a = seg_factor[seg_ids]
-    touched_l = np.concatenate([[False], on])
-    touched_r = np.concatenate([on, [False]])
-    a_l = np.concatenate([[1.0], a])
-    a_r = np.concatenate([a, [1.0]])
-    factor = np.where(touched_l & touched_r, 0.5 * (a_l + a_r), np.where(touched_l, a_l, a_r))
-    touched = touched_l | touched_r
-    new_u = u.copy()
-    if sphere:
-        ref_q = rot.quat_normalize(rot.quat_from_rotation_mode(ref[None], track.dof.rotation_mode))[0]
-        new_u[touched] = rot.quat_blend(np.broadcast_to(ref_q, u[touched].shape), u[touched],
-                                        factor[touched])
-    else:
-        new_u[touched] = ref + factor[touched][:, None] * (u[touched] - ref)
-    return _spread_runs(track, values, run, head, u, new_u, sphere)
-
-
-def _spread_runs(track: Track, values: np.ndarray, run: np.ndarray, head: np.ndarray, u: np.ndarray,
-                 new_u: np.ndarray, sphere: bool) -> np.ndarray:
-    """Every pose key of a run (a pose and its holds) moves as its first key moved; back in the track's units."""
-    p = track.pose_keys
-    pose_vals = values[p]
-    if sphere:
-        change = rot.quat_mul(new_u, rot.quat_inverse(u))[run]
-        moved = rot.quat_mul(change, pose_vals)
-        out_q = rot.quat_match_sign(rot.quat_normalize(moved), pose_vals)
-        unchanged = np.all(new_u == u, axis=1)[run]
-        if track.dof.channel == "rotation_quaternion":
-            out = np.where(unchanged[:, None], track.values[p], out_q)
-        else:
-            out = rot.quat_to_rotation_mode(out_q, track.dof.rotation_mode, compat=track.values[p])
-            out = np.where(unchanged[:, None], track.values[p], out)
-        return out
-    return pose_vals + (new_u - u)[run]
+    left = np.concatenate([[False], on])  # run r ends transition r-1
+    right = np.concatenate([on, [False]])  # run r starts transition r
+    mid_l = np.concatenate([u[:1], mid])
+    mid_r = np.concatenate([mid, u[-1:]])
+    ref = u.copy()
+    both = left & right
+    ref[both] = rot.quat_slerp(mid_l[both], mid_r[both], 0.5) if sphere else 0.5 * (mid_l[both] + mid_r[both])
+    ref[left & ~both] = mid_l[left & ~both]
+    ref[right & ~both] = mid_r[right & ~both]
+    out = ref[run]
+    if spread_holds:
+        # Across a held run the reference goes from the incoming transition's average to the outgoing one's.
+        times = track.times[p]
+        first = np.full(len(u), np.inf)
+        last = np.full(len(u), -np.inf)
+        np.minimum.at(first, run, times)
+        np.maximum.at(last, run, times)
+        span = last - first
+        long = (span[run] > 0) & both[run]
+        w = np.where(long, (times - first[run]) / np.where(span[run] > 0, span[run], 1.0), 0.0)
+        if long.any():
+            a, b = mid_l[run][long], mid_r[run][long]
+            out[long] = rot.quat_slerp(a, b, w[long]) if sphere else a + (b - a) * w[long][:, None]
+    return out

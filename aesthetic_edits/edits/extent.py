@@ -16,11 +16,13 @@ import numpy as np
 
 from .. import rotations as rot
 from ..hierarchy import Action, Target
+from ..kinematics import pose_matrices
 from ..limbs import ArmChain, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
-from ._common import as_quaternions, from_quaternions, reshape, targeted
+from ._common import as_quaternions, from_quaternions, runs, targeted
+from ._scale import run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
 
@@ -68,77 +70,55 @@ def _track_index(action: Action, track: Track | None) -> int | None:
     return None
 
 
-def arms_down(rep: UnderlyingRepresentation, chain: ArmChain) -> np.ndarray:
-    """The upper arm's local rotation that hangs the arm straight down beside the torso (its parent at rest)."""
+def arms_down(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray) -> np.ndarray:
+    """(n, 4) the upper arm's local rotation that hangs the arm down beside the torso, as the torso is posed at each
+    frame (so it works on rigs whose rest pose is not a standing one, such as many BVH skeletons).
+
+    The torso's axis runs from the hips (or the chain's root) up to the bone the collar hangs from, all along the
+    arm's own parent chain, so the frame is consistent however the rig drives its spine.
+    """
     sk = rep.skeleton
-    up = _body_up(rep)
-    shoulder = sk.head(chain.upper)
-    centre = _body_centre(rep)
+    times = np.asarray(times, dtype=np.float64)
+    n = len(times)
+    chain_up = sk.ancestors(chain.upper)
+    parent = chain_up[0] if chain_up else None
+    top = sk.parent(chain.collar) if chain.collar and sk.parent(chain.collar) else (
+        chain_up[1] if len(chain_up) > 1 else None)
+    below = sk.ancestors(top) if top else []
+    hips = [b for b in below if any(k in b.lower() for k in ("hip", "pelvis"))]
+    bottom = hips[0] if hips else (below[-1] if below else None)
+    if parent is None or top is None or bottom is None:  # no torso to hang from: use the rest frame, Z up
+        up = np.tile([0.0, 0.0, 1.0], (n, 1))
+        shoulder = np.tile(sk.head(chain.upper), (n, 1))
+        centre = np.tile(sk.rest[:, :3, 3].mean(axis=0), (n, 1))
+        upper_rot = np.tile(sk.rest[sk.index(chain.upper), :3, :3], (n, 1, 1))
+    else:
+        frames = pose_matrices(rep, [parent, top, bottom], times)
+        up = frames[top][:, :3, 3] - frames[bottom][:, :3, 3]
+        rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ sk.rest[sk.index(chain.upper)]
+        upper = frames[parent] @ rel  # the upper arm's frame with no rotation of its own
+        shoulder, centre, upper_rot = upper[:, :3, 3], frames[bottom][:, :3, 3], upper[:, :3, :3]
+    up = up / np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-12)
     lateral = shoulder - centre
-    lateral -= up * np.dot(lateral, up)
-    norm = np.linalg.norm(lateral)
-    lateral = lateral / norm if norm > 1e-9 else np.zeros(3)
+    lateral -= up * np.einsum("ij,ij->i", lateral, up)[:, None]
+    lateral /= np.maximum(np.linalg.norm(lateral, axis=1, keepdims=True), 1e-12)
     down = -up * np.cos(ARMS_DOWN_SPLAY) + lateral * np.sin(ARMS_DOWN_SPLAY)
-    rest_rot = sk.rest[sk.index(chain.upper), :3, :3]
-    local = rest_rot.T @ down
-    return rot.quat_between(np.array([0.0, 1.0, 0.0]), local)
-
-
-def _body_up(rep: UnderlyingRepresentation) -> np.ndarray:
-    sk = rep.skeleton
-    heads = sk.rest[:, :3, 3]
-    names = [n.lower() for n in sk.names]
-    top = [i for i, n in enumerate(names) if "head" in n and "hand" not in n]
-    low = [i for i, n in enumerate(names) if "hip" in n or "pelvis" in n]
-    if top and low:
-        v = heads[top[0]] - heads[low[0]]
-        if np.linalg.norm(v) > 1e-6:
-            return v / np.linalg.norm(v)
-    return np.array([0.0, 0.0, 1.0])
-
-
-def _body_centre(rep: UnderlyingRepresentation) -> np.ndarray:
-    sk = rep.skeleton
-    heads = sk.rest[:, :3, 3]
-    return heads.mean(axis=0)
+    local = np.einsum("nji,nj->ni", upper_rot, down)  # into the upper arm's own frame
+    return rot.quat_between(np.broadcast_to([0.0, 1.0, 0.0], local.shape), local)
 
 
 def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray) -> int:
+    """Blend the upper arm's targeted poses with arms-down: scaling about that pose, on the sphere."""
     track = rep.rotation_track(chain.upper)
     i = _track_index(action, track)
     if track is None or i not in reached:
         return 0
     mask = reached[i]
     f = np.where(mask, np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0), 1.0)
-    down = arms_down(rep, chain)
-    q = as_quaternions(track)
-    pose_q = q[track.pose_keys]
-    # Each pose key blends with arms-down by the factor of the targeted transitions it belongs to.
-    k_factor = _pose_key_factor(track, mask, f)
-    new_q = rot.quat_blend(np.broadcast_to(down, pose_q.shape), pose_q, k_factor)
-    moved = k_factor != 1.0
-    new_q = np.where(moved[:, None], new_q, pose_q)
-    new_pose = from_quaternions(track, new_q, track.values[track.pose_keys])
-    new_pose = np.where(moved[:, None], new_pose, track.values[track.pose_keys])
-    sphere = track.dof.channel != "rotation_euler"
-    return int(reshape(track, new_pose, f, sphere=sphere))
-
-
-def _pose_key_factor(track: Track, mask: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """For each pose key, the mean factor of the targeted transitions it starts or ends (1 if none)."""
-    m = len(track.pose_keys)
-    total = np.zeros(m)
-    count = np.zeros(m)
-    on = np.flatnonzero(mask)
-    for side in (on, on + 1):
-        np.add.at(total, side, f[on])
-        np.add.at(count, side, 1)
-    # A hold after a pose keeps the pose's factor.
-    out = np.where(count > 0, total / np.maximum(count, 1), 1.0)
-    for s in np.flatnonzero(track.segment_pose < 0):
-        if count[s + 1] == 0:
-            out[s + 1] = out[s]
-    return out
+    run, _ = runs(track)
+    _, run_factor = run_endpoints(track, mask, f)
+    reference = arms_down(rep, chain, track.times[track.pose_keys])
+    return int(scale_about(track, reference, run_factor[run], mask, sphere=True))
 
 
 def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport) -> int:
@@ -152,9 +132,10 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     for b in (chain.upper, chain.fore):
         if sk.lengths[sk.index(b)] <= 1e-6:
             raise ValueError(f"bone '{b}' has zero length; reach extent needs real arm bones")
-    rel_f = sk.rest_relative(chain.fore)
+    # Rest frames relative along the chain (rigs may have unposed helper bones between, like Rigify's MCH-hand_fk).
+    rel_f = np.linalg.inv(sk.rest[sk.index(chain.upper)]) @ sk.rest[sk.index(chain.fore)]
     if chain.hand is not None:
-        rel_h = sk.rest_relative(chain.hand)
+        rel_h = np.linalg.inv(sk.rest[sk.index(chain.fore)]) @ sk.rest[sk.index(chain.hand)]
     else:  # the wrist is the forearm's tail
         rel_h = np.eye(4)
         rel_h[1, 3] = sk.lengths[sk.index(chain.fore)]
@@ -165,6 +146,12 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     span_start = ref.times[ref.pose_keys[:-1][mask]]
     span_end = ref.times[ref.pose_keys[1:][mask]]
     pose_times = np.unique(np.concatenate([span_start, span_end]))
+    # A hold after an edited pose stays with it: the span runs on to the end of the hold.
+    hold_end = ref.pose_keys[1:].copy()
+    for s in range(len(ref.segment_pose) - 2, -1, -1):
+        if ref.segment_pose[s + 1] < 0:
+            hold_end[s] = hold_end[s + 1]
+    span_end = ref.times[hold_end[mask]]
 
     def solve(times: np.ndarray):
         q = [rot.quat_normalize(as_quaternions(t, t.value_at(times))) if t is not None else

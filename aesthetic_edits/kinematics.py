@@ -1,0 +1,50 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Forward kinematics over the tracks: where bones are, in armature space, at any frames.
+
+Blender's own rule for a pose bone without constraints: `pose = parent_pose @ parent_rest^-1 @ rest @ basis`, with
+`basis = translation(location) @ rotation @ scale`. Scale is left out (edits do not need it). Used where an edit
+must know the posed body, such as the arms-down pose relative to the torso as it is at each moment.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import rotations as rot
+from .representation import UnderlyingRepresentation
+
+
+def basis(rep: UnderlyingRepresentation, bone: str, times: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) the bone's animated local transform (location and rotation) at the frames."""
+    n = len(times)
+    out = np.tile(np.eye(4), (n, 1, 1))
+    track = rep.rotation_track(bone)
+    if track is not None:
+        q = rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(times), track.dof.rotation_mode))
+        out[:, :3, :3] = rot.quat_to_matrix(q)
+    loc = rep.track_for(bone, "location")
+    if loc is not None and loc.dof.components == (0, 1, 2):
+        out[:, :3, 3] = loc.value_at(times)
+    return out
+
+
+def pose_matrices(rep: UnderlyingRepresentation, bones: list[str], times: np.ndarray) -> dict[str, np.ndarray]:
+    """(n, 4, 4) armature-space pose matrices of the bones (and, on the way, of their ancestors)."""
+    sk = rep.skeleton
+    times = np.asarray(times, dtype=np.float64)
+    out: dict[str, np.ndarray] = {}
+
+    def solve(bone: str) -> np.ndarray:
+        if bone not in out:
+            parent = sk.parent(bone)
+            rest = sk.rest[sk.index(bone)]
+            if parent is None:
+                out[bone] = rest @ basis(rep, bone, times)
+            else:
+                rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ rest
+                out[bone] = solve(parent) @ rel @ basis(rep, bone, times)
+        return out[bone]
+
+    for bone in bones:
+        solve(bone)
+    return out
