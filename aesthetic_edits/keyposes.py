@@ -94,7 +94,7 @@ def find_pose_times(tracks: list, tolerance: float = DEFAULT_TOLERANCE, location
     if not tracks:
         return np.zeros(0)
     grid = np.unique(np.concatenate([t.times for t in tracks]))
-    signal = pose_signal(tracks, grid, location_weight)
+    signal = pose_signal(tracks, grid, location_weight).astype(np.float32)  # precise enough, twice as fast
     return grid[simplify(grid, signal, tolerance, allowed=speed_minima(grid, signal))]
 
 

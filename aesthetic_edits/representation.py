@@ -93,7 +93,13 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
         # Locations count relative to the character's size: moving one body height weighs like one radian.
         heads = representation.skeleton.rest[:, :3, 3]
         size = float(np.ptp(heads, axis=0).max()) if len(heads) > 1 else 1.0
-        pose_times = keyposes.find_pose_times(dense, tolerance, location_weight=1.0 / max(size, 1e-6))
+        # Poses are told by rotations and by where the whole body goes (root locations), not by scale or by the
+        # constant offsets mocap puts on every joint.
+        animated = {t.dof.bone for t in tracks}
+        signal = [t for t in dense if t.dof.is_rotation or (t.dof.channel == "location" and (
+            t.dof.bone is None or representation.skeleton.parent(t.dof.bone) not in animated))]
+        signal = [t for t in signal if np.ptp(t.values, axis=0).max() > 0] or dense
+        pose_times = keyposes.find_pose_times(signal, tolerance, location_weight=1.0 / max(size, 1e-6))
         for track in dense:
             track.pose_keys = keyposes.match_keys(track.times, pose_times)
     for track in tracks:

@@ -102,14 +102,11 @@ def _wrap_angle(x: FloatArray) -> FloatArray:
 # -- basic quaternion algebra ----------------------------------------------------------------------------------
 
 def quat_normalize(q: ArrayLike) -> FloatArray:
-    """Unit quaternions; a zero quaternion becomes the identity rather than NaN."""
+    """Unit quaternions; a zero (or vanishingly small) quaternion becomes the identity rather than NaN."""
     q = _as_float(q)
-    # Divide by the largest component first: exact enough even for subnormal inputs, then a plain norm.
-    big = np.max(np.abs(q), axis=-1, keepdims=True)
-    ok = big > 0.0
-    scaled = q / np.where(ok, big, 1.0)
-    unit = scaled / np.where(ok, np.sqrt(np.sum(scaled * scaled, axis=-1, keepdims=True)), 1.0)
-    return np.where(ok, unit, np.array([1.0, 0.0, 0.0, 0.0]))
+    norm = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]
+    ok = norm > 1e-150
+    return np.where(ok, q / np.where(ok, norm, 1.0), np.array([1.0, 0.0, 0.0, 0.0]))
 
 
 def quat_mul(a: ArrayLike, b: ArrayLike) -> FloatArray:

@@ -71,6 +71,7 @@ class Track:
     resampled: bool = False  # components had different key times and were brought onto shared ones
     segment_pose: np.ndarray = field(default=None)  # (m-1,) pose number each pose-to-pose segment ends at; -1 hold
     source: np.ndarray = field(default=None)  # (n,) the F-curve key each key came from, -1 for a new key
+    unread: frozenset = frozenset()  # key arrays the mapping did not read (placeholders, never written back)
     dense: bool = False  # a key on every frame (mocap, bakes): holds are found within the key-pose tolerance
     _original: tuple = field(default=None, repr=False)
 
@@ -97,16 +98,23 @@ class Track:
                                         self.interpolation, self.easing, self.handle_left_type,
                                         self.handle_right_type))
 
+    _FIELDS = ("times", "values", "handle_left", "handle_right", "interpolation", "easing", "handle_left_type",
+               "handle_right_type")
+
+    def changed_fields(self) -> set[str]:
+        """Which key arrays differ from what was read (empty: nothing to write back)."""
+        return {name for name, b in zip(self._FIELDS, self._original)
+                if getattr(self, name).shape != b.shape or not np.array_equal(getattr(self, name), b)}
+
     def keys_changed(self) -> bool:
         """True when the keys differ from what was read, so the curves must be written back."""
-        now = (self.times, self.values, self.handle_left, self.handle_right, self.interpolation, self.easing,
-               self.handle_left_type, self.handle_right_type)
-        return any(a.shape != b.shape or not np.array_equal(a, b) for a, b in zip(now, self._original))
+        return bool(self.changed_fields())
 
     def original(self) -> "Track":
         """A copy of the track as it was read (before any edit)."""
         t, v, hl, hr, it, ea, hlt, hrt = (a.copy() for a in self._original)
-        return Track(self.dof, t, v, hl, hr, it, ea, hlt, hrt, resampled=self.resampled, dense=self.dense)
+        return Track(self.dof, t, v, hl, hr, it, ea, hlt, hrt, resampled=self.resampled, dense=self.dense,
+                     unread=self.unread)
 
     def mark_read(self) -> None:
         """Take the current keys as the unedited state (used after the mapping builds the track)."""

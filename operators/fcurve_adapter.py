@@ -109,7 +109,9 @@ def read_limits(obj) -> dict[str, JointLimit]:
 
 
 # -- reading ---------------------------------------------------------------------------------------------------
-def _read_keys(fc) -> dict[str, np.ndarray]:
+def _read_keys(fc, lazy: bool = False) -> dict[str, np.ndarray]:
+    """A curve's key arrays. With `lazy`, easing is read only where an easing interpolation uses it and the handle
+    types not at all (the edits never need them; they are read back only if a curve must be rebuilt)."""
     kp = fc.keyframe_points
     n = len(kp)
     out = {}
@@ -118,6 +120,8 @@ def _read_keys(fc) -> dict[str, np.ndarray]:
         kp.foreach_get(name, buf)
         out[name] = buf.reshape(n, 2)
     for name in _KEY_INTS:
+        if lazy and (name != "interpolation" and (name != "easing" or not np.any(out["interpolation"] > 2))):
+            continue
         buf = np.empty(n, dtype=np.int32)
         kp.foreach_get(name, buf)
         out[name] = buf
@@ -159,7 +163,7 @@ def read(obj, *, skip_unusable: bool = False) -> Mapping:
             elif channel not in TRANSFORM_CHANNELS:
                 channel = None
         fcs = sorted(fcs, key=lambda f: f.array_index)
-        keys = [_read_keys(fc) for fc in fcs]
+        keys = [_read_keys(fc, lazy=True) for fc in fcs]
         for fc, k in zip(fcs, keys):
             if not (np.isfinite(k["co"]).all() and np.isfinite(k["handle_left"]).all()
                     and np.isfinite(k["handle_right"]).all()):
@@ -189,12 +193,16 @@ def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
     times = [k["co"][:, 0] for k in keys]
     aligned = all(len(t) == len(times[0]) and np.array_equal(t, times[0]) for t in times)
     if aligned:
-        c = len(keys)
-        stack = lambda name: np.stack([k[name] for k in keys], axis=1)  # noqa: E731
-        co = stack("co").astype(np.float64)  # (n, c, 2)
-        return Track(dof, co[:, 0, 0].copy(), co[:, :, 1].copy(), stack("handle_left").astype(np.float64),
-                     stack("handle_right").astype(np.float64), stack("interpolation"), stack("easing"),
-                     stack("handle_left_type"), stack("handle_right_type"))
+        n = len(times[0])
+        unread = frozenset(name for name in _KEY_INTS if any(name not in k for k in keys))
+        ints = {name: np.zeros((n, len(keys)), np.int32) if name in unread else
+                np.stack([k[name] for k in keys], axis=1) for name in _KEY_INTS}
+        co = np.stack([k["co"] for k in keys], axis=1).astype(np.float64)  # (n, c, 2)
+        return Track(dof, co[:, 0, 0].copy(), co[:, :, 1].copy(),
+                     np.stack([k["handle_left"] for k in keys], axis=1).astype(np.float64),
+                     np.stack([k["handle_right"] for k in keys], axis=1).astype(np.float64),
+                     ints["interpolation"], ints["easing"], ints["handle_left_type"], ints["handle_right_type"],
+                     unread=unread)
     # Components keyed on different frames: bring them onto the union of their frames (the joint is one DOF).
     union = np.unique(np.concatenate(times)).astype(np.float64)
     n, c = len(union), len(keys)
@@ -244,28 +252,31 @@ def write(mapping: Mapping, *, force: bool = False) -> list[str]:
     """Write back the tracks whose keys changed (all tracks with force). Returns the data paths written."""
     written = []
     for track in mapping.representation.tracks:
-        changed = track.keys_changed()
+        changed = track.changed_fields()
         # A resampled track's keys are not its curves' keys: it is written only when an edit changed it.
         if changed or (force and not track.resampled):
             for c, index in enumerate(track.dof.components):
-                _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, verbatim=not changed)
+                _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, changed)
             written.append(track.dof.data_path)
     _write_tension(mapping)
     return written
 
 
-def _write_curve(fc, track: Track, c: int, verbatim: bool) -> None:
-    """Write one component's keys. Arrays equal to what was read are not written again."""
+_FIELD_OF = {"co": ("times", "values"), "handle_left": ("handle_left",), "handle_right": ("handle_right",),
+             "interpolation": ("interpolation",), "easing": ("easing",), "handle_left_type": ("handle_left_type",),
+             "handle_right_type": ("handle_right_type",)}
+
+
+def _write_curve(fc, track: Track, c: int, changed: set[str]) -> None:
+    """Write one component's keys: only the arrays that changed (all of them, verbatim, when nothing did and the
+    write is forced), then `update()` if keys moved, then put back handles `update()` needlessly recomputed."""
     kp = fc.keyframe_points
     n_old, n = len(kp), len(track.times)
-    o_times, o_values, o_hl, o_hr, *o_ints = track._original
-    old = {"co": np.stack([o_times, o_values[:, c]], axis=1).astype(np.float32),
-           "handle_left": o_hl[:, c].astype(np.float32), "handle_right": o_hr[:, c].astype(np.float32)}
-    old.update({name: o[:, c].astype(np.int32) for name, o in zip(_KEY_INTS, o_ints)})
     resized = n != n_old or track.resampled
+    verbatim = not changed
     if resized:
         extra = {}
-        for name, dtype in _KEY_EXTRA:
+        for name, dtype in _KEY_EXTRA + tuple((f, np.int32) for f in track.unread):
             buf = np.empty(n_old, dtype=dtype)
             kp.foreach_get(name, buf)
             src = np.clip(track.source, 0, max(n_old - 1, 0))
@@ -277,37 +288,45 @@ def _write_curve(fc, track: Track, c: int, verbatim: bool) -> None:
                 kp.remove(kp[len(kp) - 1], fast=True)
         for name, values in extra.items():
             kp.foreach_set(name, values)
-    new = {"co": np.stack([track.times, track.values[:, c]], axis=1).astype(np.float32),
-           "handle_left": track.handle_left[:, c].astype(np.float32),
-           "handle_right": track.handle_right[:, c].astype(np.float32)}
-    new.update({name: np.ascontiguousarray(getattr(track, name)[:, c], dtype=np.int32) for name in _KEY_INTS})
-    for name, values in new.items():
-        if verbatim or resized or not np.array_equal(values, old[name]):
-            kp.foreach_set(name, values.ravel())
+    new = {}
+    for name, fields in _FIELD_OF.items():
+        if name in track.unread or not (verbatim or resized or changed & set(fields)):
+            continue
+        if name == "co":
+            new[name] = np.stack([track.times, track.values[:, c]], axis=1).astype(np.float32)
+        elif name in ("handle_left", "handle_right"):
+            new[name] = getattr(track, name)[:, c].astype(np.float32)
+        else:
+            new[name] = np.ascontiguousarray(getattr(track, name)[:, c], dtype=np.int32)
+        kp.foreach_set(name, new[name].ravel())
     if verbatim:
         return
     fc.update()
-    if not resized:
-        _restore_untouched_handles(kp, new, old)
+    if not resized and "co" in new:
+        _restore_untouched_handles(kp, track, c, new)
 
 
-def _restore_untouched_handles(kp, new: dict, old: dict) -> None:
+def _restore_untouched_handles(kp, track: Track, c: int, new: dict) -> None:
     """`update()` recomputes every auto handle (with float noise); put back the bits of handles the edit did not
     change on keys whose neighbourhood did not move, so an edit changes only what it edits."""
-    same = np.all(new["co"] == old["co"], axis=1)
+    o_times, o_values, o_hl, o_hr = track._original[:4]
+    old_co = np.stack([o_times, o_values[:, c]], axis=1).astype(np.float32)
+    same = np.all(new["co"] == old_co, axis=1)
     steady = same.copy()
     steady[1:] &= same[:-1]
     steady[:-1] &= same[1:]
     if not steady.any():
         return
-    for name in ("handle_left", "handle_right"):
-        keep = steady & np.all(new[name] == old[name], axis=1)
+    for name, original in (("handle_left", o_hl), ("handle_right", o_hr)):
+        old = original[:, c].astype(np.float32)
+        wrote = new.get(name, old)
+        keep = steady & np.all(wrote == old, axis=1)
         if not keep.any():
             continue
         now = np.empty(2 * len(keep), dtype=np.float32)
         kp.foreach_get(name, now)
         now = now.reshape(-1, 2)
-        now[keep] = old[name][keep]
+        now[keep] = old[keep]
         kp.foreach_set(name, now.ravel())
 
 
