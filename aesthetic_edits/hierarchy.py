@@ -127,7 +127,8 @@ class Action:
 
     def __init__(self, name: str, tracks: list[Track], pose_times: np.ndarray, *, pose_names: dict | None = None,
                  cycle_starts: list[float] | None = None, hold_tolerance: float = 0.0,
-                 repeat_tolerance: float = 1e-4, script_properties: dict | None = None) -> None:
+                 repeat_tolerance: float = 1e-4, script_properties: dict | None = None,
+                 structure: dict | None = None) -> None:
         self.name = name
         self.tracks = tracks
         self.properties: dict = {}
@@ -136,9 +137,12 @@ class Action:
         self.pose_times = np.asarray(pose_times, dtype=np.float64)
         self.cycles: list[Cycle] = []
         self.poses: list[Pose] = []
-        self._build_cycles(cycle_starts or [], pose_names or {}, repeat_tolerance)
-        for track in tracks:
-            track.segment_pose = self._segment_poses(track)
+        if structure is None:
+            self._build_cycles(cycle_starts or [], pose_names or {}, repeat_tolerance)
+            for track in tracks:
+                track.segment_pose = self._segment_poses(track)
+        else:
+            self._restore_cycles(structure)
 
     # -- structure -------------------------------------------------------------------------------------------
     def _build_cycles(self, cycle_starts: list[float], pose_names: dict, repeat_tolerance: float) -> None:
@@ -166,6 +170,28 @@ class Action:
             self.cycles.append(cycle)
         for cycle in self.cycles:
             cycle.repeated = reps[cycle.index] > 0
+
+    def _restore_cycles(self, structure: dict) -> None:
+        """Cycles and poses as recorded by `structure()` (the tracks' segments are set by the caller)."""
+        for c in structure["cycles"]:
+            self.cycles.append(Cycle(number=c["number"], index=c["index"], repetition=c["repetition"], action=self,
+                                     repeated=c["repeated"]))
+        for number, p in enumerate(structure["poses"]):
+            cycle = self.cycles[p["cycle"]]
+            pose = Pose(number=number, index=p["index"], time=p["time"], cycle=cycle, name=p["name"])
+            cycle.poses.append(pose)
+            self.poses.append(pose)
+
+    def structure(self) -> dict:
+        """The hierarchy as plain data, so it can be stored with the motion and found again after edits that move
+        keys (a succession staggers the key columns the poses were read from)."""
+        return {
+            "cycles": [dict(number=c.number, index=c.index, repetition=c.repetition, repeated=c.repeated)
+                       for c in self.cycles],
+            "poses": [dict(time=p.time, name=p.name, cycle=p.cycle.number, index=p.index) for p in self.poses],
+            "tracks": {t.dof.data_path: dict(keys=t.times[t.pose_keys].tolist(), segments=t.segment_pose.tolist(),
+                                             dense=bool(t.dense)) for t in self.tracks},
+        }
 
     def _repeats(self, first: list[int], other: list[int], tolerance: float) -> bool:
         """Does a cycle bring every DOF to the same end values as the cycle it would repeat?"""

@@ -75,14 +75,19 @@ def _cluster(times: np.ndarray) -> np.ndarray:
 
 def build_action(name: str, representation: UnderlyingRepresentation, markers: dict[float, str] | None = None, *,
                  key_poses: str = "AUTO", tolerance: float = keyposes.DEFAULT_TOLERANCE,
-                 script_properties: dict | None = None) -> Action:
+                 script_properties: dict | None = None, structure: dict | None = None) -> Action:
     """Lay actions > cycles > poses > transition elements over the tracks.
 
     key_poses: 'KEYS' (every key column is a pose), 'DETECT' (find key poses within `tolerance`), or 'AUTO'
     (detect on dense tracks only). Markers named `cycle...` start cycles; any other marker names the pose at its frame.
+    A `structure` recorded by `recorded_structure` after earlier edits is used instead when it still fits the keys
+    and was found with the same options, so poses keep their numbers and labels across edits.
     """
     markers = markers or {}
     tracks = representation.tracks
+    restored = _restore(name, representation, structure, key_poses, tolerance, script_properties)
+    if restored is not None:
+        return restored
     # On dense curves a DOF holds where it stays within a fraction of the key-pose tolerance: slow drifts still
     # count as movement (and are delayed by a succession), only real stillness absorbs delays.
     hold_tolerance = tolerance * HOLD_FRACTION
@@ -118,6 +123,41 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
     action = Action(name, tracks, pose_times, pose_names=pose_names, cycle_starts=cycle_starts,
                     hold_tolerance=hold_tolerance, repeat_tolerance=max(1e-4, tolerance if dense else 1e-4),
                     script_properties=script_properties)
+    action.representation = representation
+    return action
+
+
+def recorded_structure(action: Action, key_poses: str, tolerance: float) -> dict:
+    """The action's hierarchy as plain data, with the options it was found with (see `build_action`)."""
+    return dict(version=1, key_poses=key_poses, tolerance=float(tolerance), **action.structure())
+
+
+def _restore(name: str, representation: UnderlyingRepresentation, structure: dict | None, key_poses: str,
+             tolerance: float, script_properties: dict | None) -> Action | None:
+    """The recorded hierarchy, if every track still has the recorded pose keys; otherwise None (build afresh)."""
+    if not structure or structure.get("version") != 1 or structure.get("key_poses") != key_poses or \
+            abs(structure.get("tolerance", -1) - tolerance) > 1e-9:
+        return None
+    recorded = structure.get("tracks", {})
+    tracks = representation.tracks
+    if set(recorded) != {t.dof.data_path for t in tracks}:
+        return None
+    found = []
+    for track in tracks:
+        entry = recorded[track.dof.data_path]
+        frames = np.asarray(entry["keys"], dtype=np.float64)
+        idx = np.clip(np.searchsorted(track.times, frames - POSE_TIME_TOLERANCE), 0, len(track.times) - 1)
+        if len(frames) < 1 or np.any(np.abs(track.times[idx] - frames) > POSE_TIME_TOLERANCE) or \
+                len(entry["segments"]) != len(frames) - 1 or idx[0] != 0 or idx[-1] != len(track.times) - 1:
+            return None
+        found.append((idx, np.asarray(entry["segments"], dtype=np.int64), bool(entry.get("dense", False))))
+    n_poses = len(structure["poses"])
+    if any(len(seg) and seg.max() >= n_poses for _, seg, _ in found):
+        return None
+    for track, (idx, seg, dense) in zip(tracks, found):
+        track.pose_keys, track.segment_pose, track.dense = idx, seg, dense
+    action = Action(name, tracks, np.array([p["time"] for p in structure["poses"]]), hold_tolerance=tolerance *
+                    HOLD_FRACTION, script_properties=script_properties, structure=structure)
     action.representation = representation
     return action
 

@@ -4,10 +4,11 @@ Graph Editor operators, on a 100-bone action with 2 M keys and on the shared dan
 
 Blender is started with the extension installed as a user installs it (demo.session). Every case is repeated and
 the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows all cases alike; medians are
-reported. The table goes to stdout and bench_output/bench.txt, a bar chart of the ratios to bench_output/bench.png.
+reported. The table goes to stdout and bench_output/bench.txt, a bar chart of the ratios to bench_output/bench.png,
+one of the jitter ratios (section 3, the shared mocap takes) to bench_output/jitter.png.
 
 Options: --reps-mapping N (5), --reps-edits N (5), --keys N (2000 keys per F-curve), --profile (cProfile the
-adapter's read and write and print where the time goes), --no-chart.
+adapter's read and write and print where the time goes), --no-chart, --no-jitter, --jitter-dance EDIT.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ from typing import TYPE_CHECKING, TypeVar
 import numpy as np
 
 from demo import session
+
+from .jitter import JITTER_EDITS
 
 if TYPE_CHECKING:  # bpy may only be imported once session.start() has set up the user resources
     from bpy.types import Action, FCurve, Object
@@ -118,6 +121,18 @@ def raw_all_arrays(fcurves: list[FCurve]) -> None:
             kp.foreach_set(name, ibuf)
 
 
+def raw_shape_round_trip(fcurves: list[FCurve]) -> None:
+    """What a shape-preserving raw write needs: bulk get/set of co and both handles, one update() per curve."""
+    for fc in fcurves:
+        kp = fc.keyframe_points
+        n = len(kp)
+        for name in ("co", "handle_left", "handle_right"):
+            buf = np.empty(2 * n, dtype=np.float32)
+            kp.foreach_get(name, buf)
+            kp.foreach_set(name, buf)
+        fc.update()
+
+
 def nudge(representation: object) -> None:
     """Change every track slightly: values *= 1.0001, handles moved by the same delta."""
     for track in representation.tracks:
@@ -133,6 +148,7 @@ def bench_mapping(ext: ModuleType, obj: Object, reps: int) -> dict[str, Case]:
     cases = {key: Case(label) for key, label in (
         ("raw", "(a) raw: foreach_get/set 'co' + update() per curve"),
         ("raw_all", "(a') raw, all 7 key arrays get/set, no update()"),
+        ("raw_shape", "(a'') raw, co + both handles get/set + update()"),
         ("ours", "(b) ours unedited: write(read(obj), force=True)"),
         ("ours_read", "    of which read(obj)"),
         ("ours_write", "    of which write(force=True)"),
@@ -144,6 +160,7 @@ def bench_mapping(ext: ModuleType, obj: Object, reps: int) -> dict[str, Case]:
         progress(f"mapping, repetition {rep + 1}/{reps}")
         cases["raw"].samples.append(timed(lambda: raw_round_trip(fcurves)))
         cases["raw_all"].samples.append(timed(lambda: raw_all_arrays(fcurves)))
+        cases["raw_shape"].samples.append(timed(lambda: raw_shape_round_trip(fcurves)))
         read_s, mapping = timed_result(lambda: fa.read(obj))
         write_s = timed(lambda: fa.write(mapping, force=True))
         cases["ours_read"].samples.append(read_s)
@@ -297,11 +314,14 @@ def _row(case: Case, ratio: str, width: int = 50) -> str:
 
 
 def mapping_table(cases: dict[str, Case], summary: str, reps: int) -> list[str]:
-    base = cases["raw"].median
+    base, shape = cases["raw"].median, cases["raw_shape"].median
     lines = [f"1. Mapping round trip: {summary}; median of {reps}",
-             f"  {'case':<50} {'median s':>8} {'min s':>8}  {'x (a)':>8}"]
+             f"  {'case':<50} {'median s':>8} {'min s':>8}  {'x (a)':>8}  {'x (a)' + chr(39) * 2:>8}"]
     for case in cases.values():
-        lines.append(_row(case, f"{case.median / base:.2f}x"))
+        lines.append(_row(case, f"{case.median / base:.2f}x  {case.median / shape:7.2f}x"))
+    edited = cases["edited"].median
+    lines.append(f"  our edited round trip (c): {edited / base:.2f}x (a) raw co-only, "
+                 f"{edited / shape:.2f}x (a'') raw co + handles (the shape-preserving floor)")
     return lines
 
 
@@ -319,7 +339,8 @@ def ratio_lines(mapping: dict[str, Case], edits: dict[str, dict[str, Case]]
                 ) -> tuple[list[str], dict[str, float]]:
     raw = mapping["raw"].median
     ratios = {"mapping (b) unedited / raw": mapping["ours"].median / raw,
-              "mapping (c) edited / raw": mapping["edited"].median / raw}
+              "mapping (c) edited / raw": mapping["edited"].median / raw,
+              "mapping (c) edited / raw (a'') co+handles": mapping["edited"].median / mapping["raw_shape"].median}
     for name, cases in edits.items():
         for blender in ("scale_average", "push_pull"):
             other = cases[blender]
@@ -356,6 +377,46 @@ def chart(ratios: dict[str, float], path: Path) -> None:
     plt.close(fig)
 
 
+# -- 3. jitter on dense motion ----------------------------------------------------------------------------------
+def bench_jitter(ext: ModuleType, dance: Object | None, dance_source: Action | None, args: argparse.Namespace,
+                 chart_too: bool) -> list[str]:
+    """Section 3: each edit on each mocap take but the long dance (plus one edit on the dance), jitter ratios."""
+    from . import jitter, rig
+
+    title = "3. Dense motion: jitter (high-frequency energy, periods < 4 frames) added by each edit on the mocap takes"
+    if not rig.MOCAP_DIR.is_dir():
+        progress(f"NOTE: {rig.MOCAP_DIR} not found: the jitter section is skipped")
+        return [title, f"  skipped: {rig.MOCAP_DIR} not found"]
+    takes = rig.mocap_takes()
+    results = {spec.key: jitter.EditJitter(spec.label) for spec in JITTER_EDITS}
+    total_frames = 0
+    for path in takes:
+        progress(f"jitter: importing {path.name}")
+        obj = rig.import_take(path)
+        source = obj.animation_data.action
+        source.use_fake_user = True
+        start, end = source.frame_range
+        total_frames += int(end - start) + 1
+        for spec in JITTER_EDITS:
+            progress(f"jitter: {path.stem}: {spec.label}")
+            jitter.measure_edit(ext, obj, source, path.stem, spec, results[spec.key])
+        rig.fresh_copy(obj, source)
+    dance_result = None
+    if args.jitter_dance != "none" and dance is not None and dance_source is not None:
+        spec = next(e for e in JITTER_EDITS if e.key == args.jitter_dance)
+        progress(f"jitter: {rig.DANCE_TAKE.stem}: {spec.label}")
+        dance_result = jitter.EditJitter(f"{spec.label}, dance take only")
+        jitter.measure_edit(ext, dance, dance_source, rig.DANCE_TAKE.stem, spec, dance_result)
+        rig.fresh_copy(dance, dance_source)
+    lines = [title, f"  {len(takes)} takes ({total_frames:,} frames; every take in {rig.MOCAP_DIR.name}/ but "
+                    f"{rig.DANCE_TAKE.name}, which gets one edit only), each edit on a fresh copy of the take's action"]
+    lines += jitter.table(results, len(takes), dance_result)
+    if chart_too:
+        OUTPUT_DIR.mkdir(exist_ok=True)
+        jitter.chart(results, dance_result, OUTPUT_DIR / "jitter.png")
+    return lines
+
+
 # -- main ---------------------------------------------------------------------------------------------------------
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
@@ -364,6 +425,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--keys", type=int, default=2000, help="keys per F-curve of the 100-bone action")
     parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
     parser.add_argument("--no-chart", action="store_true")
+    parser.add_argument("--no-jitter", action="store_true", help="skip section 3 (jitter on the mocap takes)")
+    parser.add_argument("--jitter-dance", default="amplitude_1.5",
+                        choices=[e.key for e in JITTER_EDITS] + ["none"],
+                        help="the one edit also measured on the long dance take (default amplitude_1.5)")
     return parser.parse_args(argv)
 
 
@@ -373,7 +438,8 @@ def main(argv: list[str] | None = None) -> int:
     bpy, ext = session.start()
     from . import rig
 
-    lines = ["Aesthetic Edits benchmark, " + time.strftime("%Y-%m-%d %H:%M"), machine_line(bpy), ""]
+    lines = [machine_line(bpy), "Aesthetic Edits benchmark, " + time.strftime("%Y-%m-%d %H:%M"), ""]
+    progress(lines[0])
     progress(f"building the 100-bone armature and its action ({args.keys} keys per F-curve, in bulk)")
     obj = rig.build_armature()
     action = rig.build_dense_action(obj, n_keys=args.keys)
@@ -415,6 +481,9 @@ def main(argv: list[str] | None = None) -> int:
         lines += edits_table(edits["dance"], f"(ii) dance take {rig.DANCE_TAKE.name}: {d_summary}",
                              args.reps_edits)
     lines.append("")
+    if not args.no_jitter:
+        lines += bench_jitter(ext, dance, d_source if dance is not None else None, args, chart_too=not args.no_chart)
+        lines.append("")
     ratio_text, ratios = ratio_lines(mapping, edits)
     lines += ratio_text
     lines += ["", "Notes: ours amplitude scales rotation channels only (its default); Blender's operators scale every "
@@ -426,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_chart:
         chart(ratios, OUTPUT_DIR / "bench.png")
     progress(f"{len(bpy.data.actions)} actions left in the file (copies are removed as the benchmark goes)")
-    progress(f"done; wrote {OUTPUT_DIR / 'bench.txt'}" + ("" if args.no_chart else " and bench.png"))
+    progress(f"done; wrote {OUTPUT_DIR / 'bench.txt'}" + ("" if args.no_chart else " and the charts"))
     print()
     print(text)
     return 0

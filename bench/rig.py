@@ -16,7 +16,8 @@ import numpy as np
 from bpy_extras import anim_utils
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DANCE_TAKE = REPO_ROOT.parent / "shared" / "data" / "mocap" / "bandai_dance-short_normal_001.bvh"
+MOCAP_DIR = REPO_ROOT.parent / "shared" / "data" / "mocap"
+DANCE_TAKE = MOCAP_DIR / "bandai_dance-short_normal_001.bvh"
 CHANNELS = (("rotation_quaternion", 4), ("location", 3), ("scale", 3))
 
 
@@ -123,10 +124,23 @@ def build_dense_action(obj: bpy.types.Object, n_keys: int = 2000, name: str = "B
 
 def import_dance(path: Path = DANCE_TAKE) -> bpy.types.Object | None:
     """The shared dance take imported with Blender's BVH importer (quaternions), or None if the file is absent."""
-    import addon_utils  # importable only once bpy is
-
     if not path.is_file():
         return None
+    return import_take(path)
+
+
+def mocap_takes(exclude: tuple[Path, ...] = (DANCE_TAKE,)) -> list[Path]:
+    """The shared mocap takes (*.bvh in MOCAP_DIR, sorted), without `exclude`; empty if the folder is absent."""
+    if not MOCAP_DIR.is_dir():
+        return []
+    skip = {p.resolve() for p in exclude}
+    return [p for p in sorted(MOCAP_DIR.glob("*.bvh")) if p.resolve() not in skip]
+
+
+def import_take(path: Path) -> bpy.types.Object:
+    """A BVH take imported with Blender's BVH importer (quaternion rotations), as a user imports it."""
+    import addon_utils  # importable only once bpy is
+
     addon_utils.enable("io_anim_bvh", default_set=True)
     before = set(bpy.data.objects.keys())
     result = bpy.ops.import_anim.bvh(filepath=str(path), rotate_mode='QUATERNION')

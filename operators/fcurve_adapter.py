@@ -10,6 +10,7 @@ can always be restored.
 
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass, field
 
@@ -26,6 +27,7 @@ _KEY_FLOATS = ("co", "handle_left", "handle_right")
 _KEY_INTS = ("interpolation", "easing", "handle_left_type", "handle_right_type")
 _KEY_EXTRA = (("type", np.int32), ("back", np.float32), ("amplitude", np.float32), ("period", np.float32))
 TENSION_PROP = "aesthetic_tension"
+STRUCTURE_PROP = "aesthetic_structure"
 ORIGINAL_PROP = "aesthetic_original"
 
 
@@ -346,6 +348,21 @@ def _write_tension(mapping: Mapping) -> None:
     mapping._tension_read = {k: v.copy() for k, v in now.items()}
 
 
+def read_structure(action) -> dict | None:
+    """The pose structure recorded with the action by an earlier edit (None if there is none or it is unreadable)."""
+    text = action.get(STRUCTURE_PROP)
+    if not isinstance(text, str):
+        return None
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
+
+
+def write_structure(action, structure: dict) -> None:
+    action[STRUCTURE_PROP] = json.dumps(structure, separators=(",", ":"))
+
+
 def restore_original(obj) -> bpy.types.Action:
     """Put the keys of the kept original back into the assigned action, exactly."""
     action, cb = channelbag_of(obj)
@@ -363,10 +380,11 @@ def restore_original(obj) -> bpy.types.Action:
         target = dst.get((fc.data_path, fc.array_index))
         if target is not None:
             _copy_keys(fc, target)
-    if TENSION_PROP in action:
-        del action[TENSION_PROP]
-    if TENSION_PROP in original:
-        action[TENSION_PROP] = original[TENSION_PROP]
+    for prop in (TENSION_PROP, STRUCTURE_PROP):
+        if prop in action:
+            del action[prop]
+        if prop in original:
+            action[prop] = original[prop]
     return action
 
 

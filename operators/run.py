@@ -14,7 +14,7 @@ import numpy as np
 
 from ..aesthetic_edits.hierarchy import Target
 from ..aesthetic_edits.properties import MovementProperty, apply_edits
-from ..aesthetic_edits.representation import Script, build_action
+from ..aesthetic_edits.representation import Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
 
 
@@ -52,8 +52,9 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions) ->
         if not set(options.bones) & set(rep.animated_bones()):
             raise fa.MappingError("None of the chosen bones is animated in action "
                                   f"'{mapping.action.name}'")
+    tolerance = np.radians(options.tolerance_deg)
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
-                          tolerance=np.radians(options.tolerance_deg))
+                          tolerance=tolerance, structure=fa.read_structure(mapping.action))
     target = Target.parse(options.label, [action.name], options.bones)
     if target.action is not None and not target.matches_action(action.name):
         raise ValueError(f"'{options.label}' names action '{target.action}', but the action is '{action.name}'")
@@ -71,5 +72,10 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions) ->
         return EditResult(0, [], notes, len(action.poses))
     fa.ensure_original(mapping.action)
     written = fa.write(mapping)
+    fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance))
     obj.update_tag(refresh={'OBJECT'})
+    end = max((float(t.times[-1]) for t in changed), default=None)
+    scene = obj.users_scene[0] if obj.users_scene else None
+    if end is not None and scene is not None and end > scene.frame_end:
+        notes.append(f"the motion now runs to frame {end:.1f}, past the scene's end ({scene.frame_end})")
     return EditResult(len(changed) + int(tension_changed), written, notes, len(action.poses))

@@ -379,3 +379,34 @@ def test_target_labels_parse():
     assert Target.parse("wave_*_1").cycle is None and Target.parse("wave_*_1").pose == 1
     with pytest.raises(ValueError):
         Target.parse("wave_x")
+
+
+def test_write_your_own_edit_as_the_readme_shows(tmp_path):
+    """The README's example edit, word for word, registers and works like the built-in ones."""
+    import importlib.util
+    import re
+    from pathlib import Path
+
+    from aesthetic_edits import edit_types, properties, register_edit
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = re.search(r"```python\n# aesthetic_edits/edits/damping.py\n(.*?)```", readme, re.S).group(1)
+    module_file = tmp_path / "damping.py"
+    module_file.write_text(code.replace("from ..properties", "from aesthetic_edits.properties").replace(
+        "from ._common", "from aesthetic_edits.edits._common"))
+    spec = importlib.util.spec_from_file_location("readme_damping", module_file)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    damping = module.Damping
+    try:
+        register_edit(damping)
+        assert edit_types()["damping"] is damping
+        v = np.zeros((3, 3))
+        v[:, 0] = [0.0, 1.0, 0.0]
+        track = make_track(0, "spine", "rotation_euler", [1, 11, 21], v)
+        action = build_action("x", UnderlyingRepresentation(humanoid(), [track], 24.0))
+        apply_edits(Script([action]), [(damping(amount=0.5), Target(pose=0))])
+        np.testing.assert_allclose(track.values[:, 0], [0.0, 0.5, 0.0])
+        assert damping(amount=0.0).is_neutral()
+    finally:
+        properties._REGISTRY.pop("damping", None)

@@ -227,3 +227,38 @@ def test_no_selection_is_refused(ext, bu, blender):
     with pytest.raises(RuntimeError, match="No pose bones selected"):
         call(blender, "amplitude", obj, bones=[], only_selected=True, factor=1.5)
     assert bu.differences(before, bu.snapshot(obj.animation_data.action)) == []
+
+
+def test_pose_structure_survives_a_succession(ext, bu, blender):
+    """A succession staggers the key columns poses were read from; the recorded structure keeps their labels."""
+    obj = keyed(bu)
+    assert call(blender, "succession", obj, only_selected=False, offsets="0.2, 0.3") == {"FINISHED"}
+    action = obj.animation_data.action
+    assert "aesthetic_structure" in action
+    fa, ae = ext.operators.fcurve_adapter, ext.aesthetic_edits
+    mapping = fa.read(obj)
+    again = ae.build_action(action.name, mapping.representation, mapping.markers,
+                            tolerance=np.radians(4.0), structure=fa.read_structure(action))
+    fresh = ae.build_action(action.name, fa.read(obj).representation, mapping.markers)
+    assert len(again.poses) == 2 and len(fresh.poses) > 2, "without the record the staggered keys look like poses"
+    # Per-pose offsets and pose labels still mean the animator's poses.
+    assert call(blender, "succession", obj, only_selected=False, offsets="0.1, 0.1") == {"FINISHED"}
+    before = bu.snapshot(action)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, target="Wave_0_1") == {"FINISHED"}
+    after = bu.snapshot(action)
+    changed = {k[1] for k in before if isinstance(k, tuple) and bu.differences({k: before[k]}, {k: after[k]})}
+    assert len(changed) >= 6, changed
+
+
+def test_hand_edited_keys_drop_the_recorded_structure(ext, bu, blender):
+    obj = keyed(bu)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.1) == {"FINISHED"}
+    for fc in bu.channelbag(obj).fcurves:  # the animator deletes the spine's second key by hand
+        if fc.data_path == 'pose.bones["spine"].rotation_euler':
+            fc.keyframe_points.remove(fc.keyframe_points[1])
+    fa, ae = ext.operators.fcurve_adapter, ext.aesthetic_edits
+    mapping = fa.read(obj)
+    action = obj.animation_data.action
+    assert ae.build_action(action.name, mapping.representation, mapping.markers, tolerance=np.radians(4.0),
+                           structure=fa.read_structure(action)).structure() == \
+        ae.build_action(action.name, fa.read(obj).representation, mapping.markers).structure()
