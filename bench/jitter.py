@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from bpy.types import Action, FCurve, Object
 
 SHORTEST_PERIOD = 4.0  # frames
+POP_MARGIN_DEG = 5.0  # a bone "pops" if its largest turn per frame grows by more than max(s, 1)x + this
 FLOOR_QUATERNION = (math.radians(0.05) / 2.0) ** 2
 FLOOR_ANGLE = math.radians(0.05) ** 2  # Euler / axis-angle components move the whole angle
 ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
@@ -57,10 +58,44 @@ JITTER_EDITS = (
 class CurveJitter:
     take: str
     curve: str
+    path: str
     hf_before: float
     hf_after: float
     ratio: float
     frame: float  # where the added high-frequency content is largest
+    turn: "BoneTurn | None" = None  # the bone's largest frame-to-frame turn, for quaternion curves
+
+
+@dataclass
+class BoneTurn:
+    """A quaternion bone's largest frame-to-frame rotation (degrees, sign-independent) before and after an edit."""
+
+    take: str
+    bone: str
+    before: float
+    after: float
+    frame: float  # the frame the largest turn after the edit ends on
+
+    def is_pop(self, scale: float) -> bool:
+        return self.after > max(scale, 1.0) * self.before + POP_MARGIN_DEG
+
+    def describe(self) -> str:
+        return f"largest turn/frame {self.before:.1f} -> {self.after:.1f} deg (frame {self.frame:g})"
+
+
+def largest_turn(q: np.ndarray) -> tuple[float, int]:
+    """(degrees, index of the later sample) of the largest rotation between consecutive (n, 4) quaternion samples;
+    q and -q are the same rotation, so a hemisphere flip of the curves is no turn."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    dot = np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0.0, 1.0)
+    angles = np.degrees(2.0 * np.arccos(dot))
+    i = int(np.argmax(angles))
+    return float(angles[i]), i + 1
+
+
+def hemisphere_flips(q: np.ndarray) -> int:
+    """How many times consecutive quaternion samples jump to the other hemisphere (q -> about -q)."""
+    return int((np.sum(q[1:] * q[:-1], axis=1) < 0.0).sum())
 
 
 def high_passed(values: np.ndarray) -> np.ndarray:
@@ -79,6 +114,12 @@ class EditJitter:
     curves: list[CurveJitter] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    turns: list[BoneTurn] = field(default_factory=list)
+    flips: dict[str, int] = field(default_factory=dict)  # take -> hemisphere flips in its source quaternion curves
+    scale: float = 1.0
+
+    def pops(self) -> list[BoneTurn]:
+        return [t for t in self.turns if t.is_pop(self.scale)]
 
     @property
     def ratios(self) -> np.ndarray:
@@ -147,8 +188,11 @@ def measure_edit(ext: ModuleType, obj: Object, source: Action, take: str, spec: 
     finally:
         result.seconds += time.perf_counter() - t0
     result.takes_run += 1
+    result.scale = spec.scale
     changed = 0
     after_curves = {(fc.data_path, fc.array_index): fc for fc in rig.fcurves_of(obj)}
+    after_samples = dict(before)
+    added: list[CurveJitter] = []
     for key, old in keys_before.items():
         fc = after_curves.get(key)
         if fc is None:
@@ -160,42 +204,72 @@ def measure_edit(ext: ModuleType, obj: Object, source: Action, take: str, spec: 
         changed += 1
         floor = FLOOR_QUATERNION if key[0].endswith("rotation_quaternion") else FLOOR_ANGLE
         hf_before = measure.high_frequency_energy(before[key], SHORTEST_PERIOD)
-        after = _samples(fc, frames)
+        after = after_samples[key] = _samples(fc, frames)
         hf_after = measure.high_frequency_energy(after, SHORTEST_PERIOD)
         ratio = hf_after / (spec.scale ** 2 * hf_before + floor)
-        added = np.abs(high_passed(after)) - spec.scale * np.abs(high_passed(before[key]))
-        result.curves.append(CurveJitter(take, curve_name(fc), hf_before, hf_after, ratio,
-                                         frames[int(np.argmax(added))]))
+        more = np.abs(high_passed(after)) - spec.scale * np.abs(high_passed(before[key]))
+        added.append(CurveJitter(take, curve_name(fc), key[0], hf_before, hf_after, ratio,
+                                 frames[int(np.argmax(more))]))
+    turns: dict[str, BoneTurn] = {}
+    flips = 0
+    for path in sorted({k[0] for k in before if k[0].endswith("rotation_quaternion")}):
+        keys4 = [(path, i) for i in range(4)]
+        if not all(k in before for k in keys4):
+            continue
+        q_before = np.stack([before[k] for k in keys4], axis=1)
+        flips += hemisphere_flips(q_before)
+        if not any(c.path == path for c in added):
+            continue
+        turn_before, _ = largest_turn(q_before)
+        turn_after, i = largest_turn(np.stack([after_samples[k] for k in keys4], axis=1))
+        bone = curve_name(after_curves[keys4[0]]).rsplit(" ", 1)[0]
+        turns[path] = BoneTurn(take, bone, turn_before, turn_after, frames[i])
+    result.flips[take] = flips
+    for c in added:
+        c.turn = turns.get(c.path)
+    result.curves += added
+    result.turns += turns.values()
     if changed:
         result.takes_changed += 1
     elif report.notes:
         result.notes.append(f"{take}: nothing changed ({'; '.join(report.notes)})")
 
 
-def table(results: dict[str, EditJitter], n_takes: int, dance: EditJitter | None, floor_note: bool = True
-          ) -> list[str]:
+def table(results: dict[str, EditJitter], n_takes: int, dance: EditJitter | None) -> list[str]:
     width = 36
-    lines = [f"  {'edit':<{width}} {'takes':>7} {'curves':>6} {'median':>7} {'p90':>7} {'max':>8} {'>2':>4}  "
-             "worst curve (take; its HF before -> after; frame where most was added)"]
-
-    def row(label: str, r: EditJitter, takes: int) -> str:
+    rows = [(r, n_takes) for r in results.values()] + ([(dance, 1)] if dance is not None else [])
+    lines = [f"  {'edit':<{width}} {'takes':>7} {'curves':>6} {'median':>7} {'p90':>7} {'max':>8} {'>2':>4}",
+             "      worst curve (take): HF before -> after, frame where most was added; its bone's largest turn"]
+    for r, takes in rows:
         med, p90, top = r.stats()
+        lines.append(f"  {r.label:<{width}} {r.takes_changed:>3}/{takes:<3} {len(r.curves):>6} {med:7.2f} {p90:7.2f} "
+                     f"{top:8.2f} {r.above(2.0):>4}")
         worst = r.worst
-        where = (f"{worst.curve} ({worst.take}; {worst.hf_before:.1e} -> {worst.hf_after:.1e}; "
-                 f"frame {worst.frame:g})" if worst is not None else "-")
-        return (f"  {label:<{width}} {r.takes_changed:>3}/{takes:<3} {len(r.curves):>6} {med:7.2f} {p90:7.2f} "
-                f"{top:8.2f} {r.above(2.0):>4}  {where}")
-
-    for r in results.values():
-        lines.append(row(r.label, r, n_takes))
-    if dance is not None:
-        lines.append(row(dance.label, dance, 1))
-    notes = [n for r in list(results.values()) + ([dance] if dance else []) for n in r.notes]
+        if worst is not None:
+            turn = f"; {worst.turn.describe()}" if worst.turn is not None else ""
+            lines.append(f"      {worst.curve} ({worst.take}): {worst.hf_before:.1e} -> {worst.hf_after:.1e}, "
+                         f"frame {worst.frame:g}{turn}")
+    lines += ["  takes: changed/run; curves: rotation F-curves whose keys the edit changed; ratio = HF_after / "
+              f"(s^2 HF_before + floor), floor {FLOOR_QUATERNION:.2e};",
+              "  1.0 = no jitter added, below 1 = smoothed or HF_before under the floor; >2: curves with a ratio above 2",
+              "",
+              "  Pops: largest frame-to-frame turn of each quaternion bone the edit changed (q and -q alike), before and "
+              f"after; a pop: after > max(s, 1) x before + {POP_MARGIN_DEG:g} deg",
+              f"  {'edit':<{width}} {'bones':>6} {'pops':>5}  worst (take): largest turn per frame before -> after"]
+    for r, _ in rows:
+        pops = sorted(r.pops(), key=lambda t: t.after - max(r.scale, 1.0) * t.before, reverse=True)
+        shown = "; ".join(f"{t.bone} ({t.take}) {t.before:.1f} -> {t.after:.1f} deg at frame {t.frame:g}"
+                          for t in pops[:2])
+        lines.append(f"  {r.label:<{width}} {len(r.turns):>6} {len(pops):>5}  {shown or '-'}")
+    flips = {}
+    for r, _ in rows:
+        flips.update(r.flips)
+    flipped = {take: n for take, n in sorted(flips.items()) if n}
+    if flipped:
+        lines.append("  source quaternion curves jump to the other hemisphere (q -> -q between frames, as imported): "
+                     + ", ".join(f"{take} {n}x" for take, n in flipped.items()))
+    notes = [n for r, _ in rows for n in r.notes]
     lines += [f"  note: {n}" for n in notes]
-    if floor_note:
-        lines.append("  takes: changed/run; curves: rotation F-curves whose keys the edit changed; ratio = HF_after / "
-                     f"(s^2 HF_before + floor), floor {FLOOR_QUATERNION:.2e};")
-        lines.append("  1.0 = no jitter added, below 1 = smoothed (or HF_before below the floor); >2: curves above 2")
     return lines
 
 

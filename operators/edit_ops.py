@@ -12,7 +12,9 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
 from ..aesthetic_edits.edits import Amplitude, Extent, Succession, Tension
+from ..aesthetic_edits.limbs import ArmChain
 from ..aesthetic_edits.properties import Ramp
+from ..aesthetic_edits.skeleton import side_of
 from . import fcurve_adapter as fa
 from .run import EditOptions, apply_to_object
 
@@ -67,7 +69,7 @@ class _AestheticEdit:
     def make_edit(self):
         raise NotImplementedError
 
-    def value(self, start: float, end: float):
+    def intensity(self, start: float, end: float):
         return start if self.ramp == 'NONE' else Ramp(start, end, self.ramp.lower())
 
     def execute(self, context):
@@ -109,7 +111,7 @@ class AESTHETIC_OT_succession(_AestheticEdit, bpy.types.Operator):
     root: StringProperty(name="Root Joint", default="", description="Joint the succession starts from")
 
     def make_edit(self):
-        offset = self.value(self.offset, self.offset_to)
+        offset = self.intensity(self.offset, self.offset_to)
         if self.offsets.strip():
             offset = ("per_pose", [float(x) for x in self.offsets.replace(";", ",").split(",") if x.strip()])
         return _SuccessionByPose(direction=self.direction, offset=offset, root=self.root)
@@ -157,7 +159,7 @@ class AESTHETIC_OT_amplitude(_AestheticEdit, bpy.types.Operator):
                                    description="Scale location channels too (rotations only by default)")
 
     def make_edit(self):
-        return Amplitude(factor=self.value(self.factor, self.factor_to), reference=self.reference or "AVERAGE",
+        return Amplitude(factor=self.intensity(self.factor, self.factor_to), reference=self.reference or "AVERAGE",
                          channels="ROTATION_LOCATION" if self.include_location else "ROTATION")
 
 
@@ -173,9 +175,21 @@ class AESTHETIC_OT_extent(_AestheticEdit, bpy.types.Operator):
     factor: FloatProperty(name="Factor", default=1.0, min=0.0, max=5.0, soft_max=2.0, step=5,
                           description="1 no change, less than 1 nearer, more than 1 farther")
     factor_to: FloatProperty(name="Ramp To", default=1.0, min=0.0, max=5.0, soft_max=2.0, step=5)
+    arm_chains: StringProperty(name="Arm Chains", default="",
+                               description="Override the arms found by name: 'upper, forearm, hand' per arm, arms "
+                                           "separated by ';' (hand optional), e.g. 'Arm.L, Elbow.L, Wrist.L'")
 
     def make_edit(self):
-        return Extent(method=self.method, factor=self.value(self.factor, self.factor_to))
+        chains = None
+        if self.arm_chains.strip():
+            chains = []
+            for i, part in enumerate(p for p in self.arm_chains.split(";") if p.strip()):
+                names = [n.strip() for n in part.split(",") if n.strip()]
+                if len(names) not in (2, 3):
+                    raise ValueError(f"arm chain '{part.strip()}' needs 'upper, forearm[, hand]'")
+                chains.append(ArmChain(side=side_of(names[0]) or str(i), upper=names[0], fore=names[1],
+                                       hand=names[2] if len(names) == 3 else None))
+        return Extent(method=self.method, factor=self.intensity(self.factor, self.factor_to), chains=chains)
 
 
 class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):
@@ -184,11 +198,11 @@ class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):
     bl_idname = "aesthetic.tension"
     bl_label = "Tension"
 
-    value_: FloatProperty(name="Tension", default=0.5, min=0.0, max=1.0)
+    value: FloatProperty(name="Tension", default=0.5, min=0.0, max=1.0, description="0 relaxed, 1 stiff")
     value_to: FloatProperty(name="Ramp To", default=0.5, min=0.0, max=1.0)
 
     def make_edit(self):
-        return Tension(value=self.value(self.value_, self.value_to))
+        return Tension(value=self.intensity(self.value, self.value_to))
 
 
 class AESTHETIC_OT_restore_original(bpy.types.Operator):

@@ -410,3 +410,12 @@ def test_write_your_own_edit_as_the_readme_shows(tmp_path):
         assert damping(amount=0.0).is_neutral()
     finally:
         properties._REGISTRY.pop("damping", None)
+
+
+def test_reach_refuses_zero_length_arm_bones():
+    rep, action = posed_humanoid(seed=1)
+    rep.skeleton.lengths[rep.skeleton.index("forearm.L")] = 0.0
+    before = state(action)
+    with pytest.raises(ValueError, match="zero length"):
+        run(action, Extent(method="REACH", factor=0.8))
+    assert same(before, state(action))

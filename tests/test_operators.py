@@ -40,7 +40,7 @@ def call(bpy, op, obj, bones=None, **props):
 
 def strong(op):
     return {"succession": dict(offset=0.2), "amplitude": dict(factor=1.5), "extent": dict(factor=0.5),
-            "tension": dict(value_=0.9)}[op]
+            "tension": dict(value=0.9)}[op]
 
 
 def test_operators_registered_with_stable_names(ext, blender):
@@ -56,7 +56,7 @@ def test_operators_registered_with_stable_names(ext, blender):
     assert {"offset", "only_selected", "target"} <= set(props("succession").keys())
     assert {"factor", "reference"} <= set(props("amplitude").keys())
     assert props("extent")["method"].enum_items.keys() == ["SHOULDER", "REACH"] and "factor" in props("extent")
-    assert "value_" in props("tension")
+    assert "value" in props("tension")
 
 
 @pytest.mark.parametrize("op", OPS)
@@ -95,7 +95,7 @@ def test_restore_original_is_bit_exact_after_several_edits(ext, bu, blender, tmp
     before = bu.snapshot(action)
     assert call(blender, "amplitude", obj, only_selected=False, factor=1.7) == {"FINISHED"}
     assert call(blender, "succession", obj, only_selected=False, offsets="0.2, 0.3") == {"FINISHED"}
-    assert call(blender, "tension", obj, only_selected=False, value_=0.2) == {"FINISHED"}
+    assert call(blender, "tension", obj, only_selected=False, value=0.2) == {"FINISHED"}
     assert bu.differences(before, bu.snapshot(action), ignore_props=True)
     path = tmp_path / "edited.blend"
     blender.ops.wm.save_as_mainfile(filepath=str(path))  # the original survives a save (fake user)
@@ -262,3 +262,45 @@ def test_hand_edited_keys_drop_the_recorded_structure(ext, bu, blender):
     assert ae.build_action(action.name, mapping.representation, mapping.markers, tolerance=np.radians(4.0),
                            structure=fa.read_structure(action)).structure() == \
         ae.build_action(action.name, fa.read(obj).representation, mapping.markers).structure()
+
+
+def test_amplitude_respects_limit_rotation_constraints(ext, bu, blender):
+    obj = keyed(bu)
+    pb = obj.pose.bones["forearm.L"]  # Euler ZXY, keyed 0 -> 40 deg about X
+    con = pb.constraints.new('LIMIT_ROTATION')
+    con.owner_space = 'LOCAL'
+    con.use_limit_x, con.min_x, con.max_x = True, np.radians(-5), np.radians(45)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=3.0) == {"FINISHED"}
+    fx = next(f for f in bu.channelbag(obj).fcurves if f.data_path == 'pose.bones["forearm.L"].rotation_euler'
+              and f.array_index == 0)
+    xs = np.array([k.co.y for k in fx.keyframe_points])
+    assert np.degrees(xs.max()) == pytest.approx(45, abs=1e-3) and np.degrees(xs.min()) >= -5 - 1e-3
+
+
+def test_extent_arm_chains_can_be_named(ext, bu, blender):
+    rig = [("hips", None, (0, 0, 1.0), (0, 0, 1.2), "QUATERNION"),
+           ("chest", "hips", (0, 0, 1.2), (0, 0, 1.5), "QUATERNION"),
+           ("bone_a.L", "chest", (0.2, 0, 1.45), (0.5, 0, 1.45), "QUATERNION"),
+           ("bone_b.L", "bone_a.L", (0.5, 0, 1.45), (0.75, 0, 1.45), "QUATERNION")]
+    obj = bu.make_rig("Odd", rig)
+    bu.new_action(obj, "Reach")
+    frames = np.array([1, 10, 20], float)
+    bent = [[1, 0, 0, 0], [0.92388, 0.38268, 0, 0], [0.86603, 0.5, 0, 0]]
+    bu.key_bone(obj, "bone_a.L", frames, [[1, 0, 0, 0], [0.96593, 0, 0, 0.25882], [1, 0, 0, 0]])
+    bu.key_bone(obj, "bone_b.L", frames, bent)
+    with pytest.raises(RuntimeError, match="no arm chains found"):
+        call(blender, "extent", obj, only_selected=False, method="REACH", factor=0.8)
+    with pytest.raises(RuntimeError, match="no bone"):
+        call(blender, "extent", obj, only_selected=False, method="REACH", factor=0.8, arm_chains="nope.L, bone_b.L")
+    import blendutil
+
+    before = blendutil.evaluated_matrices(obj, frames, ["bone_a.L", "bone_b.L"])
+    assert call(blender, "extent", obj, only_selected=False, method="REACH", factor=0.8,
+                arm_chains="bone_a.L, bone_b.L") == {"FINISHED"}
+    after = blendutil.evaluated_matrices(obj, frames, ["bone_a.L", "bone_b.L"])
+
+    def reach(m):  # shoulder to the forearm's tail (no hand bone)
+        tail = m[:, 1] @ np.array([0, obj.data.bones["bone_b.L"].length, 0, 1])
+        return np.linalg.norm(tail[:, :3] - m[:, 0, :3, 3], axis=1)
+
+    assert reach(after).mean() == pytest.approx(0.8 * reach(before).mean(), rel=0.01)

@@ -49,6 +49,9 @@ class Extent(MovementProperty):
                 continue
             rep = action.representation
             chains = self["chains"] or find_arm_chains(rep.skeleton)
+            missing = [b for c in chains for b in c.bones if b not in rep.skeleton]
+            if missing:
+                raise ValueError(f"no bone(s) named {', '.join(missing)} for the arm chains")
             if not chains:
                 raise ValueError("no arm chains found on this rig; name them (upper arm, forearm, hand)")
             factor = per_pose(self["factor"], action, target.pose_mask(action))
