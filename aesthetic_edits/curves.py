@@ -520,7 +520,6 @@ def evaluate(
     amp_k = _per_key(amplitude, DEFAULT_AMPLITUDE, n)
     per_k = _per_key(period, DEFAULT_PERIOD, n)
     x = co32[:, 0]
-    y = co32[:, 1]
     linear = extrapolation == "LINEAR"
 
     out = np.empty(f.shape, dtype=np.float32)

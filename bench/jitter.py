@@ -75,12 +75,14 @@ class BoneTurn:
     before: float
     after: float
     frame: float  # the frame the largest turn after the edit ends on
+    frame_before: float  # the frame the largest turn before the edit ends on
 
     def is_pop(self, scale: float) -> bool:
         return self.after > max(scale, 1.0) * self.before + POP_MARGIN_DEG
 
     def describe(self) -> str:
-        return f"largest turn/frame {self.before:.1f} -> {self.after:.1f} deg (frame {self.frame:g})"
+        return (f"largest turn/frame {self.before:.1f} deg (frame {self.frame_before:g}) -> {self.after:.1f} deg "
+                f"(frame {self.frame:g})")
 
 
 def largest_turn(q: np.ndarray) -> tuple[float, int]:
@@ -220,10 +222,10 @@ def measure_edit(ext: ModuleType, obj: Object, source: Action, take: str, spec: 
         flips += hemisphere_flips(q_before)
         if not any(c.path == path for c in added):
             continue
-        turn_before, _ = largest_turn(q_before)
+        turn_before, j = largest_turn(q_before)
         turn_after, i = largest_turn(np.stack([after_samples[k] for k in keys4], axis=1))
         bone = curve_name(after_curves[keys4[0]]).rsplit(" ", 1)[0]
-        turns[path] = BoneTurn(take, bone, turn_before, turn_after, frames[i])
+        turns[path] = BoneTurn(take, bone, turn_before, turn_after, frames[i], frames[j])
     result.flips[take] = flips
     for c in added:
         c.turn = turns.get(c.path)
@@ -255,12 +257,15 @@ def table(results: dict[str, EditJitter], n_takes: int, dance: EditJitter | None
               "",
               "  Pops: largest frame-to-frame turn of each quaternion bone the edit changed (q and -q alike), before and "
               f"after; a pop: after > max(s, 1) x before + {POP_MARGIN_DEG:g} deg",
-              f"  {'edit':<{width}} {'bones':>6} {'pops':>5}  worst (take): largest turn per frame before -> after"]
+              f"  {'edit':<{width}} {'bones':>6} {'pops':>5}  worst two (take)"]
     for r, _ in rows:
         pops = sorted(r.pops(), key=lambda t: t.after - max(r.scale, 1.0) * t.before, reverse=True)
-        shown = "; ".join(f"{t.bone} ({t.take}) {t.before:.1f} -> {t.after:.1f} deg at frame {t.frame:g}"
-                          for t in pops[:2])
-        lines.append(f"  {r.label:<{width}} {len(r.turns):>6} {len(pops):>5}  {shown or '-'}")
+        shown = "; ".join(f"{t.bone} ({t.take}) {t.describe()}" for t in pops[:2])
+        by_take: dict[str, int] = {}
+        for t in pops:
+            by_take[t.take] = by_take.get(t.take, 0) + 1
+        where = f" (pops per take: {', '.join(f'{k} {v}' for k, v in sorted(by_take.items()))})" if pops else ""
+        lines.append(f"  {r.label:<{width}} {len(r.turns):>6} {len(pops):>5}  {shown or '-'}{where}")
     flips = {}
     for r, _ in rows:
         flips.update(r.flips)

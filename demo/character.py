@@ -117,7 +117,8 @@ def _bone_table():
         rows.append((name, head, tail, parent, connected, zhint))
     for name, head, tail, parent, connected, zhint in _BONES:
         if name.endswith(".L"):
-            mx = lambda v: (-v[0], v[1], v[2])
+            def mx(v):
+                return (-v[0], v[1], v[2])
             rows.append((_mirror_name(name), mx(head), mx(tail), _mirror_name(parent), connected,
                          None if zhint is None else mx(zhint)))
     return rows
@@ -458,11 +459,14 @@ def make_twist(obj: bpy.types.Object, repetitions: int = 6, frames_per_pose: int
     frame = 1
     for _ in range(repetitions):
         cycles.append(frame)
-        keys.append((frame, left)); locs.append((frame, left_loc))
+        keys.append((frame, left))
+        locs.append((frame, left_loc))
         frame += frames_per_pose
-        keys.append((frame, right)); locs.append((frame, right_loc))
+        keys.append((frame, right))
+        locs.append((frame, right_loc))
         frame += frames_per_pose
-    keys.append((frame, left)); locs.append((frame, left_loc))
+    keys.append((frame, left))
+    locs.append((frame, left_loc))
     act = new_action(obj, "Twist")
     key_pose_sequence(obj, act, keys, locations=locs)
     add_pose_markers(act, [(f, "cycle") for f in cycles])
@@ -502,7 +506,7 @@ def make_twitch(obj: bpy.types.Object) -> bpy.types.Action:
     seq = [(1, "open", open_pose, zero), (14, "tilt_right", right, right_loc), (28, "tilt_left", left, left_loc),
            (42, "tilt_right", right, right_loc), (56, "tilt_left", left, left_loc), (73, "open", open_pose, zero)]
     act = new_action(obj, "Twitch")
-    key_pose_sequence(obj, act, [(f, p) for f, _, p, _ in seq], locations=[(f, l) for f, _, _, l in seq])
+    key_pose_sequence(obj, act, [(f, p) for f, _, p, _ in seq], locations=[(f, loc) for f, _, _, loc in seq])
     add_pose_markers(act, [(f, n) for f, n, _, _ in seq])
     _set_range(scene, [1, 73])
     return act

@@ -126,9 +126,14 @@ def _figure_segments(pos: dict[str, np.ndarray], i: int, face: np.ndarray | None
     """(p0, p1, width_m, color) 3D capsules and (centre, radius, color) discs for frame index i.
 
     ``face`` is the head's forward direction (world), used to place a nose so the facing reads in every view."""
-    H = lambda b: pos[b][i, 0]
-    T = lambda b: pos[b][i, 1]
-    lerp = lambda b, t: H(b) + t * (T(b) - H(b))
+    def H(b):
+        return pos[b][i, 0]
+
+    def T(b):
+        return pos[b][i, 1]
+
+    def lerp(b, t):
+        return H(b) + t * (T(b) - H(b))
     segs = [
         # torso: pelvis, belly and rib cage capsules, kept below the shoulder line
         (lerp("hips", 0.15), T("hips"), 0.24, _BODY),

@@ -10,8 +10,6 @@ from hypothesis import strategies as st
 
 import rigs
 
-INTERP = {"CONSTANT": 0, "LINEAR": 1, "BEZIER": 2, "SINE": 3, "QUAD": 4, "BACK": 9, "ELASTIC": 11}
-
 
 @pytest.fixture
 def bu(scene):
@@ -32,7 +30,8 @@ def keyed_rig(bu, seed: int = 0):
     q[q[:, 0] < 0] *= -1
     bu.key_bone(obj, "hips", frames, q, interpolation=[2, 1, 0, 2, 3, 2], handle_type=4)
     bu.key_bone(obj, "hips", frames, rng.normal(size=(n, 3)), channel="location", interpolation=1)
-    bu.key_bone(obj, "spine", frames, rng.normal(size=(n, 3)), interpolation=[9, 11, 4, 2, 2, 0], easing=[0, 1, 2, 3, 0, 1])
+    bu.key_bone(obj, "spine", frames, rng.normal(size=(n, 3)), interpolation=[9, 11, 4, 2, 2, 0],
+                easing=[0, 1, 2, 3, 0, 1])
     bu.key_bone(obj, "neck", frames, np.c_[rng.uniform(0, 1, n), rng.normal(size=(n, 3))], handle_type=1)
     bu.key_bone(obj, "forearm.L", frames, rng.normal(size=(n, 3)), handle_type=[0, 3, 2, 1, 4, 0],
                 key_type=[0, 1, 2, 3, 4, 0])
