@@ -191,6 +191,23 @@ def quat_log(q: ArrayLike) -> FloatArray:
     return v * factor[..., None]
 
 
+def log_make_continuous(v: ArrayLike) -> FloatArray:
+    """A time series of rotation vectors (quat_log) made continuous along axis 0.
+
+    quat_log always takes the short path, so a rotation passing through a half turn flips its vector from +pi to -pi
+    about the axis, and scaling the series would then jump. Between such flips the equivalent long-way vector
+    `v - 2 pi v/|v|` is used instead.
+    """
+    v = np.array(_as_float(v), copy=True)
+    if len(v) < 2:
+        return v
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    other = np.where(norm > 0, v * (1.0 - 2.0 * np.pi / np.maximum(norm, 1e-300)), v)
+    jump = np.linalg.norm(np.diff(v, axis=0), axis=-1) > np.pi
+    flipped = np.concatenate([[0], np.cumsum(jump)]) % 2 == 1
+    return np.where(flipped[:, None], other, v)
+
+
 def quat_exp(v: ArrayLike) -> FloatArray:
     """Unit quaternion of a rotation vector (inverse of quat_log); stable near zero."""
     v = _as_float(v)

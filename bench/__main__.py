@@ -408,8 +408,11 @@ def bench_jitter(ext: ModuleType, dance: Object | None, dance_source: Action | N
         dance_result = jitter.EditJitter(f"{spec.label}, dance take only")
         jitter.measure_edit(ext, dance, dance_source, rig.DANCE_TAKE.stem, spec, dance_result)
         rig.fresh_copy(dance, dance_source)
+    fps = rig.bpy.context.scene.render.fps / rig.bpy.context.scene.render.fps_base
     lines = [title, f"  {len(takes)} takes ({total_frames:,} frames; every take in {rig.MOCAP_DIR.name}/ but "
-                    f"{rig.DANCE_TAKE.name}, which gets one edit only), each edit on a fresh copy of the take's action"]
+                    f"{rig.DANCE_TAKE.name}, which gets one edit only), each edit on a fresh copy of the take's action;",
+             f"  the scene runs at {fps:g} fps (the importer keeps one key per BVH frame), so 0.1 s is {0.1 * fps:g} "
+             "frames; samples at every integer frame with fcurve.evaluate"]
     lines += jitter.table(results, len(takes), dance_result)
     if chart_too:
         OUTPUT_DIR.mkdir(exist_ok=True)

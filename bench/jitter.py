@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from bpy.types import Action, FCurve, Object
 
 SHORTEST_PERIOD = 4.0  # frames
+TEXTURED = 10.0  # curves with HF_before above 10x the floor also get the ratio without the floor
 POP_MARGIN_DEG = 5.0  # a bone "pops" if its largest turn per frame grows by more than max(s, 1)x + this
 FLOOR_QUATERNION = (math.radians(0.05) / 2.0) ** 2
 FLOOR_ANGLE = math.radians(0.05) ** 2  # Euler / axis-angle components move the whole angle
@@ -126,6 +127,12 @@ class EditJitter:
     @property
     def ratios(self) -> np.ndarray:
         return np.array([c.ratio for c in self.curves])
+
+    def textured(self) -> np.ndarray:
+        """HF_after / (s^2 HF_before), no floor, of the curves with real high-frequency content to start with
+        (HF_before above TEXTURED x floor): whether the edit keeps, adds to or smooths away the mocap's own jitter."""
+        return np.array([c.hf_after / (self.scale ** 2 * c.hf_before) for c in self.curves
+                         if c.hf_before > TEXTURED * FLOOR_QUATERNION])
 
     def above(self, threshold: float) -> int:
         return int((self.ratios > threshold).sum())
@@ -240,12 +247,15 @@ def measure_edit(ext: ModuleType, obj: Object, source: Action, take: str, spec: 
 def table(results: dict[str, EditJitter], n_takes: int, dance: EditJitter | None) -> list[str]:
     width = 36
     rows = [(r, n_takes) for r in results.values()] + ([(dance, 1)] if dance is not None else [])
-    lines = [f"  {'edit':<{width}} {'takes':>7} {'curves':>6} {'median':>7} {'p90':>7} {'max':>8} {'>2':>4}",
+    lines = [f"  {'edit':<{width}} {'takes':>7} {'curves':>6} {'median':>7} {'p90':>7} {'max':>8} {'>2':>4}   "
+             f"| {'HF>10fl':>7} {'median':>7} {'p90':>7}",
              "      worst curve (take): HF before -> after, frame where most was added; its bone's largest turn"]
     for r, takes in rows:
         med, p90, top = r.stats()
+        tex = r.textured()
+        tex_stats = (f"{np.median(tex):7.2f} {np.percentile(tex, 90):7.2f}" if len(tex) else f"{'-':>7} {'-':>7}")
         lines.append(f"  {r.label:<{width}} {r.takes_changed:>3}/{takes:<3} {len(r.curves):>6} {med:7.2f} {p90:7.2f} "
-                     f"{top:8.2f} {r.above(2.0):>4}")
+                     f"{top:8.2f} {r.above(2.0):>4}   | {len(tex):>7} {tex_stats}")
         worst = r.worst
         if worst is not None:
             turn = f"; {worst.turn.describe()}" if worst.turn is not None else ""
@@ -253,7 +263,9 @@ def table(results: dict[str, EditJitter], n_takes: int, dance: EditJitter | None
                          f"frame {worst.frame:g}{turn}")
     lines += ["  takes: changed/run; curves: rotation F-curves whose keys the edit changed; ratio = HF_after / "
               f"(s^2 HF_before + floor), floor {FLOOR_QUATERNION:.2e};",
-              "  1.0 = no jitter added, below 1 = smoothed or HF_before under the floor; >2: curves with a ratio above 2",
+              "  1.0 = no jitter added, below 1 = smoothed or HF_before under the floor; >2: curves with a ratio above 2;",
+              f"  right of |: the curves with HF_before > {TEXTURED:g} x floor (real mocap jitter to start with), "
+              "ratio HF_after / (s^2 HF_before) without the floor",
               "",
               "  Pops: largest frame-to-frame turn of each quaternion bone the edit changed (q and -q alike), before and "
               f"after; a pop: after > max(s, 1) x before + {POP_MARGIN_DEG:g} deg",
@@ -301,7 +313,7 @@ def chart(results: dict[str, EditJitter], dance: EditJitter | None, path: Path) 
     ax.set_xlabel("jitter ratio  HF_after / (s² HF_before + floor), per changed rotation curve")
     ax.set_title("Aesthetic Edits on mocap: high-frequency energy (periods < 4 frames)", fontsize=9)
     ax.set_xlim(0, max(p90 + med + [1.0]) * 1.25)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -84,11 +84,15 @@ class _AestheticEdit:
                 self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")
                 return {'CANCELLED'}
         options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable)
+        wm = context.window_manager
+        wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
         try:
-            result = apply_to_object(obj, [self.make_edit()], options)
+            result = apply_to_object(obj, [self.make_edit()], options, progress=lambda f: wm.progress_update(100 * f))
         except (fa.MappingError, ValueError, KeyError) as error:
             self.report({'ERROR'}, str(error).strip("'\""))
             return {'CANCELLED'}
+        finally:
+            wm.progress_end()
         self.report({'INFO'}, result.summary(self.bl_label))
         return {'FINISHED'}
 

@@ -8,6 +8,7 @@ failed one leaves the action bit-identical.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,9 +42,14 @@ class EditResult:
         return f"{what}: {len(self.written)} channel(s) edited over {self.poses} pose(s){extra}"
 
 
-def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions) -> EditResult:
-    """Apply edits to the object's assigned action. Raises fa.MappingError or ValueError; then nothing changed."""
+def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
+                    progress: Callable[[float], None] | None = None) -> EditResult:
+    """Apply edits to the object's assigned action. Raises fa.MappingError or ValueError; then nothing changed.
+
+    `progress`, if given, is called with the fraction done (reading, finding poses, editing, writing)."""
+    step = progress or (lambda fraction: None)
     mapping = fa.read(obj, skip_unusable=options.skip_unusable)
+    step(0.25)
     rep = mapping.representation
     if options.bones is not None:
         unknown = sorted(set(options.bones) - set(rep.skeleton.names))
@@ -55,6 +61,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions) ->
     tolerance = np.radians(options.tolerance_deg)
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
                           tolerance=tolerance, structure=fa.read_structure(mapping.action))
+    step(0.4)
     target = Target.parse(options.label, [action.name], options.bones)
     if target.action is not None and not target.matches_action(action.name):
         raise ValueError(f"'{options.label}' names action '{target.action}', but the action is '{action.name}'")
@@ -62,6 +69,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions) ->
         raise ValueError(f"'{options.label}' matches no pose of '{action.name}' "
                          f"({len(action.poses)} poses, labels like {action.poses[0].label if action.poses else '-'})")
     reports = apply_edits(Script([action]), [(edit, target) for edit in edits])
+    step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]
     tension_changed = any(r.edit == "tension" and r.tracks_changed for r in reports)
     for track in changed:

@@ -419,3 +419,18 @@ def test_reach_refuses_zero_length_arm_bones():
     with pytest.raises(ValueError, match="zero length"):
         run(action, Extent(method="REACH", factor=0.8))
     assert same(before, state(action))
+
+
+def test_shoulder_extent_keeps_euler_arms_continuous():
+    """Euler keys near the +-180 degree wrap stay continuous (no jump to the other branch)."""
+    rep, _ = posed_humanoid(seed=3)
+    chain = next(c for c in find_arm_chains(rep.skeleton) if c.side == "L")
+    frames = np.arange(1, 41, dtype=float)
+    euler = np.stack([np.radians(170 + 20 * np.sin(frames / 6)), 0.3 * np.cos(frames / 5),
+                      np.radians(60) + 0 * frames], axis=1)
+    euler = rot.euler_make_continuous(euler, "XYZ")
+    track = make_track(0, chain.upper, "rotation_euler", frames, euler)
+    action = build_action("x", UnderlyingRepresentation(rep.skeleton, [track], 24.0))
+    run(action, Extent(factor=0.6))
+    assert not np.array_equal(track.values, euler)
+    assert np.abs(np.diff(track.values, axis=0)).max() < np.radians(30), "no wrap jumps"

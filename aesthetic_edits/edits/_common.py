@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import rotations as rot
 from ..hierarchy import Action, Target
-from ..tracks import CONSTANT, Track
+from ..tracks import CONSTANT, EULER_ORDERS, Track
 
 MIN_SPACING = 0.1  # frames: the closest a hold is squeezed; Blender merges keys that share a frame
 
@@ -54,6 +54,26 @@ def from_quaternions(track: Track, q: np.ndarray, reference: np.ndarray) -> np.n
     return rot.quat_to_rotation_mode(q, track.dof.rotation_mode, compat=reference)
 
 
+def rotations_into(track: Track, rows: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Track values for `rows` (sorted key indices) rotated to `q`, in the track's rotation mode.
+
+    An Euler curve must stay continuous key to key: each run of edited keys starts closest to the unedited key
+    before it (or to its own old value at the start of the track) and then follows itself, so a large edit never
+    jumps to the other Euler solution half way. Quaternion signs follow the keys' old signs.
+    """
+    rows = np.asarray(rows)
+    out = from_quaternions(track, q, track.values[rows])
+    if track.dof.rotation_mode not in EULER_ORDERS or len(rows) == 0:
+        return out
+    breaks = np.flatnonzero(np.diff(rows) > 1) + 1
+    for run in np.split(np.arange(len(rows)), breaks):
+        first = rows[run[0]]
+        anchor = track.values[first - 1] if first > 0 else out[run[0]]
+        seq = rot.euler_make_continuous(np.vstack([anchor, out[run]]), track.dof.rotation_mode)
+        out[run] = seq[1:]
+    return out
+
+
 def clamp_to_limits(track: Track, limit, before: np.ndarray) -> int:
     """Keep edited rotations inside the rig's joint limits (never pulling a key that was already outside further
     in than where it was). Returns how many keys were clamped."""
@@ -77,7 +97,7 @@ def clamp_to_limits(track: Track, limit, before: np.ndarray) -> int:
         track.values = np.where(bad[:, None], clamped, track.values)
     else:
         q = rot.quat_from_euler(clamped[bad], limit.order)
-        track.values[bad] = from_quaternions(track, q, track.values[bad])
+        track.values[bad] = rotations_into(track, np.flatnonzero(bad), q)
     return int(bad.sum())
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import rotations as rot
 from ..tracks import Track
-from ._common import as_quaternions, from_quaternions, runs, segment_of_keys
+from ._common import as_quaternions, rotations_into, runs, segment_of_keys
 
 
 def hermite(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -84,7 +84,8 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(np.broadcast_to(base, ref_q.shape)), ref_q))
         r = rot.quat_mul(np.broadcast_to(base, (len(idx), 4)), rot.quat_exp(hermite(times[p][pose_in], logs,
                                                                                     times[idx])))
-        detail = rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx]))
+        # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
+        detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
         new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(a[:, None] * detail)), values[idx])
     else:
         r = hermite(times[p][pose_in], reference[pose_in], times[idx])
@@ -114,7 +115,7 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         return False
     out = old.copy()
     if sphere and track.dof.channel != "rotation_quaternion":
-        out[touched] = from_quaternions(track, new[touched], old[touched])
+        out[touched] = rotations_into(track, np.flatnonzero(touched), new[touched])
     elif sphere:
         out[touched] = rot.quat_normalize(new[touched])
     else:

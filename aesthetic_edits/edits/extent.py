@@ -21,7 +21,7 @@ from ..limbs import ArmChain, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
-from ._common import as_quaternions, from_quaternions, runs, targeted
+from ._common import as_quaternions, rotations_into, runs, targeted
 from ._scale import run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
@@ -187,7 +187,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     changed = 0
     for track, inside, new_q in updates:
         before = track.values[inside]
-        new_vals = from_quaternions(track, new_q, before)
+        new_vals = rotations_into(track, np.flatnonzero(inside), new_q)
         if not np.array_equal(new_vals, before):
             delta = new_vals - before
             track.values[inside] = new_vals
