@@ -434,3 +434,39 @@ def test_shoulder_extent_keeps_euler_arms_continuous():
     run(action, Extent(factor=0.6))
     assert not np.array_equal(track.values, euler)
     assert np.abs(np.diff(track.values, axis=0)).max() < np.radians(30), "no wrap jumps"
+
+
+def test_edits_apply_at_script_action_and_element_level():
+    """One script, two actions: the whole script, one action by name, one transition element by label."""
+    rep_a, wave = posed_humanoid(seed=1, bones=["spine", "chest", "neck"])
+    rep_b, bow = posed_humanoid(seed=2, bones=["spine", "chest", "neck"])
+    bow.name = "bow"
+    wave.name = "wave"
+    script = Script([wave, bow])
+    before = {a.name: state(a) for a in script.actions}
+    Amplitude(factor=1.5).apply(script, Target.parse("bow", ["wave", "bow"]))
+    assert same(before["wave"], state(wave)) and not same(before["bow"], state(bow))
+    Amplitude(factor=1.5).apply(script, Target())
+    assert not same(before["wave"], state(wave))
+    # A single element: DOF 1 (chest) in pose 1 of cycle 0 of "wave".
+    snapshot = state(wave)
+    target = Target.parse("wave_0_1_1", ["wave", "bow"])
+    Amplitude(factor=2.0).apply(script, target)
+    after = state(wave)
+    assert same([snapshot[0]], [after[0]]) and same([snapshot[2]], [after[2]])
+    assert not same([snapshot[1]], [after[1]])
+    element = next(e for e in wave.elements(1) if e.label == "wave_0_1_1")
+    assert element.pose.index == 1 and element.dof.bone == "chest"
+
+
+@settings(max_examples=40, deadline=None)
+@given(motion=motions, factor=st.floats(0.2, 2.5), which=st.sampled_from(["amplitude", "shoulder", "reach"]))
+def test_shape_edits_keep_key_count_order_and_unit_quaternions(motion, factor, which):
+    rep, action = make_motion(motion)
+    counts = [t.times.copy() for t in action.tracks]
+    edit = {"amplitude": Amplitude(factor=factor), "shoulder": Extent(factor=factor),
+            "reach": Extent(method="REACH", factor=factor)}[which]
+    run(action, edit)
+    for t, times in zip(action.tracks, counts):
+        np.testing.assert_array_equal(t.times, times)  # shape edits never move or add keys
+        np.testing.assert_allclose(np.linalg.norm(t.values, axis=1), 1.0, atol=1e-9)
