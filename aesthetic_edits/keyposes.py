@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 DEFAULT_TOLERANCE = np.radians(4.0)
+MAX_TURN = np.radians(90.0)  # no joint turns farther than this between two key poses
 
 
 def speed_minima(times: np.ndarray, values: np.ndarray, smooth: int = 3) -> np.ndarray:
@@ -95,7 +96,32 @@ def find_pose_times(tracks: list, tolerance: float = DEFAULT_TOLERANCE, location
         return np.zeros(0)
     grid = np.unique(np.concatenate([t.times for t in tracks]))
     signal = pose_signal(tracks, grid, location_weight).astype(np.float32)  # precise enough, twice as fast
-    return grid[simplify(grid, signal, tolerance, allowed=speed_minima(grid, signal))]
+    poses = simplify(grid, signal, tolerance, allowed=speed_minima(grid, signal))
+    return grid[split_large_turns(grid, tracks, poses)]
+
+
+def split_large_turns(grid: np.ndarray, tracks: list, poses: np.ndarray, limit: float = MAX_TURN) -> np.ndarray:
+    """Add poses until no joint turns more than `limit` radians between consecutive poses.
+
+    A dancer spinning half a turn between two poses is not one transition: averages and blends between its end
+    rotations would take the short way round, the wrong way.
+    """
+    from . import rotations as rot
+
+    quats = [rot.quat_normalize(np.stack([np.interp(grid, t.times, t.values[:, c]) for c in range(4)], axis=1))
+             for t in tracks if t.dof.channel == "rotation_quaternion" and t.size == 4]
+    if not quats:
+        return poses
+    q = np.stack(quats, axis=1)  # (frames, joints, 4)
+    poses = np.asarray(poses)
+    for _ in range(64):
+        a, b = q[poses[:-1]], q[poses[1:]]
+        turn = np.linalg.norm(rot.quat_log(rot.quat_mul(rot.quat_inverse(a), b)), axis=-1).max(axis=1)
+        too_far = np.flatnonzero((turn > limit) & (np.diff(poses) > 1))
+        if len(too_far) == 0:
+            break
+        poses = np.unique(np.concatenate([poses, (poses[too_far] + poses[too_far + 1]) // 2]))
+    return poses
 
 
 def match_keys(times: np.ndarray, pose_times: np.ndarray, reach: float = 0.5) -> np.ndarray:

@@ -203,7 +203,8 @@ def log_make_continuous(v: ArrayLike) -> FloatArray:
         return v
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
     other = np.where(norm > 0, v * (1.0 - 2.0 * np.pi / np.maximum(norm, 1e-300)), v)
-    jump = np.linalg.norm(np.diff(v, axis=0), axis=-1) > np.pi
+    # Neighbours are on opposite sheets when the long way round of one is nearer the other than its short way.
+    jump = np.linalg.norm(other[1:] - v[:-1], axis=-1) < np.linalg.norm(v[1:] - v[:-1], axis=-1)
     flipped = np.concatenate([[0], np.cumsum(jump)]) % 2 == 1
     return np.where(flipped[:, None], other, v)
 

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """`make bench`: how fast the mapping and the edits are, side by side with bulk F-curve access and Blender's own
-Graph Editor operators, on a 100-bone action with 2 M keys and on the shared dance take.
+Graph Editor operators, on a 100-bone action with 2 M keys and on the shared dance take; and whether the edits add
+frame-to-frame jitter to the shared mocap takes (section 3, bench/jitter.py).
 
 Blender is started with the extension installed as a user installs it (demo.session). Every case is repeated and
 the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows all cases alike; medians are
@@ -410,7 +411,8 @@ def bench_jitter(ext: ModuleType, dance: Object | None, dance_source: Action | N
         rig.fresh_copy(dance, dance_source)
     fps = rig.bpy.context.scene.render.fps / rig.bpy.context.scene.render.fps_base
     lines = [title, f"  {len(takes)} takes ({total_frames:,} frames; every take in {rig.MOCAP_DIR.name}/ but "
-                    f"{rig.DANCE_TAKE.name}, which gets one edit only), each edit on a fresh copy of the take's action;",
+                    f"{rig.DANCE_TAKE.name}, which gets one edit only), each edit on a fresh copy of the take's "
+                    "action;",
              f"  the scene runs at {fps:g} fps (the importer keeps one key per BVH frame), so 0.1 s is {0.1 * fps:g} "
              "frames; samples at every integer frame with fcurve.evaluate"]
     lines += jitter.table(results, len(takes), dance_result)

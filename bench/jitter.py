@@ -263,12 +263,13 @@ def table(results: dict[str, EditJitter], n_takes: int, dance: EditJitter | None
                          f"frame {worst.frame:g}{turn}")
     lines += ["  takes: changed/run; curves: rotation F-curves whose keys the edit changed; ratio = HF_after / "
               f"(s^2 HF_before + floor), floor {FLOOR_QUATERNION:.2e};",
-              "  1.0 = no jitter added, below 1 = smoothed or HF_before under the floor; >2: curves with a ratio above 2;",
+              "  1.0 = no jitter added, below 1 = smoothed or HF_before under the floor; "
+              ">2: curves with a ratio above 2;",
               f"  right of |: the curves with HF_before > {TEXTURED:g} x floor (real mocap jitter to start with), "
               "ratio HF_after / (s^2 HF_before) without the floor",
               "",
-              "  Pops: largest frame-to-frame turn of each quaternion bone the edit changed (q and -q alike), before and "
-              f"after; a pop: after > max(s, 1) x before + {POP_MARGIN_DEG:g} deg",
+              "  Pops: largest frame-to-frame turn of each quaternion bone the edit changed (q and -q alike), "
+              f"before and after; a pop: after > max(s, 1) x before + {POP_MARGIN_DEG:g} deg",
               f"  {'edit':<{width}} {'bones':>6} {'pops':>5}  worst two (take)"]
     for r, _ in rows:
         pops = sorted(r.pops(), key=lambda t: t.after - max(r.scale, 1.0) * t.before, reverse=True)

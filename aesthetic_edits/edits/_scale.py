@@ -35,6 +35,59 @@ def hermite(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
     return h00 * y[i] + h10 * h * slope[i] + h01 * y[i + 1] + h11 * h * slope[i + 1]
 
 
+DENSE_SMOOTHING = 3.0  # frames (Gaussian sigma) of smoothing of the reference on dense motion
+
+
+def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float) -> np.ndarray:
+    """Values along the keys smoothed with a Gaussian of `sigma` frames (keys about a frame apart); 0: unchanged."""
+    if sigma <= 0 or len(times) < 3:
+        return values
+    step = max(float(np.median(np.diff(times))), 1e-9)
+    half = int(np.ceil(3 * sigma / step))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma) ** 2)
+    kernel /= kernel.sum()
+    padded = np.pad(values, ((half, half), (0, 0)), mode="edge")
+    return np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(values.shape[1])], axis=1)
+
+
+def sphere_curve(x: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float = 0.0) -> np.ndarray:
+    """A smooth rotation curve through unit quaternions q at times x, evaluated at t (constant outside).
+
+    Each segment is a Catmull-Rom curve in the tangent space of its first rotation, so it never wraps however far
+    the rotations travel in all (a dancer's hips spin many turns); with `sigma` it is then smoothed over that many
+    frames, again locally (each sample moves to the mean of its neighbours seen from itself).
+    """
+    m = len(x)
+    if m == 1:
+        out = np.broadcast_to(q[0], (len(t), 4)).copy()
+    else:
+        q = rot.quat_make_continuous(q)
+        i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, m - 2)
+        nb = np.clip(i[:, None] + np.arange(-1, 3), 0, m - 1)  # the segment's four control rotations
+        base = q[i]
+        logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(base[:, None]), q[nb]))
+        xs = x[nb]
+        h = (xs[:, 2] - xs[:, 1])[:, None]
+        m1 = (logs[:, 2] - logs[:, 0]) / np.maximum(xs[:, 2] - xs[:, 0], 1e-12)[:, None]
+        m2 = (logs[:, 3] - logs[:, 1]) / np.maximum(xs[:, 3] - xs[:, 1], 1e-12)[:, None]
+        u = np.clip((t - xs[:, 1]) / h[:, 0], 0.0, 1.0)[:, None]
+        curve = ((2 * u ** 3 - 3 * u ** 2 + 1) * logs[:, 1] + (u ** 3 - 2 * u ** 2 + u) * h * m1
+                 + (-2 * u ** 3 + 3 * u ** 2) * logs[:, 2] + (u ** 3 - u ** 2) * h * m2)
+        out = rot.quat_mul(base, rot.quat_exp(curve))
+    if sigma <= 0 or len(t) < 3:
+        return out
+    step = max(float(np.median(np.diff(t))), 1e-9)
+    half = int(np.ceil(3 * sigma / step))
+    weights = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma) ** 2)
+    total = np.zeros((len(t), 3))
+    norm = np.zeros((len(t), 1))
+    for k, w in zip(range(-half, half + 1), weights):
+        j = np.clip(np.arange(len(t)) + k, 0, len(t) - 1)
+        total += w * rot.quat_log(rot.quat_mul(rot.quat_inverse(out), out[j]))
+        norm += w
+    return rot.quat_mul(out, rot.quat_exp(total / norm))
+
+
 def run_endpoints(track: Track, targeted: np.ndarray, factor: np.ndarray, merge_holds: bool = True
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Per run (a pose with its holds): is it an end of a targeted transition, and the mean factor of those."""
@@ -73,22 +126,20 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
     pose_in[:-1] |= region
     pose_in[1:] |= region
     in_region[p[pose_in]] = True
-    # Regions are scaled about a smooth reference through the pose keys of the region.
+    # Regions are scaled about a smooth reference through the pose keys of the region. On dense motion the
+    # reference is also smoothed over a few frames: poses found a few frames apart would otherwise make it step.
     idx = np.flatnonzero(in_region)
     a = np.interp(times[idx], times[p][pose_in], pose_factor[pose_in])
     values = as_quaternions(track) if sphere else old
     new = values.copy()
+    sigma = DENSE_SMOOTHING if track.dense else 0.0
     if sphere:
-        ref_q = rot.quat_normalize(reference[pose_in])
-        base = ref_q[0]
-        logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(np.broadcast_to(base, ref_q.shape)), ref_q))
-        r = rot.quat_mul(np.broadcast_to(base, (len(idx), 4)), rot.quat_exp(hermite(times[p][pose_in], logs,
-                                                                                    times[idx])))
+        r = sphere_curve(times[p][pose_in], rot.quat_normalize(reference[pose_in]), times, sigma)[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
         new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(a[:, None] * detail)), values[idx])
     else:
-        r = hermite(times[p][pose_in], reference[pose_in], times[idx])
+        r = _smoothed(times, hermite(times[p][pose_in], reference[pose_in], times), sigma)[idx]
         new[idx] = r + a[:, None] * (values[idx] - r)
     # Untargeted segments between a moved pose key and an unmoved one follow with an eased displacement.
     pose_moved = np.any(new[p] != values[p], axis=1)

@@ -22,7 +22,7 @@ from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
 from ._common import as_quaternions, rotations_into, runs, targeted
-from ._scale import run_endpoints, scale_about
+from ._scale import region_of, run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
 
@@ -142,19 +142,19 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     else:  # the wrist is the forearm's tail
         rel_h = np.eye(4)
         rel_h[1, 3] = sk.lengths[sk.index(chain.fore)]
-    # Poses edited: ends of targeted transitions on the upper arm or forearm track.
+    # Poses edited: ends of targeted transitions on the upper arm or forearm track; the holds of those poses (before
+    # and after) move with them.
     ref = tracks[0] if idx[0] in reached else tracks[1]
     mask = reached[_track_index(action, ref)]
     f_seg = np.nan_to_num(factor[np.clip(ref.segment_pose, 0, None)], nan=1.0)
-    span_start = ref.times[ref.pose_keys[:-1][mask]]
-    span_end = ref.times[ref.pose_keys[1:][mask]]
-    pose_times = np.unique(np.concatenate([span_start, span_end]))
-    # A hold after an edited pose stays with it: the span runs on to the end of the hold.
-    hold_end = ref.pose_keys[1:].copy()
-    for s in range(len(ref.segment_pose) - 2, -1, -1):
-        if ref.segment_pose[s + 1] < 0:
-            hold_end[s] = hold_end[s + 1]
-    span_end = ref.times[hold_end[mask]]
+    pose_times = np.unique(np.concatenate([ref.times[ref.pose_keys[:-1][mask]], ref.times[ref.pose_keys[1:][mask]]]))
+    run, _ = runs(ref)
+    _, run_factor = run_endpoints(ref, mask, np.where(mask, f_seg, 1.0))
+    region = region_of(ref, mask)
+    seg_factor = np.where(mask, f_seg, run_factor[run[:-1]])
+    span_start = ref.times[ref.pose_keys[:-1][region]]
+    span_end = ref.times[ref.pose_keys[1:][region]]
+    span_factor = seg_factor[region]
 
     def solve(times: np.ndarray):
         q = [rot.quat_normalize(as_quaternions(t, t.value_at(times))) if t is not None else
@@ -172,7 +172,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         t = track.times
         inside = np.zeros(len(t), dtype=bool)
         k_factor = np.ones(len(t))
-        for a, b, fac in zip(span_start, span_end, f_seg[mask]):
+        for a, b, fac in zip(span_start, span_end, span_factor):
             sel = (t >= a - 1e-6) & (t <= b + 1e-6)
             inside |= sel
             k_factor = np.where(sel, fac, k_factor)
@@ -209,6 +209,27 @@ def _arm_frames(q: list[np.ndarray], rel_f: np.ndarray, rel_h: np.ndarray):
     return q_u, q_f, q_h, S, E, H, np.linalg.norm(H - S, axis=1)
 
 
+def _bend_axes(q_u: np.ndarray, cross: np.ndarray, scale: np.ndarray, forearm: np.ndarray) -> np.ndarray:
+    """The elbow's bend axis at each key: the normal of the arm's plane, where the arm is bent.
+
+    Where the arm is nearly straight that plane is undefined (its normal is noise and may point either way, which
+    would bend the elbow backwards). There the arm's usual axis is used, from the keys where the elbow is clearly
+    bent, in the upper arm's own frame (or the bone's X axis if it never bends), made square to the forearm.
+    """
+    strength = np.linalg.norm(cross, axis=1) / np.maximum(scale, 1e-12)  # sine of the elbow angle
+    normal = cross / np.maximum(np.linalg.norm(cross, axis=1), 1e-12)[:, None]
+    bent = strength > 0.05
+    local = rot.quat_rotate(rot.quat_inverse(q_u), normal)
+    usual = local[bent].mean(axis=0) if bent.any() else np.array([1.0, 0.0, 0.0])
+    if np.linalg.norm(usual) < 1e-6:
+        usual = np.array([1.0, 0.0, 0.0])
+    world = rot.quat_rotate(q_u, np.broadcast_to(usual / np.linalg.norm(usual), normal.shape))
+    along = forearm / np.maximum(np.linalg.norm(forearm, axis=1), 1e-12)[:, None]
+    world = world - along * np.einsum("ij,ij->i", world, along)[:, None]
+    world /= np.maximum(np.linalg.norm(world, axis=1), 1e-12)[:, None]
+    return np.where(bent[:, None], normal, world)
+
+
 def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h):
     """New local rotations giving |H - S| = goal, keeping the shoulder-to-hand direction, the swivel plane and the
     hand's orientation. Works in the upper arm's rest-oriented parent frame."""
@@ -218,10 +239,7 @@ def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h):
     clipped = int(np.sum((goal < lo) | (goal > hi)))
     goal = np.clip(goal, lo, hi)
     to_s, to_h = S - E, H - E
-    normal = np.cross(to_s, to_h)
-    n_len = np.linalg.norm(normal, axis=1)
-    fallback = rot.quat_rotate(q_u, np.broadcast_to([1.0, 0.0, 0.0], E.shape))  # straight arm: bend about local X
-    normal = np.where(n_len[:, None] > 1e-8, normal / np.maximum(n_len, 1e-12)[:, None], fallback)
+    normal = _bend_axes(q_u, np.cross(to_s, to_h), a * b, to_h)
     cos_now = np.clip(np.einsum("ij,ij->i", to_s, to_h) / np.maximum(a * b, 1e-12), -1, 1)
     cos_new = np.clip((a * a + b * b - goal * goal) / np.maximum(2 * a * b, 1e-12), -1, 1)
     # Opening the elbow angle: rotate the forearm about the plane normal, away from the upper arm.
