@@ -150,7 +150,8 @@ def bench_mapping(ext: ModuleType, obj: Object, reps: int) -> dict[str, Case]:
         ("raw", "(a) raw: foreach_get/set 'co' + update() per curve"),
         ("raw_all", "(a') raw, all 7 key arrays get/set, no update()"),
         ("raw_shape", "(a'') raw, co + both handles get/set + update()"),
-        ("ours", "(b) ours unedited: write(read(obj), force=True)"),
+        ("plain", "(b0) ours unedited round trip: write(read(obj))"),
+        ("ours", "(b) ours unedited, forced: write(read(obj), force=True)"),
         ("ours_read", "    of which read(obj)"),
         ("ours_write", "    of which write(force=True)"),
         ("edited", "(c) ours edited: read, values*=1.0001, write"),
@@ -162,6 +163,7 @@ def bench_mapping(ext: ModuleType, obj: Object, reps: int) -> dict[str, Case]:
         cases["raw"].samples.append(timed(lambda: raw_round_trip(fcurves)))
         cases["raw_all"].samples.append(timed(lambda: raw_all_arrays(fcurves)))
         cases["raw_shape"].samples.append(timed(lambda: raw_shape_round_trip(fcurves)))
+        cases["plain"].samples.append(timed(lambda: fa.write(fa.read(obj))))  # untouched curves are not rewritten
         read_s, mapping = timed_result(lambda: fa.read(obj))
         write_s = timed(lambda: fa.write(mapping, force=True))
         cases["ours_read"].samples.append(read_s)
@@ -339,7 +341,8 @@ def edits_table(cases: dict[str, Case], title: str, reps: int) -> list[str]:
 def ratio_lines(mapping: dict[str, Case], edits: dict[str, dict[str, Case]]
                 ) -> tuple[list[str], dict[str, float]]:
     raw = mapping["raw"].median
-    ratios = {"mapping (b) unedited / raw": mapping["ours"].median / raw,
+    ratios = {"mapping (b0) unedited round trip / raw": mapping["plain"].median / raw,
+              "mapping (b) unedited, forced rewrite / raw": mapping["ours"].median / raw,
               "mapping (c) edited / raw": mapping["edited"].median / raw,
               "mapping (c) edited / raw (a'') co+handles": mapping["edited"].median / mapping["raw_shape"].median}
     for name, cases in edits.items():

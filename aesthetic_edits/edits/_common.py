@@ -31,13 +31,10 @@ def segment_of_keys(track: Track) -> tuple[np.ndarray, np.ndarray]:
     return left, right
 
 
-def runs(track: Track, merge_holds: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def runs(track: Track) -> tuple[np.ndarray, np.ndarray]:
     """Pose keys joined by holds form runs (a pose and its holds); returns the run of each pose key and whether each
-    segment is a transition (transition k joins run k to run k+1, counting only transitions). With
-    `merge_holds=False` every segment counts as a transition and every pose key is its own run."""
+    segment is a transition (transition k joins run k to run k+1, counting only transitions)."""
     is_transition = track.segment_pose >= 0
-    if not merge_holds:
-        is_transition = np.ones(len(track.segment_pose), dtype=bool)
     run = np.concatenate([[0], np.cumsum(is_transition)])
     return run, is_transition
 

@@ -54,52 +54,58 @@ def sphere_curve(x: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float = 0.0
     """A smooth rotation curve through unit quaternions q at times x, evaluated at t (constant outside).
 
     Each segment is a Catmull-Rom curve in the tangent space of its first rotation, so it never wraps however far
-    the rotations travel in all (a dancer's hips spin many turns); with `sigma` it is then smoothed over that many
-    frames, again locally (each sample moves to the mean of its neighbours seen from itself).
+    the rotations travel in all (a dancer's hips spin many turns). With `sigma` the control rotations are first
+    smoothed over that many frames, so poses found a few frames apart do not make the curve step.
     """
+    q = smooth_rotations(x, q, sigma)
     m = len(x)
     if m == 1:
         out = np.broadcast_to(q[0], (len(t), 4)).copy()
     else:
         q = rot.quat_make_continuous(q)
-        i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, m - 2)
-        nb = np.clip(i[:, None] + np.arange(-1, 3), 0, m - 1)  # the segment's four control rotations
-        base = q[i]
-        logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(base[:, None]), q[nb]))
+        # Per segment (not per sample): its four control rotations seen from its first one, and the tangents.
+        seg = np.arange(m - 1)
+        nb = np.clip(seg[:, None] + np.arange(-1, 3), 0, m - 1)
+        logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(q[seg][:, None]), q[nb]))
         xs = x[nb]
-        h = (xs[:, 2] - xs[:, 1])[:, None]
-        m1 = (logs[:, 2] - logs[:, 0]) / np.maximum(xs[:, 2] - xs[:, 0], 1e-12)[:, None]
-        m2 = (logs[:, 3] - logs[:, 1]) / np.maximum(xs[:, 3] - xs[:, 1], 1e-12)[:, None]
-        u = np.clip((t - xs[:, 1]) / h[:, 0], 0.0, 1.0)[:, None]
-        curve = ((2 * u ** 3 - 3 * u ** 2 + 1) * logs[:, 1] + (u ** 3 - 2 * u ** 2 + u) * h * m1
-                 + (-2 * u ** 3 + 3 * u ** 2) * logs[:, 2] + (u ** 3 - u ** 2) * h * m2)
-        out = rot.quat_mul(base, rot.quat_exp(curve))
-    if sigma <= 0 or len(t) < 3:
-        return out
-    step = max(float(np.median(np.diff(t))), 1e-9)
-    half = int(np.ceil(3 * sigma / step))
-    weights = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma) ** 2)
-    total = np.zeros((len(t), 3))
-    norm = np.zeros((len(t), 1))
-    for k, w in zip(range(-half, half + 1), weights):
-        j = np.clip(np.arange(len(t)) + k, 0, len(t) - 1)
-        total += w * rot.quat_log(rot.quat_mul(rot.quat_inverse(out), out[j]))
+        h = xs[:, 2] - xs[:, 1]
+        m1 = (logs[:, 2] - logs[:, 0]) / np.maximum(xs[:, 2] - xs[:, 0], 1e-12)[:, None] * h[:, None]
+        m2 = (logs[:, 3] - logs[:, 1]) / np.maximum(xs[:, 3] - xs[:, 1], 1e-12)[:, None] * h[:, None]
+        i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, m - 2)
+        u = np.clip((t - x[i]) / h[i], 0.0, 1.0)[:, None]
+        curve = ((-2 * u ** 3 + 3 * u ** 2) * logs[i, 2] + (u ** 3 - 2 * u ** 2 + u) * m1[i]
+                 + (u ** 3 - u ** 2) * m2[i])  # the first control rotation's own log is zero
+        out = rot.quat_mul(q[i], rot.quat_exp(curve))
+    return out
+
+
+def smooth_rotations(x: np.ndarray, q: np.ndarray, sigma: float, reach: int = 4) -> np.ndarray:
+    """Rotations at times x smoothed with a Gaussian of `sigma` frames over their `reach` neighbours each side,
+    locally: each moves to the weighted mean of its neighbours as seen from itself (no wrapping)."""
+    if sigma <= 0 or len(x) < 3:
+        return q
+    n = len(x)
+    total = np.zeros((n, 3))
+    norm = np.zeros((n, 1))
+    for k in range(-reach, reach + 1):
+        j = np.clip(np.arange(n) + k, 0, n - 1)
+        w = np.exp(-0.5 * ((x[j] - x) / sigma) ** 2)[:, None]
+        total += w * rot.quat_log(rot.quat_mul(rot.quat_inverse(q), q[j]))
         norm += w
-    return rot.quat_mul(out, rot.quat_exp(total / norm))
+    return rot.quat_mul(q, rot.quat_exp(total / norm))
 
 
-def run_endpoints(track: Track, targeted: np.ndarray, factor: np.ndarray, merge_holds: bool = True
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def run_endpoints(track: Track, targeted: np.ndarray, factor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per run (a pose with its holds): is it an end of a targeted transition, and the mean factor of those."""
-    run, is_transition = runs(track, merge_holds)
+    run, is_transition = runs(track)
     seg_ids = np.flatnonzero(is_transition)
     n_runs = run[-1] + 1
+    on = targeted[seg_ids]
+    k = np.flatnonzero(on)  # transition k joins runs k and k+1
     total, count = np.zeros(n_runs), np.zeros(n_runs)
-    for k, s in enumerate(seg_ids):
-        if targeted[s]:
-            for r in (k, k + 1):
-                total[r] += factor[s]
-                count[r] += 1
+    for ends in (k, k + 1):
+        np.add.at(total, ends, factor[seg_ids[k]])
+        np.add.at(count, ends, 1)
     return count > 0, np.where(count > 0, total / np.maximum(count, 1), 1.0)
 
 
