@@ -8,9 +8,6 @@ grids that include frames before the first key, after the last, on keys and just
 
 from __future__ import annotations
 
-import os
-import sys
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
@@ -99,15 +96,9 @@ def test_segments_pass_through_their_keys(ipo: str, easing: str) -> None:
 # -- Blender -----------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def bpy() -> Iterator[ModuleType]:
-    """Blender as a module; skipped when bpy is absent.
-
-    Its user resources must be a temporary folder before the first import: tests/conftest.py sets one for the
-    whole session, and this covers running the file on its own.
-    """
-    if "bpy" not in sys.modules and "BLENDER_USER_RESOURCES" not in os.environ:
-        os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="blender_user_")
-    yield pytest.importorskip("bpy")
+def bpy(blender) -> ModuleType:
+    """Blender as a module (conftest's session fixture, with its isolated user resources)."""
+    return blender
 
 
 @pytest.fixture(scope="module")

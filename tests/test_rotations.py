@@ -8,10 +8,6 @@ to float32 resolution (about 1e-6 rad), not double precision.
 
 from __future__ import annotations
 
-import os
-import sys
-import tempfile
-from collections.abc import Iterator
 from types import ModuleType
 
 import numpy as np
@@ -374,15 +370,9 @@ def test_rotation_mode_rejects_unknown() -> None:
 # -- agreement with Blender ------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def bpy() -> Iterator[ModuleType]:
-    """Blender as a module; skipped when bpy is absent.
-
-    Its user resources must be a temporary folder before the first import: tests/conftest.py sets one for the
-    whole session, and this covers running the file on its own.
-    """
-    if "bpy" not in sys.modules and "BLENDER_USER_RESOURCES" not in os.environ:
-        os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="blender_user_")
-    yield pytest.importorskip("bpy")
+def bpy(blender) -> ModuleType:
+    """Blender as a module (conftest's session fixture, with its isolated user resources)."""
+    return blender
 
 
 def _float32_quats(rng: np.random.Generator, n: int) -> np.ndarray:
