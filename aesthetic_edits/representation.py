@@ -61,9 +61,6 @@ class UnderlyingRepresentation:
                 seen.append(track.dof.bone)
         return seen
 
-    def changed_tracks(self) -> list[Track]:
-        return [t for t in self.tracks if t.keys_changed()]
-
 
 def _cluster(times: np.ndarray) -> np.ndarray:
     times = np.sort(times)

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import curves
+
 ROTATION_CHANNELS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
 TRANSFORM_CHANNELS = ROTATION_CHANNELS + ("location", "scale")
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
@@ -116,19 +118,8 @@ class Track:
         return Track(self.dof, t, v, hl, hr, it, ea, hlt, hrt, resampled=self.resampled, dense=self.dense,
                      unread=self.unread)
 
-    def mark_read(self) -> None:
-        """Take the current keys as the unedited state (used after the mapping builds the track)."""
-        self._original = self._snapshot()
-
-    # -- queries ---------------------------------------------------------------------------------------------
-    def key_at_or_before(self, t: float | np.ndarray) -> np.ndarray:
-        """Index of the last key at or before t (-1 before the first key)."""
-        return np.searchsorted(self.times, t, side="right") - 1
-
     def value_at(self, t: float | np.ndarray) -> np.ndarray:
         """The DOF's value at t (Blender's interpolation, per component; rotations are not renormalised)."""
-        from . import curves
-
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
         out = np.empty((len(t), self.size))
         for c in range(self.size):
@@ -189,13 +180,3 @@ class Track:
     def _check(self) -> None:
         if len(self.times) > 1 and not np.all(np.diff(self.times) > 0):
             raise AssertionError(f"{self.dof.name}: key times must stay strictly increasing")
-
-
-def empty_like_keys(n: int, c: int) -> dict[str, np.ndarray]:
-    """Blank key arrays for a new track with n keys and c components."""
-    return dict(
-        times=np.zeros(n), values=np.zeros((n, c)), handle_left=np.zeros((n, c, 2)),
-        handle_right=np.zeros((n, c, 2)), interpolation=np.full((n, c), BEZIER, np.int32),
-        easing=np.zeros((n, c), np.int32), handle_left_type=np.full((n, c), HANDLE_AUTO_CLAMPED, np.int32),
-        handle_right_type=np.full((n, c), HANDLE_AUTO_CLAMPED, np.int32),
-    )
