@@ -107,30 +107,26 @@ def raw_round_trip(fcurves: list[FCurve]) -> None:
         fc.update()
 
 
+def _get_set(kp, names: tuple[str, ...], dtype: type, width: int) -> None:
+    """Bulk-read and bulk-write the named key arrays unchanged."""
+    for name in names:
+        buf = np.empty(width * len(kp), dtype=dtype)
+        kp.foreach_get(name, buf)
+        kp.foreach_set(name, buf)
+
+
 def raw_all_arrays(fcurves: list[FCurve]) -> None:
     """Every array the adapter reads and writes (co, both handles, 4 int enums), bulk, without update()."""
     for fc in fcurves:
-        kp = fc.keyframe_points
-        n = len(kp)
-        for name in ("co", "handle_left", "handle_right"):
-            buf = np.empty(2 * n, dtype=np.float32)
-            kp.foreach_get(name, buf)
-            kp.foreach_set(name, buf)
-        for name in ("interpolation", "easing", "handle_left_type", "handle_right_type"):
-            ibuf = np.empty(n, dtype=np.int32)
-            kp.foreach_get(name, ibuf)
-            kp.foreach_set(name, ibuf)
+        _get_set(fc.keyframe_points, ("co", "handle_left", "handle_right"), np.float32, 2)
+        _get_set(fc.keyframe_points, ("interpolation", "easing", "handle_left_type", "handle_right_type"),
+                 np.int32, 1)
 
 
 def raw_shape_round_trip(fcurves: list[FCurve]) -> None:
     """What a shape-preserving raw write needs: bulk get/set of co and both handles, one update() per curve."""
     for fc in fcurves:
-        kp = fc.keyframe_points
-        n = len(kp)
-        for name in ("co", "handle_left", "handle_right"):
-            buf = np.empty(2 * n, dtype=np.float32)
-            kp.foreach_get(name, buf)
-            kp.foreach_set(name, buf)
+        _get_set(fc.keyframe_points, ("co", "handle_left", "handle_right"), np.float32, 2)
         fc.update()
 
 

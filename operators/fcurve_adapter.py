@@ -18,6 +18,7 @@ import bpy
 import numpy as np
 from bpy_extras import anim_utils
 
+from ..aesthetic_edits import curves
 from ..aesthetic_edits.representation import JointLimit, UnderlyingRepresentation
 from ..aesthetic_edits.skeleton import Skeleton
 from ..aesthetic_edits.tracks import EULER_ORDERS, ROTATION_CHANNELS, TRANSFORM_CHANNELS, Dof, Track
@@ -208,7 +209,7 @@ def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
     # Components keyed on different frames: bring them onto the union of their frames (the joint is one DOF).
     union = np.unique(np.concatenate(times)).astype(np.float64)
     n, c = len(union), len(keys)
-    values = np.array([[fc.evaluate(f) for fc in fcs] for f in union], dtype=np.float64).reshape(n, c)
+    values = np.stack([_evaluate_keys(fc, union) for fc in fcs], axis=1)
     third = np.gradient(union)[:, None] / 3.0 if n > 1 else np.ones((1, 1))
     hl = np.stack([np.broadcast_to(union[:, None] - third, (n, c)), values], axis=2)
     hr = np.stack([np.broadcast_to(union[:, None] + third, (n, c)), values], axis=2)
@@ -217,6 +218,19 @@ def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
     auto = np.full((n, c), 4, np.int32)
     return Track(dof, union, values, hl, hr, interp, np.zeros((n, c), np.int32), auto, auto.copy(),
                  resampled=True, source=np.full(n, -1))
+
+
+def _evaluate_keys(fc, frames: np.ndarray) -> np.ndarray:
+    """The curve's keys evaluated at frames in bulk (numpy, Blender's rules). F-curve modifiers are left out on
+    purpose: they still apply on top of the keys afterwards, so baking them in would apply them twice."""
+    keys = _read_keys(fc)
+    extra = {}
+    for name, dtype in _KEY_EXTRA[1:]:  # back, amplitude, period shape the easing interpolations
+        buf = np.empty(len(fc.keyframe_points), dtype=dtype)
+        fc.keyframe_points.foreach_get(name, buf)
+        extra[name] = buf
+    return curves.evaluate(keys["co"], keys["handle_left"], keys["handle_right"], keys["interpolation"],
+                           keys["easing"], frames, extrapolation=fc.extrapolation, **extra).astype(np.float64)
 
 
 def _read_tension(mapping: Mapping) -> None:
@@ -285,9 +299,9 @@ def _write_curve(fc, track: Track, c: int, changed: set[str]) -> None:
             extra[name] = np.where(track.source >= 0, buf[src], buf[0] if n_old else 0).astype(dtype)
         if n > n_old:
             kp.add(n - n_old)
-        else:
-            while len(kp) > n:
-                kp.remove(kp[len(kp) - 1], fast=True)
+        elif n < n_old:  # every array is rewritten below, so start from n blank keys
+            kp.clear()
+            kp.add(n)
         for name, values in extra.items():
             kp.foreach_set(name, values)
     new = {}

@@ -58,6 +58,11 @@ def local_rotations(obj, frames, bones):
     return out
 
 
+def head_distance(matrices: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Per frame, the distance between two bones' heads in evaluated (frames, bones, 4, 4) pose matrices."""
+    return np.linalg.norm(matrices[:, b, :3, 3] - matrices[:, a, :3, 3], axis=1)
+
+
 def call(bpy, op, obj, **props):
     bpy.context.view_layer.objects.active = obj
     with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
@@ -163,8 +168,7 @@ def test_reach_on_rigify_changes_hand_shoulder_distance_only(ext, rigify, blende
     i = {n: k for k, n in enumerate(names)}
     for side in "LR":
         s, h = i[f"upper_arm_fk.{side}"], i[f"hand_fk.{side}"]
-        d0 = np.linalg.norm(before[:, h, :3, 3] - before[:, s, :3, 3], axis=1)
-        d1 = np.linalg.norm(after[:, h, :3, 3] - after[:, s, :3, 3], axis=1)
+        d0, d1 = head_distance(before, s, h), head_distance(after, s, h)
         full = rigify.data.bones[f"upper_arm_fk.{side}"].length + rigify.data.bones[f"forearm_fk.{side}"].length
         if factor < 1:
             assert d1.mean() == pytest.approx(factor * d0.mean(), rel=0.01)
@@ -294,8 +298,7 @@ def test_reach_on_mocap_scales_the_average_distance(ext, scene, blender, factor)
     i = {n: k for k, n in enumerate(bones)}
     for side in "LR":
         s, h = i[f"UpperArm_{side}"], i[f"Hand_{side}"]
-        d0 = np.linalg.norm(before[:, h, :3, 3] - before[:, s, :3, 3], axis=1)
-        d1 = np.linalg.norm(after[:, h, :3, 3] - after[:, s, :3, 3], axis=1)
+        d0, d1 = head_distance(before, s, h), head_distance(after, s, h)
         if factor < 1:
             assert d1.mean() == pytest.approx(factor * d0.mean(), rel=0.03)
         else:  # pointing arms are nearly straight: farther is capped at full stretch

@@ -190,3 +190,20 @@ def test_random_key_sets_roundtrip_exactly(ext, bu, data):
         bu.write_curve(obj, path, index, frames, values, "spine",
                        interpolation=interp[:k], handle_type=handles[:k], easing=easing[:k], key_type=kinds[:k])
     roundtrip_is_exact(ext, bu, obj)
+
+
+def test_components_keyed_on_different_frames_map_to_one_joint(ext, bu):
+    """A quaternion with a key missing on one component is still one joint: its track holds every component at
+    the union of their frames, with Blender's values there."""
+    obj = bu.make_rig()
+    bu.new_action(obj)
+    frames = np.array([1, 8, 15, 30], float)
+    q = np.array([[1, 0, 0, 0], [0.9, 0.3, 0.2, 0.1], [0.8, -0.2, 0.4, 0.3], [1, 0, 0, 0]])
+    fcs = bu.key_bone(obj, "hips", frames, q, interpolation=[2, 1, 12, 2], easing=[0, 3, 2, 0])
+    fcs[2].keyframe_points.remove(fcs[2].keyframe_points[1])  # component y loses its key at frame 8
+    fcs[2].update()
+    track = next(t for t in ext.operators.fcurve_adapter.read(obj).representation.tracks if t.dof.bone == "hips")
+    assert track.resampled and track.size == 4
+    np.testing.assert_array_equal(track.times, frames)
+    expect = np.array([[fc.evaluate(f) for fc in fcs] for f in frames])
+    np.testing.assert_allclose(track.values, expect, atol=1e-6)
