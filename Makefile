@@ -10,7 +10,7 @@ EXT_TAGS := --valid-tags $(SCRIPTS)/modules/_bpy_internal/extensions/tags.py
 
 NO_PY311 = Python 3.11 is required ('$(PYTHON)' is missing or not 3.11): run make PYTHON=/path/to/python3.11 ...
 
-.PHONY: venv test demo bench validate extension clean
+.PHONY: venv test soak demo bench validate extension clean
 
 venv: $(STAMP)
 
@@ -22,6 +22,12 @@ $(STAMP): requirements.txt
 
 test: venv
 	$(PY) -m pytest $(ARGS)
+
+# The whole suite with many more generated cases in every property test (not part of `make test`); prints the
+# cases each ran and, on a failure, the falsifying example with its reproduce blob. `make soak SEED=n` repeats a run.
+soak: venv
+	@seed=$${SEED:-$$(date +%s)}; echo "soak: hypothesis seed $$seed (repeat with: make soak SEED=$$seed)"; \
+	AESTHETIC_EDITS_SOAK=1 $(PY) -m pytest -q -p no:cacheprovider --hypothesis-seed=$$seed $(ARGS)
 
 demo: venv
 	$(PY) -m demo $(ARGS)

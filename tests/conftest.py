@@ -31,12 +31,30 @@ if "bpy" in sys.modules:
 USER_RESOURCES = Path(tempfile.mkdtemp(prefix="aesthetic-edits-blender-user-"))
 os.environ["BLENDER_USER_RESOURCES"] = str(USER_RESOURCES)
 
+import budget  # noqa: E402
 import rigs  # noqa: E402  (tests/ is on sys.path; rigs imports no bpy)
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+# `make soak`: many more generated cases, each failure printed with the blob that reproduces it.
+settings.register_profile("soak", print_blob=True, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+if budget.SOAK:
+    settings.load_profile("soak")
 
 REPO_ROOT = rigs.REPO_ROOT
 PKG_ID = "aesthetic_edits"
 EXT_MODULE = f"bl_ext.user_default.{PKG_ID}"
 BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene"}  # "bpy": test_rotations.py has its own
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    if not budget.SOAK:
+        return
+    write = terminalreporter.write_line
+    write(f"soak: generated cases per property test (budget x{budget.FACTOR}):")
+    for name, n in sorted(budget.ran.items()):
+        write(f"  {n:7d}  {name}")
+    write(f"soak: {sum(budget.ran.values())} generated cases in all")
 
 
 def pytest_unconfigure(config):

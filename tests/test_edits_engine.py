@@ -9,6 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from budget import counted, examples
+
 from aesthetic_edits import Ramp, Script, Target, apply_edits, build_action
 from aesthetic_edits import rotations as rot
 from aesthetic_edits.edits import Amplitude, Extent, Succession, Tension
@@ -49,8 +51,9 @@ def run(action, edit, target=None):
 
 
 # -- neutral and untargeted ------------------------------------------------------------------------------------
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(motion=motions, which=st.sampled_from(["succession", "amplitude", "amplitude_rest", "shoulder", "reach"]))
+@counted
 def test_neutral_edits_are_exact_no_ops(motion, which):
     rep, action = make_motion(motion)
     before = state(action)
@@ -64,10 +67,11 @@ def test_neutral_edits_are_exact_no_ops(motion, which):
     assert not any(t.keys_changed() for t in action.tracks)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(motion=motions, factor=st.floats(0.2, 2.5), bones=st.sets(st.sampled_from(
     ["hips", "spine", "chest", "upper_arm.L", "forearm.L", "hand.R", "head"]), min_size=1, max_size=4),
     which=st.sampled_from(["succession", "amplitude", "shoulder", "reach", "tension"]))
+@counted
 def test_untargeted_dofs_are_bit_identical(motion, factor, bones, which):
     rep, action = make_motion(motion)
     edit = {"succession": Succession(offset=0.05 * factor), "amplitude": Amplitude(factor=factor),
@@ -84,8 +88,9 @@ def test_untargeted_dofs_are_bit_identical(motion, factor, bones, which):
             assert same([b], [a]), f"{track.dof.bone} was not targeted but changed"
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(motion=motions, pose=st.integers(0, 2))
+@counted
 def test_edits_of_one_pose_leave_other_poses_keys_alone(motion, pose):
     rep, action = make_motion(motion)
     target = Target(action="Act", cycle=0, pose=pose)
@@ -110,8 +115,9 @@ def onsets(action):
     return out
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(motion=motions, offset=st.floats(0.01, 0.3), reverse=st.booleans())
+@counted
 def test_succession_delay_grows_with_depth_and_branches_match(motion, offset, reverse):
     rep, action = make_motion(motion)
     before = onsets(action)
@@ -191,8 +197,9 @@ def angles_between(q):
     return np.linalg.norm(rot.quat_log(rot.quat_mul(rot.quat_inverse(q[:-1]), q[1:])), axis=1)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(a=st.floats(0.0, 3.0), swing=st.floats(5, 60), n=st.integers(2, 8), seed=st.integers(0, 1000))
+@counted
 def test_amplitude_scales_alternating_poses_exactly_on_the_sphere(a, swing, n, seed):
     axis = np.random.default_rng(seed).normal(size=3)
     base = rot.quat_exp(np.random.default_rng(seed + 1).normal(size=3) * 0.3)
@@ -206,8 +213,9 @@ def test_amplitude_scales_alternating_poses_exactly_on_the_sphere(a, swing, n, s
     np.testing.assert_allclose(np.degrees(angles_between(track.values)), a * swing, atol=1e-6)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(motion=motions, a1=st.floats(1.0, 2.0), a2=st.floats(1.0, 2.0), c=st.floats(0.0, 1.0))
+@counted
 def test_amplitude_range_grows_with_the_factor(motion, a1, a2, c):
     rep, _ = make_motion(motion)
     lo, hi = sorted((a1, a2))
@@ -459,8 +467,9 @@ def test_edits_apply_at_script_action_and_element_level():
     assert element.pose.index == 1 and element.dof.bone == "chest"
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(motion=motions, factor=st.floats(0.2, 2.5), which=st.sampled_from(["amplitude", "shoulder", "reach"]))
+@counted
 def test_shape_edits_keep_key_count_order_and_unit_quaternions(motion, factor, which):
     rep, action = make_motion(motion)
     counts = [t.times.copy() for t in action.tracks]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from budget import counted, examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -170,8 +171,9 @@ def key_sets(draw):
     return np.round(frames, 3), np.array(values), interp, handles, easing, kinds
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.lists(key_sets(), min_size=1, max_size=4))
+@counted
 def test_random_key_sets_roundtrip_exactly(ext, bu, data):
     import bpy
 
