@@ -98,37 +98,11 @@ def quaternion_norms(obj, bone: str) -> np.ndarray:
     return np.linalg.norm(np.stack(keys, 1), axis=1)
 
 
-@settings(max_examples=examples(25, soak=5000), deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(motion=motions(), edit=EDITS, selection=st.one_of(st.none(), st.sets(st.sampled_from(BONES), min_size=1)))
-@counted
-def test_every_edit_keeps_the_animators_promises(ext, scene, motion, edit, selection):
-    import bpy
+def check_one_edit(obj, edit, bones, animated, before, after) -> None:
+    """The promises of one edit call, from the action's snapshots before and after it."""
     import blendutil as bu
 
-    for ob in list(bpy.data.objects):
-        bpy.data.objects.remove(ob)
-    for a in list(bpy.data.actions):
-        bpy.data.actions.remove(a)
-    run, fa = ext.operators.run, ext.operators.fcurve_adapter
-    E = ext.aesthetic_edits.edits
-    obj = key_motion(bu, motion)
-    action = obj.animation_data.action
-    before = bu.snapshot(action)
     which, params = edit
-    movement = {"succession": E.Succession, "amplitude": E.Amplitude, "extent": E.Extent,
-                "tension": E.Tension}[which](**params)
-    animated = set(motion[2]) | {"hips"}
-    bones = None if selection is None else frozenset(selection)
-    try:
-        run.apply_to_object(obj, [movement], run.EditOptions(bones=bones))
-    except (fa.MappingError, ValueError) as error:  # refused: nothing may have changed
-        assert bu.differences(before, bu.snapshot(action)) == [], f"refused ({error}) but changed keys"
-        return
-    after = bu.snapshot(action)
-    if movement.is_neutral():
-        assert bu.differences(before, after) == [], "a neutral edit changed the action"
-        return
     may_change = touched_by(which, params, None if bones is None else set(bones) & animated)
     for key in (k for k in before if isinstance(k, tuple)):
         bone = key[1].split('"')[1]
@@ -141,13 +115,54 @@ def test_every_edit_keeps_the_animators_promises(ext, scene, motion, edit, selec
         assert np.all(np.diff(times) > 0), f"{key} keys out of order"
         for name in ("co", "handle_left", "handle_right"):
             assert np.isfinite(a[name]).all(), f"{key} {name} not finite"
-    for bone in motion[2]:
+    for bone in animated:
         norms = quaternion_norms(obj, bone)
         assert np.allclose(norms, 1.0, atol=1e-4), f"{bone} quaternions no longer unit: {norms}"
-    if not bu.differences(before, after):
-        return  # e.g. a selection with nothing the edit can move: then no original is kept either
+
+
+SELECTIONS = st.one_of(st.none(), st.sets(st.sampled_from(BONES), min_size=1))
+
+
+@settings(max_examples=examples(20, soak=3000), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(motion=motions(), calls=st.lists(st.tuples(EDITS, SELECTIONS), min_size=1, max_size=3))
+@counted
+def test_every_edit_keeps_the_animators_promises(ext, scene, motion, calls):
+    """One to three edit calls in a row (each its own operator call), then Restore Original."""
+    import bpy
+    import blendutil as bu
+
+    for ob in list(bpy.data.objects):
+        bpy.data.objects.remove(ob)
+    for a in list(bpy.data.actions):
+        bpy.data.actions.remove(a)
+    run, fa = ext.operators.run, ext.operators.fcurve_adapter
+    E = ext.aesthetic_edits.edits
+    obj = key_motion(bu, motion)
+    action = obj.animation_data.action
+    first = bu.snapshot(action)
+    animated = set(motion[2]) | {"hips"}
+    edited = False
+    for edit, selection in calls:
+        which, params = edit
+        movement = {"succession": E.Succession, "amplitude": E.Amplitude, "extent": E.Extent,
+                    "tension": E.Tension}[which](**params)
+        bones = None if selection is None else frozenset(selection)
+        before = bu.snapshot(action)
+        try:
+            run.apply_to_object(obj, [movement], run.EditOptions(bones=bones))
+        except (fa.MappingError, ValueError) as error:  # refused: nothing may have changed
+            assert bu.differences(before, bu.snapshot(action)) == [], f"refused ({error}) but changed keys"
+            continue
+        after = bu.snapshot(action)
+        if movement.is_neutral():
+            assert bu.differences(before, after) == [], "a neutral edit changed the action"
+        check_one_edit(obj, edit, bones, animated, before, after)
+        edited |= bool(bu.differences(before, after))
+    if not edited:
+        return  # e.g. selections with nothing the edits can move: then no original is kept either
     fa.restore_original(obj)
-    assert bu.differences(before, bu.snapshot(obj.animation_data.action), ignore_props=True) == [], \
+    assert bu.differences(first, bu.snapshot(obj.animation_data.action), ignore_props=True) == [], \
         "restore did not give back the original keys"
 
 
