@@ -181,7 +181,9 @@ def fresh_copy(obj: bpy.types.Object, source: bpy.types.Action) -> bpy.types.Act
 
 def drop_action(action: bpy.types.Action) -> None:
     """Remove an action and the original the adapter kept of it (a fake-user copy)."""
-    kept = action.get("aesthetic_original")
+    store = action.get("aesthetic_originals")  # {slot handle: {"action": original, ...}} (operators/originals.py)
+    kept = [entry.get("action") for entry in store.values()] if store is not None else []
     bpy.data.actions.remove(action)
-    if isinstance(kept, bpy.types.Action):
-        bpy.data.actions.remove(kept)
+    for original in kept:
+        if isinstance(original, bpy.types.Action):
+            bpy.data.actions.remove(original)

@@ -16,6 +16,7 @@ from ..aesthetic_edits.limbs import ArmChain
 from ..aesthetic_edits.properties import Ramp
 from ..aesthetic_edits.skeleton import side_of
 from . import fcurve_adapter as fa
+from . import originals
 from .run import EditOptions, apply_to_object
 
 _RAMP_ITEMS = (
@@ -210,7 +211,7 @@ class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):
 
 
 class AESTHETIC_OT_restore_original(bpy.types.Operator):
-    """Put back the action exactly as it was before the first aesthetic edit"""
+    """Put back the action slot's keys exactly as they were before its first aesthetic edit"""
 
     bl_idname = "aesthetic.restore_original"
     bl_label = "Restore Original"
@@ -226,11 +227,12 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
 
     def execute(self, context):
         try:
-            action = fa.restore_original(_armature(context))
+            action, notes = originals.restore(_armature(context))
         except fa.MappingError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Restored the original keys of '{action.name}'")
+        extra = f" ({'; '.join(notes)})" if notes else ""
+        self.report({'WARNING'} if notes else {'INFO'}, f"Restored the original keys of '{action.name}'{extra}")
         return {'FINISHED'}
 
 

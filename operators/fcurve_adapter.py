@@ -3,13 +3,21 @@
 
 Reading groups each bone's channel F-curves into one DOF track (a quaternion's four curves are one rotational joint)
 with bulk `foreach_get`; writing puts back only the tracks an edit changed, with bulk `foreach_set`, so curves nobody
-touched are never rewritten and an unedited round trip is exact to the bit. Tension, which F-curves cannot hold, is
-kept on the action as an ID property. Before the first edit the action's original is kept as a fake-user copy so it
-can always be restored.
+touched are never rewritten and an unedited round trip is exact to the bit. Locked and muted F-curves are never
+written, and only the bones being edited may stop an edit (curves of other bones are left alone, bit-identical).
+
+What the action keeps as ID properties (issue 10's edit stack will convert these):
+- `aesthetic_tension`: tension, which F-curves cannot hold, per slot: `{"slot:<slot.handle>": {data_path: {"frames":
+  [...], "values": [...]}}}`, one value per key that ends a transition element, keyed by that key's frame (as float32,
+  the frame Blender stores), so it travels with the keys when an edit retimes them. Entries keyed by a data path at
+  the top level are the older, slot-less format: they are read for any slot that has none of its own.
+- `aesthetic_structure`: the pose structure recorded by the last edit (JSON text), see `read_structure`.
+- The kept originals, per action and slot: see `operators/originals.py`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 from dataclasses import dataclass, field
@@ -23,7 +31,8 @@ from ..aesthetic_edits.representation import JointLimit, UnderlyingRepresentatio
 from ..aesthetic_edits.skeleton import Skeleton
 from ..aesthetic_edits.tracks import EULER_ORDERS, ROTATION_CHANNELS, TRANSFORM_CHANNELS, Dof, Track
 
-_BONE_PATH = re.compile(r'^pose\.bones\["((?:[^"\\]|\\.)*)"\]\.(\w+)$')
+_BONE_PATH = re.compile(r'^pose\.bones\["((?:[^"\\]|\\.)*)"\]\.(\w+)$')  # names escaped as Blender escapes them
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
 _KEY_FLOATS = ("co", "handle_left", "handle_right")
 _KEY_INTS = ("interpolation", "easing", "handle_left_type", "handle_right_type")
 _KEY_EXTRA = (("type", np.int32), ("back", np.float32), ("amplitude", np.float32), ("period", np.float32))
@@ -47,7 +56,12 @@ class Mapping:
     curves: dict[tuple[str, int], object]  # (data_path, index) -> FCurve
     markers: dict[float, str]
     warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # for the user: what was left alone and why
     _tension_read: dict = field(default_factory=dict)
+
+    @property
+    def slot(self):
+        return self.obj.animation_data.action_slot
 
 
 # -- checks ----------------------------------------------------------------------------------------------------
@@ -67,6 +81,12 @@ def channelbag_of(obj) -> tuple[bpy.types.Action, object]:
         raise MappingError(f"Action '{action.name}' has no slot assigned to '{obj.name}' (Action Editor > Slot)")
     if action.library is not None or not action.is_editable:
         lib = action.library.filepath if action.library is not None else "a library"
+        if obj.override_library is not None:
+            raise MappingError(
+                f"'{obj.name}' is a library override and its action '{action.name}' is linked from {lib}, so its "
+                "keys cannot be edited here. Give the override a local action: make the action local (Outliner > "
+                "right-click the action > Make Local) or duplicate it in the Action Editor (the copy is local and "
+                "assigned), then edit again")
         raise MappingError(f"Action '{action.name}' is linked from {lib} and read-only; make it local first")
     cb = anim_utils.action_get_channelbag_for_slot(action, ad.action_slot)
     if cb is None or len(cb.fcurves) == 0:
@@ -135,43 +155,76 @@ def _rotation_mode_channel(mode: str) -> str:
     return {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(mode, "rotation_euler")
 
 
-def read(obj, *, skip_unusable: bool = False) -> Mapping:
-    """Read the armature's assigned action. Raises MappingError (nothing changed) on bad input."""
+def bone_of_path(data_path: str) -> tuple[str | None, str | None]:
+    """(bone name, property) of a `pose.bones["..."].prop` path, unescaped as Blender escapes names (any name a bone
+    may have: quotes, backslashes, dots, brackets, spaces, unicode); (None, None) for other paths."""
+    match = _BONE_PATH.match(data_path)
+    if match is None:
+        return None, None
+    return bpy.utils.unescape_identifier(match.group(1)), match.group(2)
+
+
+def bone_path(bone: str, prop: str) -> str:
+    """The data path of a bone's property, escaped as Blender writes it."""
+    return f'pose.bones["{bpy.utils.escape_identifier(bone)}"].{prop}'
+
+
+def _listed(names: list[str], limit: int = 4) -> str:
+    return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def read(obj, *, skip_unusable: bool = False, bones=None) -> Mapping:
+    """Read the armature's assigned action. Raises MappingError (nothing changed) on bad input.
+
+    `bones` is the edit set (None: every bone). Only curves of bones in it may stop the edit (missing bones,
+    inactive rotation modes, NaN keys); other bones' unusable curves are left out of the representation, and so
+    left alone. Locked or muted curves are always left out (a note says so when they are in the edit set)."""
     action, cb = channelbag_of(obj)
     skeleton = read_skeleton(obj)
     pose_bones = obj.pose.bones
     grouped: dict[str, list] = {}
     curves: dict[tuple[str, int], object] = {}
     unusable: list[str] = []
+    locked: list[str] = []
+    muted: list[str] = []
     for fc in cb.fcurves:
         curves[(fc.data_path, fc.array_index)] = fc
         grouped.setdefault(fc.data_path, []).append(fc)
     warnings = []
     tracks: list[Track] = []
     for data_path, fcs in grouped.items():
-        match = _BONE_PATH.match(data_path)
-        bone = channel = mode = None
-        if match:
-            bone = match.group(1).replace('\\"', '"')
-            channel = match.group(2)
+        bone, channel = bone_of_path(data_path)
+        mode = None
+        in_edit = bones is None or (bone is not None and bone in bones)
+        if bone is not None:
             pb = pose_bones.get(bone)
             if pb is None:
-                unusable.append(f"{data_path} (no bone '{bone}')")
+                if in_edit:
+                    unusable.append(f"{data_path} (no bone '{bone}')")
                 continue
             if channel in ROTATION_CHANNELS:
                 mode = pb.rotation_mode
                 if _rotation_mode_channel(mode) != channel:
-                    unusable.append(f"{data_path} (bone '{bone}' rotates in {mode} mode, so these keys do nothing)")
+                    if in_edit:
+                        unusable.append(f"{data_path} (bone '{bone}' rotates in {mode} mode, so these keys do "
+                                        "nothing)")
                     continue
             elif channel not in TRANSFORM_CHANNELS:
                 channel = None
         fcs = sorted(fcs, key=lambda f: f.array_index)
+        if any(f.lock or f.mute for f in fcs):
+            if in_edit:
+                name = f"{bone}.{channel}" if bone is not None and channel is not None else data_path
+                (locked if any(f.lock for f in fcs) else muted).append(name)
+            continue
         keys = [_read_keys(fc, lazy=True) for fc in fcs]
-        for fc, k in zip(fcs, keys):
-            if not (np.isfinite(k["co"]).all() and np.isfinite(k["handle_left"]).all()
-                    and np.isfinite(k["handle_right"]).all()):
-                raise MappingError(f"F-curve {fc.data_path}[{fc.array_index}] has NaN or infinite keys; fix or "
-                                   "delete those keys first")
+        bad = [fc for fc, k in zip(fcs, keys) if not (np.isfinite(k["co"]).all() and np.isfinite(
+            k["handle_left"]).all() and np.isfinite(k["handle_right"]).all())]
+        if bad:
+            if not in_edit:
+                continue
+            raise MappingError(f"F-curve {bad[0].data_path}[{bad[0].array_index}] has NaN or infinite keys or "
+                               "handles; fix or delete those keys first")
         if any(len(k["co"]) == 0 for k in keys):
             warnings.append(f"{data_path}: an F-curve without keys was left alone")
             continue
@@ -182,12 +235,17 @@ def read(obj, *, skip_unusable: bool = False) -> Mapping:
         raise MappingError(f"Action '{action.name}' has F-curves that cannot be edited: {shown}. Delete them, fix "
                            "the rotation mode, or enable 'Skip Unusable Channels'")
     warnings += [f"skipped {u}" for u in unusable]
+    notes = []
+    if locked:
+        notes.append(f"locked F-curves left alone: {_listed(locked)}")
+    if muted:
+        notes.append(f"muted F-curves left alone: {_listed(muted)}")
     if not tracks:
-        raise MappingError(f"Action '{action.name}' has no keys to edit")
+        raise MappingError(f"Action '{action.name}' has no keys to edit" + (f" ({'; '.join(notes)})" if notes else ""))
     fps = obj.users_scene[0].render.fps / obj.users_scene[0].render.fps_base if obj.users_scene else 24.0
     rep = UnderlyingRepresentation(skeleton, tracks, fps, read_limits(obj))
     markers = {float(m.frame): m.name for m in action.pose_markers}
-    mapping = Mapping(obj, action, cb, rep, curves, markers, warnings)
+    mapping = Mapping(obj, action, cb, rep, curves, markers, warnings, notes)
     _read_tension(mapping)
     return mapping
 
@@ -233,10 +291,53 @@ def _evaluate_keys(fc, frames: np.ndarray) -> np.ndarray:
                            keys["easing"], frames, extrapolation=fc.extrapolation, **extra).astype(np.float64)
 
 
-def _read_tension(mapping: Mapping) -> None:
-    stored = mapping.action.get(TENSION_PROP)
+def _slot_key(slot) -> str:
+    return f"slot:{slot.handle}"
+
+
+def tension_entries(action, slot) -> dict:
+    """The stored tension of one slot of the action: {data_path: {"frames": [...], "values": [...]}}."""
+    stored = action.get(TENSION_PROP)
     if stored is None:
-        return
+        return {}
+    stored = stored.to_dict() if hasattr(stored, "to_dict") else dict(stored)
+    own = stored.get(_slot_key(slot))
+    if own is not None:
+        return own
+    return {k: v for k, v in stored.items() if not k.startswith("slot:")}  # the older, slot-less format
+
+
+def set_tension_entries(action, slot, entries: dict) -> None:
+    """Replace one slot's stored tension (other slots' are kept; the old slot-less entries go once this slot has
+    its own and no other slot could still be reading them)."""
+    stored = action.get(TENSION_PROP)
+    data = (stored.to_dict() if hasattr(stored, "to_dict") else dict(stored)) if stored is not None else {}
+    if len(action.slots) <= 1:
+        data = {k: v for k, v in data.items() if k.startswith("slot:")}
+    if entries:
+        data[_slot_key(slot)] = entries
+    else:
+        data.pop(_slot_key(slot), None)
+    if data:
+        action[TENSION_PROP] = data
+    elif TENSION_PROP in action:
+        del action[TENSION_PROP]
+
+
+def _tension_of_tracks(tracks) -> dict:
+    """What is stored for the tracks' tension: each set value keyed by the frame (float32, as Blender keeps it) of
+    the key that ends its transition element."""
+    out = {}
+    for track in tracks:
+        keep = ~np.isnan(track.tension)
+        if keep.any():
+            frames = track.times[keep].astype(np.float32).astype(np.float64)
+            out[track.dof.data_path] = {"frames": frames.tolist(), "values": track.tension[keep].tolist()}
+    return out
+
+
+def _read_tension(mapping: Mapping) -> None:
+    stored = tension_entries(mapping.action, mapping.slot)
     for track in mapping.representation.tracks:
         entry = stored.get(track.dof.data_path)
         if entry is None:
@@ -246,26 +347,28 @@ def _read_tension(mapping: Mapping) -> None:
         idx = np.clip(np.searchsorted(track.times, frames - 1e-3), 0, len(track.times) - 1)
         hit = np.abs(track.times[idx] - frames) <= 1e-3
         track.tension[idx[hit]] = values[hit]
-    mapping._tension_read = {t.dof.data_path: t.tension.copy() for t in mapping.representation.tracks}
+    mapping._tension_read = _tension_of_tracks(mapping.representation.tracks)
 
 
 # -- writing ---------------------------------------------------------------------------------------------------
-def ensure_original(action: bpy.types.Action) -> bpy.types.Action:
-    """Keep an untouched copy of the action before its first edit, so the animator can always go back."""
-    original = action.get(ORIGINAL_PROP)
-    if isinstance(original, bpy.types.Action):
-        return original
-    copy = action.copy()
-    copy.name = f"{action.name} [original]"
-    copy.use_fake_user = True
-    if ORIGINAL_PROP in copy:
-        del copy[ORIGINAL_PROP]
-    action[ORIGINAL_PROP] = copy
-    return copy
+def check_writable(tracks) -> None:
+    """Refuse (ValueError, nothing written) keys Blender cannot store: NaN, infinite, or beyond float32 (3.4e38) in
+    a time, value or handle of any of the tracks."""
+    for track in tracks:
+        for name in ("times", "values", "handle_left", "handle_right"):
+            array = getattr(track, name)
+            if not (np.isfinite(array).all() and (np.abs(array) <= _FLOAT32_MAX).all()):
+                what = {"times": "key times", "values": "key values", "handle_left": "left handles",
+                        "handle_right": "right handles"}[name]
+                raise ValueError(f"the edit produced invalid {what} on {track.dof.name} (NaN, infinite or too large "
+                                 "for Blender to store); nothing was changed")
 
 
 def write(mapping: Mapping, *, force: bool = False) -> list[str]:
-    """Write back the tracks whose keys changed (all tracks with force). Returns the data paths written."""
+    """Write back the tracks whose keys changed (all tracks with force). Returns the data paths written.
+
+    Raises ValueError, before writing anything, if a changed track holds keys Blender cannot store."""
+    check_writable([t for t in mapping.representation.tracks if t.keys_changed()])
     written = []
     for track in mapping.representation.tracks:
         changed = track.changed_fields()
@@ -347,19 +450,15 @@ def _restore_untouched_handles(kp, track: Track, c: int, new: dict) -> None:
 
 
 def _write_tension(mapping: Mapping) -> None:
-    tracks = mapping.representation.tracks
-    now = {t.dof.data_path: t.tension for t in tracks}
-    before = mapping._tension_read
-    if all(np.array_equal(v, before.get(k, np.full(len(v), np.nan)), equal_nan=True) for k, v in now.items()):
+    """Store the tension again when its values or the frames of its keys changed (a succession moves them)."""
+    now = _tension_of_tracks(mapping.representation.tracks)
+    if now == mapping._tension_read:
         return
-    stored = {}
-    for track in tracks:
-        keep = ~np.isnan(track.tension)
-        if keep.any():
-            stored[track.dof.data_path] = {"frames": track.times[keep].tolist(),
-                                           "values": track.tension[keep].tolist()}
-    mapping.action[TENSION_PROP] = stored
-    mapping._tension_read = {k: v.copy() for k, v in now.items()}
+    read = {t.dof.data_path for t in mapping.representation.tracks}
+    kept = {path: entry for path, entry in tension_entries(mapping.action, mapping.slot).items()
+            if path not in read}  # curves left out of this read (locked, muted, other bones) keep what they had
+    set_tension_entries(mapping.action, mapping.slot, {**kept, **now})
+    mapping._tension_read = now
 
 
 def read_structure(action) -> dict | None:
@@ -377,45 +476,68 @@ def write_structure(action, structure: dict) -> None:
     action[STRUCTURE_PROP] = json.dumps(structure, separators=(",", ":"))
 
 
-def restore_original(obj) -> bpy.types.Action:
-    """Put the keys of the kept original back into the assigned action, exactly."""
-    action, cb = channelbag_of(obj)
-    original = action.get(ORIGINAL_PROP)
-    if not isinstance(original, bpy.types.Action):
-        raise MappingError(f"Action '{action.name}' has no kept original: it has not been edited")
-    src_cb = anim_utils.action_get_channelbag_for_slot(original, original.slots[0]) if original.slots else None
-    for slot in original.slots:
-        if slot.identifier == obj.animation_data.action_slot.identifier:
-            src_cb = anim_utils.action_get_channelbag_for_slot(original, slot)
-    if src_cb is None:
-        raise MappingError(f"The kept original of '{action.name}' has no keys for this slot")
-    dst = {(f.data_path, f.array_index): f for f in cb.fcurves}
-    for fc in src_cb.fcurves:
-        target = dst.get((fc.data_path, fc.array_index))
-        if target is not None:
-            _copy_keys(fc, target)
-    for prop in (TENSION_PROP, STRUCTURE_PROP):
-        if prop in action:
-            del action[prop]
-        if prop in original:
-            action[prop] = original[prop]
-    return action
+# -- whole channelbags: fingerprints and exact copies (for the kept originals) ------------------------------------
+def channelbag_for_slot(action, slot):
+    """The channelbag of `action` for the slot with `slot`'s handle (a copied action keeps its slots' handles),
+    else with its identifier, else None."""
+    for candidate in action.slots:
+        if candidate.handle == slot.handle:
+            return anim_utils.action_get_channelbag_for_slot(action, candidate)
+    for candidate in action.slots:
+        if candidate.identifier == slot.identifier:
+            return anim_utils.action_get_channelbag_for_slot(action, candidate)
+    return None
 
 
-def _copy_keys(src, dst) -> None:
-    s, d = src.keyframe_points, dst.keyframe_points
-    n = len(s)
+def _all_keys(fc) -> list[np.ndarray]:
+    kp = fc.keyframe_points
+    n = len(kp)
+    out = []
+    for name, dtype, width in ([(k, np.float32, 2) for k in _KEY_FLOATS] + [(k, np.int32, 1) for k in _KEY_INTS]
+                               + [(k, d, 1) for k, d in _KEY_EXTRA]):
+        buf = np.empty(width * n, dtype=dtype)
+        kp.foreach_get(name, buf)
+        out.append(buf)
+    return out
+
+
+def fingerprint(cb) -> str:
+    """A digest of every key of every F-curve of a channelbag (paths, indices, every key array, extrapolation),
+    read in bulk: equal fingerprints mean the keys are the same to the bit."""
+    digest = hashlib.blake2b(digest_size=16)
+    if cb is None:
+        return ""
+    for fc in cb.fcurves:
+        digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{len(fc.keyframe_points)}\0".encode())
+        for buf in _all_keys(fc):
+            digest.update(buf.tobytes())
+    return digest.hexdigest()
+
+
+def copy_channelbag(src, dst) -> None:
+    """Make `dst`'s F-curves exactly `src`'s: the same curves (missing ones made, extra ones removed), keys to the
+    bit, extrapolation. Curves that are already equal are not rewritten."""
+    wanted = {(f.data_path, f.array_index): f for f in src.fcurves}
+    for fc in [f for f in dst.fcurves if (f.data_path, f.array_index) not in wanted]:
+        dst.fcurves.remove(fc)
+    have = {(f.data_path, f.array_index): f for f in dst.fcurves}
+    for key, fc in wanted.items():
+        target = have.get(key)
+        if target is None:
+            target = dst.fcurves.new(fc.data_path, index=fc.array_index, group_name=fc.group.name if fc.group else "")
+        target.extrapolation = fc.extrapolation
+        source = _all_keys(fc)
+        if len(target.keyframe_points) == len(fc.keyframe_points) and all(
+                a.tobytes() == b.tobytes() for a, b in zip(source, _all_keys(target))):
+            continue
+        _copy_keys(fc, target, source)
+
+
+def _copy_keys(src, dst, arrays: list[np.ndarray]) -> None:
+    n = len(src.keyframe_points)
+    d = dst.keyframe_points
     d.clear()
     d.add(n)
-    for name in _KEY_FLOATS:
-        buf = np.empty(2 * n, dtype=np.float32)
-        s.foreach_get(name, buf)
-        d.foreach_set(name, buf)
-    for name in _KEY_INTS:
-        buf = np.empty(n, dtype=np.int32)
-        s.foreach_get(name, buf)
-        d.foreach_set(name, buf)
-    for name, dtype in _KEY_EXTRA:
-        buf = np.empty(n, dtype=dtype)
-        s.foreach_get(name, buf)
+    names = list(_KEY_FLOATS) + list(_KEY_INTS) + [k for k, _ in _KEY_EXTRA]
+    for name, buf in zip(names, arrays):
         d.foreach_set(name, buf)

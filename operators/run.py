@@ -17,6 +17,7 @@ from ..aesthetic_edits.hierarchy import Target
 from ..aesthetic_edits.properties import MovementProperty, apply_edits
 from ..aesthetic_edits.representation import Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
+from . import originals
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
 
     `progress`, if given, is called with the fraction done (reading, finding poses, editing, writing)."""
     step = progress or (lambda fraction: None)
-    mapping = fa.read(obj, skip_unusable=options.skip_unusable)
+    mapping = fa.read(obj, skip_unusable=options.skip_unusable, bones=options.bones)
     step(0.25)
     rep = mapping.representation
     if options.bones is not None:
@@ -57,7 +58,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
             raise fa.MappingError(f"No bones named {', '.join(unknown[:5])} on '{obj.name}'")
         if not set(options.bones) & set(rep.animated_bones()):
             raise fa.MappingError("None of the chosen bones is animated in action "
-                                  f"'{mapping.action.name}'")
+                                  f"'{mapping.action.name}'" + "".join(f" ({n})" for n in mapping.notes))
     tolerance = np.radians(options.tolerance_deg)
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
                           tolerance=tolerance, structure=fa.read_structure(mapping.action))
@@ -72,15 +73,14 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
     step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]
     tension_changed = any(r.edit == "tension" and r.tracks_changed for r in reports)
-    for track in changed:
-        if not (np.isfinite(track.values).all() and np.isfinite(track.times).all()):
-            raise ValueError(f"the edit produced invalid values on {track.dof.name}; nothing was changed")
-    notes = [n for r in reports for n in r.notes]
+    fa.check_writable(changed)  # values, times and handles: finite and storable as float32
+    notes = mapping.notes + [n for r in reports for n in r.notes]
     if not changed and not tension_changed:
         return EditResult(0, [], notes, len(action.poses))
-    fa.ensure_original(mapping.action)
+    originals.keep(mapping)
     written = fa.write(mapping)
     fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance))
+    originals.record(mapping)
     obj.update_tag(refresh={'OBJECT'})
     end = max((float(t.times[-1]) for t in changed), default=None)
     scene = obj.users_scene[0] if obj.users_scene else None

@@ -3,6 +3,8 @@
 
 import bpy
 
+from ..operators.originals import has_original
+
 
 class VIEW3D_PT_aesthetic_edits(bpy.types.Panel):
     bl_label = "Aesthetic Edits"
@@ -29,7 +31,7 @@ class VIEW3D_PT_aesthetic_edits(bpy.types.Panel):
         column.operator("aesthetic.extent", icon='ARROW_LEFTRIGHT')
         column.operator("aesthetic.tension", icon='FORCE_HARMONIC')
         row = layout.row()
-        row.enabled = "aesthetic_original" in action
+        row.enabled = has_original(obj)
         row.operator("aesthetic.restore_original", icon='LOOP_BACK')
 
 

@@ -92,7 +92,8 @@ def key_bone(obj, bone: str, frames, values, **kw):
         channel = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(
             pb.rotation_mode, "rotation_euler")
     values = np.asarray(values, dtype=np.float64).reshape(len(frames), -1)
-    return [write_curve(obj, f'pose.bones["{bone}"].{channel}', i, frames, values[:, i], bone, **kw)
+    path = f'pose.bones["{bpy.utils.escape_identifier(bone)}"].{channel}'  # any bone name, escaped as Blender does
+    return [write_curve(obj, path, i, frames, values[:, i], bone, **kw)
             for i in range(values.shape[1])]
 
 

@@ -216,7 +216,7 @@ def test_succession_on_mocap_delays_joints_by_depth_without_jitter(ext, scene, b
     call(blender, "succession", obj, offset=t)
     after = local_rotations(obj, frames, bones)
     # Depth counts the joints that move in the take (a static root joint is not one), read from the original.
-    obj.animation_data.action = obj.animation_data.action["aesthetic_original"]
+    obj.animation_data.action = ext.operators.originals.original_of(obj)
     mapping = ext.operators.fcurve_adapter.read(obj)
     action = ext.aesthetic_edits.build_action("take", mapping.representation, mapping.markers)
     movers = sorted({t.dof.bone for t in action.tracks if (t.segment_pose >= 0).any()})

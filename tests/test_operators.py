@@ -75,7 +75,7 @@ def test_each_operator_runs_headless_and_changes_only_selected(ext, bu, blender,
         assert "aesthetic_tension" in action and not changed
     else:
         assert changed, f"{op} changed nothing"
-    assert isinstance(action["aesthetic_original"], blender.types.Action)
+    assert isinstance(ext.operators.originals.original_of(obj), blender.types.Action)
 
 
 @pytest.mark.parametrize("op,neutral", [("succession", dict(offset=0.0)), ("amplitude", dict(factor=1.0)),
