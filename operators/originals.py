@@ -154,7 +154,7 @@ def restore(obj) -> tuple[bpy.types.Action, list[str]]:
     if now != fa.fingerprint(source):
         if entry is None or entry.get("hand_edited") or entry.get("fingerprint") != now:
             kept = _plain_copy(action, f"{action.name} [before restore]")
-            why = ("keys were changed by hand after the last aesthetic edit" if entry is not None and
+            why = ("keys were changed by hand after an aesthetic edit" if entry is not None and
                    entry.get("hand_edited") != _UNKNOWN else
                    "the original was kept by an older version, which cannot tell hand edits from edits")
             notes.append(f"{why}: the keys before this restore are kept in '{kept.name}'")

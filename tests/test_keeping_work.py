@@ -157,9 +157,12 @@ def test_hand_edits_after_an_edit_are_kept_and_reported_at_restore(ext, bu, blen
     if when == "between two edits":
         assert call(blender, "amplitude", obj, bones=["hips"], factor=1.2) == {"FINISHED"}
     by_hand = bu.snapshot(act)
-    action, notes = ext.operators.originals.restore(obj)
+    if when == "between two edits":  # through the operator: a warning, not an error
+        assert call(blender, "restore_original", obj) == {"FINISHED"}
+    else:
+        action, notes = ext.operators.originals.restore(obj)
+        assert len(notes) == 1 and "by hand" in notes[0] and "[before restore]" in notes[0]
     assert bu.differences(original, bu.snapshot(act), ignore_props=True) == []
-    assert len(notes) == 1 and "by hand" in notes[0] and "[before restore]" in notes[0]
     kept = blender.data.actions[f"{act.name} [before restore]"]
     assert kept.use_fake_user
     assert bu.differences(by_hand, bu.snapshot(kept), ignore_props=True) == [], "the hand edits stay restorable"
@@ -335,3 +338,25 @@ def test_library_override_with_a_local_action_is_edited(ext, bu, blender, tmp_pa
     assert bu.differences(linked_before, bu.snapshot(linked)) == []
     assert call(blender, "restore_original", rig) == {"FINISHED"}
     assert bu.differences(before, bu.snapshot(local), ignore_props=True) == []
+
+
+def test_tension_comes_back_with_restore_and_travels_with_a_copy(ext, bu, blender):
+    obj = keyed(bu)
+    fa, ae = ext.operators.fcurve_adapter, ext.aesthetic_edits
+
+    def tensions():
+        mapping = fa.read(obj)
+        action = ae.build_action(mapping.action.name, mapping.representation, mapping.markers,
+                                 tolerance=np.radians(4.0), structure=fa.read_structure(mapping.action))
+        return [e.tension for i in range(len(action.tracks)) for e in action.elements(i)]
+
+    assert call(blender, "tension", obj, only_selected=False, value=0.9) == {"FINISHED"}
+    b = obj.animation_data.action.copy()
+    obj.animation_data.action = b
+    obj.animation_data.action_slot = b.slots[0]
+    assert tensions() == pytest.approx([0.9] * len(tensions())), "a copy keeps its source's tension"
+    keys_before = bu.snapshot(b)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.15) == {"FINISHED"}
+    assert call(blender, "restore_original", obj) == {"FINISHED"}
+    assert bu.differences(keys_before, bu.snapshot(b), ignore_props=True) == []
+    assert tensions() == pytest.approx([0.9] * len(tensions())), "restore puts back the tension of its keys"
