@@ -88,6 +88,10 @@ def channelbag_of(obj) -> tuple[bpy.types.Action, object]:
                 "right-click the action > Make Local) or duplicate it in the Action Editor (the copy is local and "
                 "assigned), then edit again")
         raise MappingError(f"Action '{action.name}' is linked from {lib} and read-only; make it local first")
+    if action.override_library is not None:  # checked in bpy 5.0: key edits in an action override are lost on reload
+        raise MappingError(f"Action '{action.name}' is a library override, and Blender does not save edited keys "
+                           "of an override (they would be lost on reload); make the action local first (Outliner > "
+                           "right-click the action > Make Local)")
     cb = anim_utils.action_get_channelbag_for_slot(action, ad.action_slot)
     if cb is None or len(cb.fcurves) == 0:
         raise MappingError(f"Action '{action.name}' has no F-curves for '{obj.name}'")

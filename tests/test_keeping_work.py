@@ -360,3 +360,15 @@ def test_tension_comes_back_with_restore_and_travels_with_a_copy(ext, bu, blende
     assert call(blender, "restore_original", obj) == {"FINISHED"}
     assert bu.differences(keys_before, bu.snapshot(b), ignore_props=True) == []
     assert tensions() == pytest.approx([0.9] * len(tensions())), "restore puts back the tension of its keys"
+
+
+def test_an_overridden_action_is_refused_because_its_key_edits_would_be_lost(ext, bu, blender, tmp_path):
+    """Checked: keys edited in an action override are back to the library's after save and reload."""
+    rig = linked_override(bu, blender, tmp_path)
+    rig.animation_data.action = rig.animation_data.action.override_create()
+    assert rig.animation_data.action.override_library is not None and rig.animation_data.action.is_editable
+    snaps = {a.name: bu.snapshot(a) for a in blender.data.actions}
+    with pytest.raises(RuntimeError, match="library override.*lost on reload"):
+        call(blender, "amplitude", rig, only_selected=False, factor=1.5)
+    assert {a.name: bu.differences(snaps[a.name], bu.snapshot(a)) for a in blender.data.actions} == \
+        {name: [] for name in snaps}
