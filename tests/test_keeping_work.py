@@ -147,13 +147,18 @@ def test_two_slots_of_one_action_keep_their_own_originals(ext, bu, blender):
     assert bu.differences(slot_keys(second_before, s2), slot_keys(after, s2)) == []
 
 
-@pytest.mark.parametrize("when", ["after the last edit", "between two edits"])
+@pytest.mark.parametrize("when", ["after the last edit", "between two edits", "curves deleted and added"])
 def test_hand_edits_after_an_edit_are_kept_and_reported_at_restore(ext, bu, blender, when):
     obj = keyed(bu)
     act = obj.animation_data.action
     original = bu.snapshot(act)
     assert call(blender, "amplitude", obj, only_selected=False, factor=1.4) == {"FINISHED"}
-    hand_edit(bu, obj, 'pose.bones["forearm.L"].rotation_euler', 0, 2, 0.3)
+    if when == "curves deleted and added":
+        cb = bu.channelbag(obj)
+        cb.fcurves.remove(next(f for f in cb.fcurves if f.data_path == 'pose.bones["spine"].rotation_euler'))
+        bu.key_bone(obj, "spine", [1, 10], [[0, 0, 0], [0.5, 0, 0]], channel="location")
+    else:
+        hand_edit(bu, obj, 'pose.bones["forearm.L"].rotation_euler', 0, 2, 0.3)
     if when == "between two edits":
         assert call(blender, "amplitude", obj, bones=["hips"], factor=1.2) == {"FINISHED"}
     by_hand = bu.snapshot(act)
