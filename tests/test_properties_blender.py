@@ -161,7 +161,7 @@ def test_every_edit_keeps_the_animators_promises(ext, scene, motion, calls):
         edited |= bool(bu.differences(before, after))
     if not edited:
         return  # e.g. selections with nothing the edits can move: then no original is kept either
-    fa.restore_original(obj)
+    ext.operators.originals.restore(obj)
     assert bu.differences(first, bu.snapshot(obj.animation_data.action), ignore_props=True) == [], \
         "restore did not give back the original keys"
 
