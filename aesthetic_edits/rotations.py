@@ -284,7 +284,9 @@ def quat_between(u: ArrayLike, v: ArrayLike) -> FloatArray:
     if np.any(opposite):
         ortho = _orthogonal(np.where(opposite[..., None], uu, (1.0, 0.0, 0.0)))
         q = np.where(opposite[..., None], np.concatenate([np.zeros(w.shape + (1,)), ortho], axis=-1), q)
-    q = quat_normalize(q)
+    # Near-opposite directions can leave (w, axis) so small that its squared norm underflows: scale it up first.
+    big = np.max(np.abs(q), axis=-1, keepdims=True)
+    q = quat_normalize(q / np.where(big > 0.0, big, 1.0))
     return np.where(degenerate[..., None], np.array([1.0, 0.0, 0.0, 0.0]), q)
 
 

@@ -481,3 +481,13 @@ def test_matches_pose_bone_rotation_mode_switch(bpy: ModuleType) -> None:
         bpy.ops.object.mode_set(mode="OBJECT")
         bpy.data.objects.remove(obj)
         bpy.data.armatures.remove(arm)
+
+
+@pytest.mark.parametrize("v", [[-1, 5e-324, 0], [-1, 1e-160, 0], [-0.5, 1e-200, 3e-170], [-2, 0, 1e-155]])
+def test_quat_between_nearly_opposite_with_underflowing_axis(v: list[float]) -> None:
+    """A half turn whose axis is too small to square (found by hypothesis) is still a half turn, not the identity."""
+    u = np.array([1.0, 0.0, 0.0])
+    q = rot.quat_between(u, np.array(v, dtype=float))
+    assert np.isclose(np.linalg.norm(q), 1.0)
+    assert np.allclose(rot.quat_rotate(q, u), [-1.0, 0.0, 0.0], atol=1e-12)
+    assert np.isclose(rotation_angle(q), np.pi)
