@@ -2,8 +2,14 @@
 """Finding the arm chains that extent edits work on, on common rigs, by name and hierarchy.
 
 Recognised: Rigify FK controls (`upper_arm_fk.L`), Rigify/metarig names (`upper_arm.L`), BVH/CMU and Mixamo names
-(`LeftArm`, `LeftForeArm`, `LeftHand`, `LeftShoulder`), the Bandai-Namco names (`UpperArm_L`, `LowerArm_L`),
-and generic `.L`/`.R`, `_L`/`_R`, Left/Right conventions. A chain can always be given explicitly instead.
+(`LeftArm`, `LeftForeArm`, `LeftHand`, `LeftShoulder`), classic BVH names (`LeftCollar > LeftShoulder > LeftElbow >
+LeftWrist`), the Bandai-Namco names (`UpperArm_L`, `LowerArm_L`), and generic `.L`/`.R`, `_L`/`_R`, Left/Right
+conventions. A chain can always be given explicitly instead; `check_chain` then makes sure it follows the hierarchy.
+
+`Shoulder` means the collar in Mixamo's convention (`LeftShoulder > LeftArm`) and the upper arm in the classic BVH
+one (`LeftCollar > LeftShoulder > LeftElbow`). The hierarchy tells them apart: a shoulder-named bone is the upper arm
+only when the forearm (elbow) hangs from it with no arm-named bone between, and then a collar-named bone above it is
+the collar.
 """
 
 from __future__ import annotations
@@ -19,6 +25,10 @@ _ROLES = {
     "fore": ("forearm", "lowerarm", "radius", "elbow", "lowarm"),
     "hand": ("hand", "wrist"),
 }
+# What the finder looks for, in words (for the message when no arm is found).
+LOOKED_FOR = ("upper arm: upper_arm, UpperArm, Arm, humerus (or Shoulder directly above an Elbow/ForeArm); "
+              "forearm: forearm, ForeArm, LowerArm, Elbow, radius; hand: Hand, Wrist; collar: Shoulder, Clavicle, "
+              "Collar; each with a side marker (.L/.R, _L/_R, L_/R_, Left/Right)")
 _AVOID = ("_ik", "_tweak", "_parent", "_target", "_pole", "ik_", "twist", "_master", "index", "thumb", "finger")
 
 
@@ -45,7 +55,8 @@ def _core(name: str) -> str:
 
 
 def _score(name: str, role: str) -> int:
-    """How well a bone name fits a role: 0 no fit, higher better (FK controls beat plain names)."""
+    """How well a bone name fits a role: 0 no fit, higher better (FK controls beat plain names). A shoulder-named
+    bone fits the upper arm weakly (classic BVH names); `find_arm_chains` takes it only where the hierarchy says so."""
     if is_mechanism(name):
         return 0
     low = name.lower()
@@ -56,6 +67,8 @@ def _score(name: str, role: str) -> int:
     plain = re.sub(r"\d+$", "", plain)
     if plain in _ROLES[role]:
         return 3 if "_fk" in core else 2
+    if role == "upper" and plain in ("shoulder",):
+        return 1
     return 0
 
 
@@ -75,8 +88,11 @@ def find_arm_chains(skeleton: Skeleton, candidates: list[str] | None = None) -> 
                 if upper not in skeleton.ancestors(fore):
                     continue
                 hands = [h for h in best["hand"] if fore in skeleton.ancestors(h)]
-                collars = [c for c in best["collar"] if c in skeleton.ancestors(upper) or
-                           skeleton.effective_parents([c, upper]).get(upper) == c]
+                between = skeleton.ancestors(fore)[:skeleton.ancestors(fore).index(upper)]
+                if any(_score(b, "upper") > _score(upper, "upper") for b in between):
+                    continue  # a shoulder above an arm bone is the collar (Mixamo), not the upper arm
+                collars = [c for c in best["collar"] if c != upper and (c in skeleton.ancestors(upper) or
+                           skeleton.effective_parents([c, upper]).get(upper) == c)]
                 chains.append(ArmChain(side, upper, fore, hands[0] if hands else None,
                                        collars[0] if collars else None))
                 break
@@ -84,3 +100,19 @@ def find_arm_chains(skeleton: Skeleton, candidates: list[str] | None = None) -> 
                 continue
             break
     return chains
+
+
+def check_chain(skeleton: Skeleton, chain: ArmChain) -> None:
+    """Raise ValueError unless the chain's bones exist, are all different and run parent to child: the collar (if
+    any) above the upper arm, the upper arm an ancestor of the forearm, the forearm an ancestor of the hand."""
+    bones = [b for b in (chain.collar, chain.upper, chain.fore, chain.hand) if b]
+    missing = [b for b in bones if b not in skeleton]
+    if missing:
+        raise ValueError(f"no bone(s) named {', '.join(missing)} for the arm chains")
+    repeated = sorted({b for b in bones if bones.count(b) > 1})
+    if repeated:
+        raise ValueError(f"arm chain '{', '.join(bones)}' names {', '.join(repeated)} more than once")
+    for above, below in zip(bones, bones[1:]):
+        if above not in skeleton.ancestors(below):
+            raise ValueError(f"arm chain '{', '.join(bones)}' does not run from parent to child: '{above}' is not "
+                             f"above '{below}' in the hierarchy (give upper arm, forearm, hand in that order)")

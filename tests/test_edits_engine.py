@@ -293,27 +293,55 @@ def test_arm_chains_found_on_common_names():
         assert (c.upper, c.fore) == (names[3], names[4]) and c.hand == names[-1] and c.collar == names[2]
 
 
+def bent_arms(seed=4, elbow=(80, 100, 100, 120, 90)):
+    """A posed humanoid whose elbows bend well (80-110 degrees), so nearer and farther are both reachable."""
+    rep, _ = posed_humanoid(seed=seed)
+    for side in "LR":
+        track = rep.rotation_track(f"forearm.{side}")
+        track.values = quat_keys(elbow, axis=(1.0, 0.0, 0.2))
+        for h in (track.handle_left, track.handle_right):
+            h[:, :, 1] = track.values
+    return rep, build_action("Act", rep)
+
+
+def arm_distances(rep, chain):
+    """(key times, hand-shoulder distance, hand's local rotation) at the upper arm's keys."""
+    sk = rep.skeleton
+    tracks = [rep.rotation_track(b) for b in (chain.upper, chain.fore, chain.hand)]
+    times = tracks[0].times
+    q = [rot.quat_normalize(t.value_at(times)) for t in tracks]
+    *_, d = _arm_frames(q, sk.rest_relative(chain.fore), sk.rest_relative(chain.hand))
+    return times, d, rot.quat_normalize(tracks[2].value_at(times))
+
+
 @pytest.mark.parametrize("factor", [0.6, 0.85, 1.2])
 def test_reach_scales_the_average_hand_shoulder_distance(factor):
-    rep, action = posed_humanoid(seed=4)
+    rep, action = bent_arms()
     chain = next(c for c in find_arm_chains(rep.skeleton) if c.side == "L")
-    sk = rep.skeleton
-
-    def distances():
-        tracks = [rep.rotation_track(b) for b in (chain.upper, chain.fore, chain.hand)]
-        times = tracks[0].times
-        q = [rot.quat_normalize(t.value_at(times)) for t in tracks]
-        *_, d = _arm_frames(q, sk.rest_relative(chain.fore), sk.rest_relative(chain.hand))
-        return times, d, rot.quat_normalize(tracks[2].value_at(times))
-
-    t0, d0, _ = distances()
+    t0, d0, _ = arm_distances(rep, chain)
+    full = rep.skeleton.lengths[rep.skeleton.index(chain.upper)] + rep.skeleton.lengths[rep.skeleton.index(chain.fore)]
+    assert factor * d0.mean() + (d0 - d0.mean()).max() < 0.99 * full, "the test poses must stay reachable"
     hand_world_before = _hand_world(rep, chain)
     report = run(action, Extent(method="REACH", factor=factor))
-    t1, d1, _ = distances()
-    if not report.notes:  # nothing had to be held at full stretch
-        assert d1.mean() == pytest.approx(factor * d0.mean(), rel=1e-6)
-        np.testing.assert_allclose(d1 - d1.mean(), d0 - d0.mean(), atol=1e-6)  # offsets kept
+    t1, d1, _ = arm_distances(rep, chain)
+    assert not report.notes  # every key reachable: nothing held at full stretch or full bend
+    assert d1.mean() == pytest.approx(factor * d0.mean(), rel=1e-6)
+    np.testing.assert_allclose(d1 - d1.mean(), d0 - d0.mean(), atol=1e-6)  # offsets kept
     np.testing.assert_allclose(np.abs(np.sum(_hand_world(rep, chain) * hand_world_before, axis=1)), 1, atol=1e-9)
+
+
+def test_reach_beyond_full_stretch_is_held_there_and_says_so():
+    rep, action = posed_humanoid(seed=4)  # nearly straight arms: 1.2 times their distance is out of reach
+    chain = next(c for c in find_arm_chains(rep.skeleton) if c.side == "L")
+    sk = rep.skeleton
+    full = sk.lengths[sk.index(chain.upper)] + sk.lengths[sk.index(chain.fore)]
+    _, d0, _ = arm_distances(rep, chain)
+    assert 1.2 * d0.min() > full
+    report = run(action, Extent(method="REACH", factor=1.2))
+    _, d1, _ = arm_distances(rep, chain)
+    assert any("L arm" in n and "full stretch" in n for n in report.notes), report.notes
+    assert d1.max() <= full * (1 + 1e-9)  # held at full stretch, never beyond
+    np.testing.assert_allclose(d1, full, rtol=1e-3)
 
 
 def _hand_world(rep, chain):

@@ -117,9 +117,12 @@ def region_of(track: Track, targeted: np.ndarray) -> np.ndarray:
 
 
 def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, targeted: np.ndarray,
-                sphere: bool) -> bool:
+                sphere: bool, rotate=None) -> bool:
     """Scale the track about per-pose-key `reference` values (in the track's units, or quaternions if `sphere`)
-    by per-pose-key factors, within the targeted segments. Returns True if any key changed."""
+    by per-pose-key factors, within the targeted segments. Returns True if any key changed.
+
+    `rotate(keys, reference, values, factors, scaled)`, on the sphere only, may replace the scaled rotations of the
+    keys in the region (`scaled`) with its own, e.g. to bound them (far shoulder extent)."""
     p = track.pose_keys
     if len(p) < 2 or not targeted.any():
         return False
@@ -144,6 +147,8 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
         new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(a[:, None] * detail)), values[idx])
+        if rotate is not None:
+            new[idx] = rot.quat_match_sign(rotate(idx, r, values[idx], a, new[idx]), values[idx])
     else:
         r = _smoothed(times, hermite(times[p][pose_in], reference[pose_in], times), sigma)[idx]
         new[idx] = r + a[:, None] * (values[idx] - r)

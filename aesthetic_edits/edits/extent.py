@@ -17,14 +17,16 @@ import numpy as np
 from .. import rotations as rot
 from ..hierarchy import Action, Target
 from ..kinematics import pose_matrices
-from ..limbs import ArmChain, find_arm_chains
+from ..limbs import LOOKED_FOR, ArmChain, check_chain, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
-from ._common import as_quaternions, rotations_into, runs, targeted
+from ._common import as_quaternions, clamp_to_limits, rotations_into, runs, targeted
 from ._scale import region_of, run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
+FAR_MAX_RAISE = np.radians(175.0)  # far extent raises an arm at most this far from straight down: 5 degrees short
+# of straight overhead, so it stays on its own side (the rig's joint limits bound it too)
 
 
 class Extent(MovementProperty):
@@ -43,26 +45,29 @@ class Extent(MovementProperty):
         report = EditReport(self.name)
         if self.is_neutral():
             return report
+        why: list[str] = []  # arms that could not be edited, and why
         for action in script.actions:
             reached = dict(targeted(action, target))
             if not reached:
                 continue
             rep = action.representation
             chains = self["chains"] or find_arm_chains(rep.skeleton)
-            missing = [b for c in chains for b in c.bones if b not in rep.skeleton]
-            if missing:
-                raise ValueError(f"no bone(s) named {', '.join(missing)} for the arm chains")
+            for chain in self["chains"] or ():
+                check_chain(rep.skeleton, chain)
             if not chains:
-                raise ValueError("no arm chains found on this rig; name them (upper arm, forearm, hand)")
+                raise ValueError(f"no arm chains found on this rig; looked for {LOOKED_FOR}. Name them in Arm "
+                                 "Chains (upper arm, forearm, hand)")
             factor = per_pose(self["factor"], action, target.pose_mask(action))
             for chain in chains:
                 if target.bones is not None and not (set(chain.bones) & target.bones):
                     continue
                 if self["method"] == "SHOULDER":
-                    changed = _shoulder(action, rep, chain, reached, factor)
+                    changed = _shoulder(action, rep, chain, reached, factor, why, report)
                 else:
-                    changed = _reach(action, rep, chain, reached, factor, report)
+                    changed = _reach(action, rep, chain, reached, factor, report, why)
                 report.tracks_changed += changed
+        if not report.tracks_changed and why:
+            raise ValueError("extent found nothing it can edit: " + "; ".join(why))
         return report
 
 
@@ -73,12 +78,14 @@ def _track_index(action: Action, track: Track | None) -> int | None:
     return None
 
 
-def arms_down(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray) -> np.ndarray:
-    """(n, 4) the upper arm's local rotation that hangs the arm down beside the torso, as the torso is posed at each
-    frame (so it works on rigs whose rest pose is not a standing one, such as many BVH skeletons).
+def torso_frames(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray, evaluate=None):
+    """At each frame: the torso's up axis and the arm's lateral (outward) axis, both unit and square to each other,
+    and the upper arm's frame with no rotation of its own (n, 3, 3), all in armature space.
 
     The torso's axis runs from the hips (or the chain's root) up to the bone the collar hangs from, all along the
-    arm's own parent chain, so the frame is consistent however the rig drives its spine.
+    arm's own parent chain, so the frame is consistent however the rig drives its spine. `evaluate(bones, times)`
+    gives armature-space pose matrices (default: forward kinematics over the tracks; the Blender layer passes
+    Blender's own evaluation where constraints drive the bones).
     """
     sk = rep.skeleton
     times = np.asarray(times, dtype=np.float64)
@@ -96,7 +103,7 @@ def arms_down(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray)
         centre = np.tile(sk.rest[:, :3, 3].mean(axis=0), (n, 1))
         upper_rot = np.tile(sk.rest[sk.index(chain.upper), :3, :3], (n, 1, 1))
     else:
-        frames = pose_matrices(rep, [parent, top, bottom], times)
+        frames = (evaluate or (lambda bones, t: pose_matrices(rep, bones, t)))([parent, top, bottom], times)
         up = frames[top][:, :3, 3] - frames[bottom][:, :3, 3]
         rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ sk.rest[sk.index(chain.upper)]
         upper = frames[parent] @ rel  # the upper arm's frame with no rotation of its own
@@ -105,31 +112,94 @@ def arms_down(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray)
     lateral = shoulder - centre
     lateral -= up * np.einsum("ij,ij->i", lateral, up)[:, None]
     lateral /= np.maximum(np.linalg.norm(lateral, axis=1, keepdims=True), 1e-12)
+    return up, lateral, upper_rot
+
+
+def arms_down(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray, evaluate=None) -> np.ndarray:
+    """(n, 4) the upper arm's local rotation that hangs the arm down beside the torso, as the torso is posed at each
+    frame (so it works on rigs whose rest pose is not a standing one, such as many BVH skeletons)."""
+    up, lateral, upper_rot = torso_frames(rep, chain, times, evaluate)
     down = -up * np.cos(ARMS_DOWN_SPLAY) + lateral * np.sin(ARMS_DOWN_SPLAY)
     local = np.einsum("nji,nj->ni", upper_rot, down)  # into the upper arm's own frame
     return rot.quat_between(np.broadcast_to([0.0, 1.0, 0.0], local.shape), local)
 
 
-def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray) -> int:
-    """Blend the upper arm's targeted poses with arms-down: scaling about that pose, on the sphere."""
+def far_swing(q: np.ndarray, reference: np.ndarray, up: np.ndarray, lateral: np.ndarray, factor: np.ndarray):
+    """Far shoulder extent (factor > 1), bounded: (new rotations, which keys were capped).
+
+    The paper's blend with arms-down, pushed past 1, would swing the arm along the great circle through arms-down,
+    over the head and down across the body. Instead the arm rises in its own vertical plane (through the torso's
+    up axis, so it stays on its side of the body): its angle from straight down grows by (factor - 1) times its
+    angle from arms-down, which is monotonic in the factor, up to FAR_MAX_RAISE. Rotations, reference and axes are
+    in one frame (any); the twist about the bone is carried along unchanged.
+    """
+    y = np.broadcast_to([0.0, 1.0, 0.0], q[:, 1:].shape)
+    d = rot.quat_rotate(q, y)
+    theta = np.arccos(np.clip(np.einsum("ij,ij->i", d, rot.quat_rotate(reference, y)), -1, 1))
+    elevation = np.arccos(np.clip(-np.einsum("ij,ij->i", d, up), -1, 1))  # from straight down
+    horizontal = d - up * np.einsum("ij,ij->i", d, up)[:, None]
+    # Close to straight down the arm's own vertical plane is undefined: lean it towards the arm's side.
+    lean = np.maximum(0.0, np.sin(ARMS_DOWN_SPLAY) - np.linalg.norm(horizontal, axis=1))
+    h = horizontal + lean[:, None] * lateral
+    h /= np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12)
+    wanted = (factor - 1.0) * theta
+    room = np.maximum(FAR_MAX_RAISE - elevation, 0.0)  # an arm already past the bound stays where it is
+    capped = wanted > room + 1e-12
+    raise_by = np.minimum(wanted, room)
+    axis = np.cross(h, up)
+    axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+    return rot.quat_mul(rot.quat_exp(axis * raise_by[:, None]), q), capped
+
+
+def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, why: list[str],
+              report: EditReport) -> int:
+    """Blend the upper arm's targeted poses with arms-down: scaling about that pose, on the sphere. Past a factor
+    of 1 the arm rises in its own vertical plane, bounded (`far_swing`), and stays inside the rig's joint limits."""
     track = rep.rotation_track(chain.upper)
+    if track is None:
+        why.append(f"{chain.side} arm: the upper arm '{chain.upper}' has no rotation keys")
+        return 0
     i = _track_index(action, track)
-    if track is None or i not in reached:
+    if i not in reached:
         return 0
     mask = reached[i]
     f = np.where(mask, np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0), 1.0)
     run, _ = runs(track)
     _, run_factor = run_endpoints(track, mask, f)
     reference = arms_down(rep, chain, track.times[track.pose_keys])
-    return int(scale_about(track, reference, run_factor[run], mask, sphere=True))
+    capped = [0]
+
+    def bounded(keys, r, q, a, scaled):
+        far = a > 1.0
+        if not far.any():
+            return scaled
+        up, lateral, upper_rot = torso_frames(rep, chain, track.times[keys[far]])
+        local = lambda v: np.einsum("nji,nj->ni", upper_rot, v)  # noqa: E731  into the upper arm's frame
+        out = scaled.copy()
+        out[far], cap = far_swing(rot.quat_normalize(q[far]), r[far], local(up), local(lateral), a[far])
+        capped[0] += int(cap.sum())
+        return out
+
+    before = track.values.copy()
+    changed = scale_about(track, reference, run_factor[run], mask, sphere=True, rotate=bounded)
+    limited = clamp_to_limits(track, rep.limits.get(chain.upper), before) if changed else 0
+    if capped[0]:
+        report.notes.append(f"{chain.side} arm: {capped[0]} key(s) raised only to {np.degrees(FAR_MAX_RAISE):.0f} "
+                            "degrees from straight down (far extent's bound)")
+    if limited:
+        report.notes.append(f"{chain.side} arm: {limited} key(s) held at the rig's joint limits")
+    return int(changed)
 
 
-def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport) -> int:
+def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport,
+           why: list[str]) -> int:
     tracks = [rep.rotation_track(b) if b else None for b in (chain.upper, chain.fore, chain.hand)]
-    if tracks[0] is None or tracks[1] is None:
+    if tracks[1] is None:
+        why.append(f"{chain.side} arm: the forearm '{chain.fore}' has no rotation keys, and reach works through "
+                   "the elbow")
         return 0
     idx = [_track_index(action, t) for t in tracks]
-    if idx[0] not in reached and idx[1] not in reached:
+    if not any(i in reached for i in idx[:2] if i is not None):
         return 0
     sk = rep.skeleton
     for b in (chain.upper, chain.fore):
@@ -142,19 +212,29 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     else:  # the wrist is the forearm's tail
         rel_h = np.eye(4)
         rel_h[1, 3] = sk.lengths[sk.index(chain.fore)]
-    # Poses edited: ends of targeted transitions on the upper arm or forearm track; the holds of those poses (before
-    # and after) move with them.
-    ref = tracks[0] if idx[0] in reached else tracks[1]
-    mask = reached[_track_index(action, ref)]
-    f_seg = np.nan_to_num(factor[np.clip(ref.segment_pose, 0, None)], nan=1.0)
-    pose_times = np.unique(np.concatenate([ref.times[ref.pose_keys[:-1][mask]], ref.times[ref.pose_keys[1:][mask]]]))
-    run, _ = runs(ref)
-    _, run_factor = run_endpoints(ref, mask, np.where(mask, f_seg, 1.0))
-    region = region_of(ref, mask)
-    seg_factor = np.where(mask, f_seg, run_factor[run[:-1]])
-    span_start = ref.times[ref.pose_keys[:-1][region]]
-    span_end = ref.times[ref.pose_keys[1:][region]]
-    span_factor = seg_factor[region]
+    # Poses edited: the targeted transitions of every arm track, each on its own key times (a succession staggers
+    # the arm's keys, so spans found on one track do not cover the others'); the holds of those poses move too.
+    pose_times, span_start, span_end, span_factor = [], [], [], []
+    for which, (track, i) in enumerate(zip(tracks, idx)):
+        if track is None or i not in reached:
+            continue
+        mask = reached[i]
+        f_seg = np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0)
+        if which < 2:  # the distance is the upper arm's and forearm's business; the hand only keeps its angle
+            pose_times += [track.times[track.pose_keys[:-1][mask]], track.times[track.pose_keys[1:][mask]]]
+        run, _ = runs(track)
+        _, run_factor = run_endpoints(track, mask, np.where(mask, f_seg, 1.0))
+        region = region_of(track, mask)
+        seg_factor = np.where(mask, f_seg, run_factor[run[:-1]])
+        span_start.append(track.times[track.pose_keys[:-1][region]])
+        span_end.append(track.times[track.pose_keys[1:][region]])
+        span_factor.append(seg_factor[region])
+    pose_times = np.unique(np.concatenate(pose_times))
+    span_start, span_end, span_factor = (np.concatenate(x) for x in (span_start, span_end, span_factor))
+    fixed_upper = tracks[0] is None
+    if fixed_upper:
+        report.notes.append(f"{chain.side} arm: the upper arm '{chain.upper}' has no rotation keys, so reach bends "
+                            "the elbow only (the hand's direction from the shoulder changes)")
 
     def solve(times: np.ndarray):
         q = [rot.quat_normalize(as_quaternions(t, t.value_at(times))) if t is not None else
@@ -166,6 +246,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     # Every key inside a targeted span moves; its distance keeps its offset from the average.
     # Solve every track's keys against the unedited arm first, then write, so no solve sees a half-edited arm.
     updates = []
+    clipped_keys = 0
     for which, track in enumerate(tracks):
         if track is None:
             continue
@@ -180,10 +261,11 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
             continue
         q_u, q_f, q_h, S, E, H, dist = solve(t[inside])
         goal = dist + (k_factor[inside] - 1.0) * mean
-        new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h)
-        if clipped and which == 0:
-            report.notes.append(f"{chain.side} arm: {clipped} key(s) held at full stretch or full bend")
+        new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing=not fixed_upper)
+        clipped_keys = max(clipped_keys, clipped)
         updates.append((track, inside, (new_u, new_f, new_h)[which]))
+    if clipped_keys:
+        report.notes.append(f"{chain.side} arm: {clipped_keys} key(s) held at full stretch or full bend")
     changed = 0
     for track, inside, new_q in updates:
         before = track.values[inside]
@@ -230,9 +312,10 @@ def _bend_axes(q_u: np.ndarray, cross: np.ndarray, scale: np.ndarray, forearm: n
     return np.where(bent[:, None], normal, world)
 
 
-def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h):
-    """New local rotations giving |H - S| = goal, keeping the shoulder-to-hand direction, the swivel plane and the
-    hand's orientation. Works in the upper arm's rest-oriented parent frame."""
+def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing: bool = True):
+    """New local rotations giving |H - S| = goal, keeping the shoulder-to-hand direction (unless `swing` is off:
+    then only the elbow bends), the swivel plane and the hand's orientation. Works in the upper arm's rest-oriented
+    parent frame."""
     a = np.linalg.norm(E - S, axis=1)
     b = np.linalg.norm(H - E, axis=1)
     lo, hi = np.abs(a - b) + 1e-4 * (a + b), (a + b) * (1 - 1e-4)
@@ -245,7 +328,7 @@ def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h):
     # Opening the elbow angle: rotate the forearm about the plane normal, away from the upper arm.
     bend = rot.quat_exp(normal * (np.arccos(cos_new) - np.arccos(cos_now))[:, None])
     H_bent = E + rot.quat_rotate(bend, H - E)
-    align = rot.quat_between(H_bent - S, H - S)
+    align = rot.quat_between(H_bent - S, H - S) if swing else np.tile([1.0, 0, 0, 0], (len(goal), 1))
     new_u = rot.quat_mul(align, q_u)
     # Forearm world rotation: align * bend * old; local = (Q_u' * rel_f)^-1 * world.
     rel_f_q = rot.matrix_to_quat(rel_f[:3, :3])
