@@ -17,6 +17,7 @@ from ..aesthetic_edits.hierarchy import Target
 from ..aesthetic_edits.properties import MovementProperty, apply_edits
 from ..aesthetic_edits.representation import Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
+from . import ik_arms
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
     if options.label and not target.pose_mask(action).any():
         raise ValueError(f"'{options.label}' matches no pose of '{action.name}' "
                          f"({len(action.poses)} poses, labels like {action.poses[0].label if action.poses else '-'})")
+    edits = [ik_arms.with_ik_arms(edit, obj, rep) for edit in edits]  # extent on IK arms measures Blender's pose
     reports = apply_edits(Script([action]), [(edit, target) for edit in edits])
     step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]

@@ -22,6 +22,7 @@ from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
 from ._common import as_quaternions, clamp_to_limits, rotations_into, runs, targeted
+from ._ik_extent import IKArm, ik_reach, ik_shoulder  # noqa: F401  (IKArm: for the Blender layer)
 from ._scale import region_of, run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
@@ -39,6 +40,8 @@ class Extent(MovementProperty):
         Parameter("factor", 1.0, neutral=1.0, minimum=0.0, maximum=5.0,
                   description="1 no change, < 1 nearer, > 1 farther; a number, {pose number: factor} or a Ramp"),
         Parameter("chains", None, description="Arm chains to use (ArmChain list); None finds them by name"),
+        Parameter("ik_arms", None, description="Arms posed by IK (IKArm list, from the Blender layer): edited "
+                                               "through their IK target and pole"),
     )
 
     def apply(self, script: Script, target: Target) -> EditReport:
@@ -54,10 +57,18 @@ class Extent(MovementProperty):
             chains = self["chains"] or find_arm_chains(rep.skeleton)
             for chain in self["chains"] or ():
                 check_chain(rep.skeleton, chain)
-            if not chains:
+            if not chains and not self["ik_arms"]:
                 raise ValueError(f"no arm chains found on this rig; looked for {LOOKED_FOR}. Name them in Arm "
                                  "Chains (upper arm, forearm, hand)")
             factor = per_pose(self["factor"], action, target.pose_mask(action))
+            ik_arms = {arm.side: arm for arm in self["ik_arms"] or ()}
+            chains = [c for c in chains if c.side not in ik_arms]
+            for arm in ik_arms.values():
+                if target.bones is not None and not (set(arm.bones) & target.bones):
+                    continue
+                edit = ik_shoulder if self["method"] == "SHOULDER" else ik_reach
+                extra = (_swing_rule,) if self["method"] == "SHOULDER" else ()
+                report.tracks_changed += edit(action, rep, arm, reached, factor, report, why, *extra)
             for chain in chains:
                 if target.bones is not None and not (set(chain.bones) & target.bones):
                     continue
@@ -151,13 +162,25 @@ def far_swing(q: np.ndarray, reference: np.ndarray, up: np.ndarray, lateral: np.
     return rot.quat_mul(rot.quat_exp(axis * raise_by[:, None]), q), capped
 
 
+def _swing_rule(q, reference, up, lateral, factor):
+    """The upper arm's new rotations at factors `factor`: the blend with arms-down up to 1, `far_swing` past it."""
+    out = rot.quat_mul(reference, rot.quat_exp(factor[:, None] * rot.quat_log(
+        rot.quat_mul(rot.quat_inverse(reference), q))))
+    capped = np.zeros(len(q), dtype=bool)
+    far = factor > 1.0
+    if far.any():
+        out[far], capped[far] = far_swing(q[far], reference[far], up[far], lateral[far], factor[far])
+    return out, capped
+
+
 def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, why: list[str],
               report: EditReport) -> int:
     """Blend the upper arm's targeted poses with arms-down: scaling about that pose, on the sphere. Past a factor
     of 1 the arm rises in its own vertical plane, bounded (`far_swing`), and stays inside the rig's joint limits."""
     track = rep.rotation_track(chain.upper)
     if track is None:
-        why.append(f"{chain.side} arm: the upper arm '{chain.upper}' has no rotation keys")
+        why.append(f"{chain.side} arm: the upper arm '{chain.upper}' has no rotation keys, and no IK target "
+                   "keyed in location poses it")
         return 0
     i = _track_index(action, track)
     if i not in reached:
@@ -195,8 +218,8 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
            why: list[str]) -> int:
     tracks = [rep.rotation_track(b) if b else None for b in (chain.upper, chain.fore, chain.hand)]
     if tracks[1] is None:
-        why.append(f"{chain.side} arm: the forearm '{chain.fore}' has no rotation keys, and reach works through "
-                   "the elbow")
+        why.append(f"{chain.side} arm: the forearm '{chain.fore}' has no rotation keys, and no IK target keyed in "
+                   "location poses it (reach works through the elbow)")
         return 0
     idx = [_track_index(action, t) for t in tracks]
     if not any(i in reached for i in idx[:2] if i is not None):

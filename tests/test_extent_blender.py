@@ -1,0 +1,165 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Extent in Blender on IK arms (a real Rigify rig keyed on `hand_ik`, a classic-BVH-named rig with an IK
+constraint and a pole), on classic BVH names, and after a succession, measured from the pose Blender evaluates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from test_edits_blender import (RIGIFY_FRAMES, RIGIFY_POSES, call, head_distance, key_controls,  # noqa: F401
+                                rigify, rigify_file)
+
+
+def arm_keys(rig, bones):
+    """Every key frame of the bones' channels."""
+    import blendutil as bu
+
+    frames = set()
+    for fc in bu.channelbag(rig).fcurves:
+        if any(f'"{b}"' in fc.data_path for b in bones):
+            buf = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+            fc.keyframe_points.foreach_get("co", buf)
+            frames |= set(buf[::2].tolist())
+    return np.array(sorted(frames))
+
+
+def curve_keys(rig, bone):
+    import blendutil as bu
+
+    out = {}
+    for fc in bu.channelbag(rig).fcurves:
+        if f'"{bone}"' in fc.data_path:
+            buf = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+            fc.keyframe_points.foreach_get("co", buf)
+            out[(fc.data_path, fc.array_index)] = buf.reshape(-1, 2)
+    return out
+
+
+# -- reach after a succession (two operator calls) -------------------------------------------------------------
+def test_reach_after_a_succession_edits_every_key_of_the_arm(ext, rigify, blender):
+    import blendutil as bu
+
+    bu.new_action(rigify, "Gesture")
+    key_controls(bu, rigify, RIGIFY_POSES, RIGIFY_FRAMES)
+    call(blender, "succession", rigify, offset=0.15)
+    arm = [f"{b}_fk.{s}" for s in "LR" for b in ("upper_arm", "forearm", "hand")]
+    staggered = {b: curve_keys(rigify, b) for b in arm}
+    frames = arm_keys(rigify, arm)
+    names = [pb.name for pb in rigify.pose.bones]
+    i = {n: k for k, n in enumerate(names)}
+    before = bu.evaluated_matrices(rigify, frames, names)
+    call(blender, "extent", rigify, method="REACH", factor=0.8)
+    after = bu.evaluated_matrices(rigify, frames, names)
+    for side in "LR":
+        d0 = head_distance(before, i[f"upper_arm_fk.{side}"], i[f"hand_fk.{side}"])
+        d1 = head_distance(after, i[f"upper_arm_fk.{side}"], i[f"hand_fk.{side}"])
+        # Over every key of the staggered arm (not only the upper arm's), the average comes in by the factor.
+        assert d1.mean() == pytest.approx(0.8 * d0.mean(), rel=0.03), side
+        assert np.all(d1 < d0 - 0.05 * d0.mean()), f"{side}: every key of the arm comes nearer"
+    for bone in (f"{b}_fk.{s}" for s in "LR" for b in ("upper_arm", "forearm")):
+        for key, old in staggered[bone].items():
+            new = curve_keys(rigify, bone)[key]
+            np.testing.assert_array_equal(new[:, 0], old[:, 0])  # reach leaves the timing alone
+            # Every key of the upper arm and forearm is edited, the last (delayed) ones included; a channel whose
+            # value stays put at every key (a zero component) is the only exception.
+            changed = new[:, 1] != old[:, 1]
+            assert changed[-1] or np.ptp(old[:, 1]) == 0, (bone, key)
+
+
+# -- Rigify IK arms --------------------------------------------------------------------------------------------
+IK_OFFSETS = {  # hand_ik location (armature axes on Rigify) at frames 1, 20, 32, 52, 64: wrists drawn in, forward
+    "L": [[-0.12, -0.10, 0.08], [-0.18, -0.15, 0.15], [-0.18, -0.15, 0.15], [-0.05, -0.20, 0.30], [-0.05, -0.20, 0.30]],
+}
+IK_OFFSETS["R"] = [[-x, y, z] for x, y, z in IK_OFFSETS["L"]]
+
+
+def key_ik_arms(bu, rig):
+    """Key the torso (as the FK tests) and each hand_ik control's location and rotation; the FK arm is unkeyed."""
+    torso = {k: v for k, v in RIGIFY_POSES.items() if "_fk" not in k}
+    key_controls(bu, rig, torso, RIGIFY_FRAMES)
+    from aesthetic_edits import rotations as rot
+
+    for side in "LR":
+        frames = np.asarray(RIGIFY_FRAMES, float)
+        bu.key_bone(rig, f"hand_ik.{side}", frames, np.asarray(IK_OFFSETS[side], float), channel="location")
+        q = rot.quat_exp(np.radians([[0, 0, 0], [20, 0, 10], [20, 0, 10], [-10, 10, 0], [-10, 10, 0]]))
+        bu.key_bone(rig, f"hand_ik.{side}", frames, q)
+
+
+def evaluated_arm(bu, rig, frames):
+    names = [pb.name for pb in rig.pose.bones]
+    return names, bu.evaluated_matrices(rig, frames, names)
+
+
+@pytest.mark.parametrize("factor", [0.8, 1.15])
+def test_reach_on_a_rigify_ik_arm_moves_the_target_so_the_evaluated_arm_reaches(ext, rigify, blender, factor):
+    import blendutil as bu
+
+    bu.new_action(rigify, "IK")
+    key_ik_arms(bu, rigify)
+    frames = RIGIFY_FRAMES
+    names, before = evaluated_arm(bu, rigify, frames)
+    i = {n: k for k, n in enumerate(names)}
+    call(blender, "extent", rigify, method="REACH", factor=factor)
+    _, after = evaluated_arm(bu, rigify, frames)
+    for side in "LR":  # the deforming arm (ORG bones follow the IK chain with the IK/FK switch on IK)
+        s, h = i[f"ORG-upper_arm.{side}"], i[f"ORG-hand.{side}"]
+        d0, d1 = head_distance(before, s, h), head_distance(after, s, h)
+        assert d1.mean() == pytest.approx(factor * d0.mean(), rel=0.01), side
+        np.testing.assert_allclose(d1 - d1.mean(), d0 - d0.mean(), atol=0.01 * d0.mean())
+        # The shoulder-to-wrist direction and the hand's orientation stay.
+        u0 = before[:, h, :3, 3] - before[:, s, :3, 3]
+        u1 = after[:, h, :3, 3] - after[:, s, :3, 3]
+        cos = np.einsum("ij,ij->i", u0, u1) / np.linalg.norm(u0, axis=1) / np.linalg.norm(u1, axis=1)
+        assert np.all(cos > np.cos(np.radians(0.5))), side
+        r0, r1 = before[:, h, :3, :3], after[:, h, :3, :3]
+        np.testing.assert_allclose(r1 / np.linalg.norm(r1, axis=1, keepdims=True),
+                                   r0 / np.linalg.norm(r0, axis=1, keepdims=True), atol=2e-3)
+    torso = [i[n] for n in ("torso", "chest", "neck", "head", "ORG-spine.003")]
+    np.testing.assert_allclose(after[:, torso], before[:, torso], atol=1e-6)
+
+
+def away_from_torso(m, i, upper, chest):
+    """Angle between the evaluated upper arm and the torso's downward axis (the chest's -Y)."""
+    arm = m[:, i[upper], :3, 1]
+    down = -m[:, i[chest], :3, 1]
+    cos = np.einsum("ij,ij->i", arm, down) / np.linalg.norm(arm, axis=1) / np.linalg.norm(down, axis=1)
+    return np.arccos(np.clip(cos, -1, 1))
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.4])
+def test_shoulder_extent_on_a_rigify_ik_arm_swings_the_evaluated_arm(ext, rigify, blender, factor):
+    import blendutil as bu
+
+    bu.new_action(rigify, "IK")
+    key_ik_arms(bu, rigify)
+    frames = RIGIFY_FRAMES
+    names, before = evaluated_arm(bu, rigify, frames)
+    i = {n: k for k, n in enumerate(names)}
+    call(blender, "extent", rigify, method="SHOULDER", factor=factor)
+    _, after = evaluated_arm(bu, rigify, frames)
+    for side in "LR":
+        a0 = away_from_torso(before, i, f"ORG-upper_arm.{side}", "ORG-spine.003")
+        a1 = away_from_torso(after, i, f"ORG-upper_arm.{side}", "ORG-spine.003")
+        if factor < 1:
+            assert np.all(a1 < a0 - np.radians(5)), (side, np.degrees(a0), np.degrees(a1))
+        else:
+            assert np.all(a1 > a0 + np.radians(5)), (side, np.degrees(a0), np.degrees(a1))
+        # The arm swings rigidly: the elbow's bend stays.
+        s, e, h = (i[f"ORG-{b}.{side}"] for b in ("upper_arm", "forearm", "hand"))
+        np.testing.assert_allclose(head_distance(after, s, h), head_distance(before, s, h), atol=5e-3)
+
+
+def test_extent_on_unkeyed_arms_cancels_and_says_what_it_looked_for(ext, rigify, blender):
+    import blendutil as bu
+
+    bu.new_action(rigify, "Torso")
+    key_controls(bu, rigify, {k: v for k, v in RIGIFY_POSES.items() if "_fk" not in k}, RIGIFY_FRAMES)
+    before = bu.snapshot(rigify.animation_data.action)
+    blender.context.view_layer.objects.active = rigify
+    with blender.context.temp_override(object=rigify, active_object=rigify,
+                                       selected_pose_bones=list(rigify.pose.bones)):
+        with pytest.raises(RuntimeError, match="upper arm 'upper_arm_fk.L' has no rotation keys.*IK target"):
+            blender.ops.aesthetic.extent(only_selected=False, method="SHOULDER", factor=0.5)
+    assert not bu.differences(before, bu.snapshot(rigify.animation_data.action))
