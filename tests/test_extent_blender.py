@@ -151,7 +151,7 @@ def test_shoulder_extent_on_a_rigify_ik_arm_swings_the_evaluated_arm(ext, rigify
         np.testing.assert_allclose(head_distance(after, s, h), head_distance(before, s, h), atol=5e-3)
 
 
-def test_extent_on_unkeyed_arms_cancels_and_says_what_it_looked_for(ext, rigify, blender):
+def test_extent_on_unkeyed_arms_cancels_and_says_why(ext, rigify, blender):
     import blendutil as bu
 
     bu.new_action(rigify, "Torso")
@@ -163,3 +163,110 @@ def test_extent_on_unkeyed_arms_cancels_and_says_what_it_looked_for(ext, rigify,
         with pytest.raises(RuntimeError, match="upper arm 'upper_arm_fk.L' has no rotation keys.*IK target"):
             blender.ops.aesthetic.extent(only_selected=False, method="SHOULDER", factor=0.5)
     assert not bu.differences(before, bu.snapshot(rigify.animation_data.action))
+
+
+# -- a rig with classic BVH names: FK on the left arm, IK with a pole on the right -----------------------------
+CLASSIC_RIG = [  # name, parent, head, tail, rotation mode
+    ("Hips", None, (0, 0, 1.0), (0, 0, 1.1), "QUATERNION"),
+    ("Chest", "Hips", (0, 0, 1.1), (0, 0, 1.45), "QUATERNION"),
+    ("Neck", "Chest", (0, 0, 1.5), (0, 0, 1.6), "QUATERNION"),
+]
+for _side, _sign in (("Left", 1), ("Right", -1)):
+    CLASSIC_RIG += [
+        (f"{_side}Collar", "Chest", (0.05 * _sign, 0, 1.45), (0.18 * _sign, 0, 1.45), "QUATERNION"),
+        # The elbow sits a little back, so the IK solver knows which way the arm bends.
+        (f"{_side}Shoulder", f"{_side}Collar", (0.18 * _sign, 0, 1.45), (0.46 * _sign, 0.03, 1.45), "QUATERNION"),
+        (f"{_side}Elbow", f"{_side}Shoulder", (0.46 * _sign, 0.03, 1.45), (0.72 * _sign, 0, 1.45), "QUATERNION"),
+        (f"{_side}Wrist", f"{_side}Elbow", (0.72 * _sign, 0, 1.45), (0.8 * _sign, 0, 1.45), "QUATERNION"),
+    ]
+CLASSIC_RIG += [("RightHandIK", None, (-0.72, 0, 1.45), (-0.8, 0, 1.45), "QUATERNION"),
+                ("RightElbowPole", None, (-0.46, 0.4, 1.45), (-0.46, 0.5, 1.45), "QUATERNION")]
+FRAMES = [1, 20, 32, 52, 64]
+
+
+@pytest.fixture
+def classic(scene):
+    """The rig, keyed: the chest turns, the left arm by FK rotations, the right arm by its IK target and pole."""
+    import blendutil as bu
+    from aesthetic_edits import rotations as rot
+
+    rig = bu.make_rig("Classic", CLASSIC_RIG)
+    ik = rig.pose.bones["RightElbow"].constraints.new('IK')
+    ik.target, ik.subtarget, ik.chain_count = rig, "RightHandIK", 2
+    ik.pole_target, ik.pole_subtarget, ik.pole_angle = rig, "RightElbowPole", 0.0
+    bu.new_action(rig, "Wave")
+    frames = np.asarray(FRAMES, float)
+
+    def key(bone, rotvecs_deg):
+        bu.key_bone(rig, bone, frames, rot.quat_exp(np.radians(np.asarray(rotvecs_deg, float))))
+
+    key("Chest", [[0, 0, 0], [10, 0, 5], [10, 0, 5], [-5, 0, -5], [-5, 0, -5]])
+    key("LeftShoulder", [[0, 0, 20], [30, 0, 40], [30, 0, 40], [-20, 0, -10], [-20, 0, -10]])
+    key("LeftElbow", [[0, 0, 70], [0, 0, 100], [0, 0, 100], [20, 0, 60], [20, 0, 60]])
+    key("LeftWrist", [[0, 0, 0], [10, 0, 10], [10, 0, 10], [0, 10, 0], [0, 10, 0]])
+    # The IK target's own axes: +Y runs out along the right arm, so -Y draws the wrist in.
+    bu.key_bone(rig, "RightHandIK", frames, [[0, -0.10, 0.05], [0.10, -0.15, 0.10], [0.10, -0.15, 0.10],
+                                             [-0.05, -0.20, 0.15], [-0.05, -0.20, 0.15]], channel="location")
+    bu.key_bone(rig, "RightHandIK", frames, rot.quat_exp(np.radians([[0, 0, 0], [20, 0, 0], [20, 0, 0],
+                                                                       [0, 20, 0], [0, 20, 0]])))
+    bu.key_bone(rig, "RightElbowPole", frames, [[0, 0, 0], [0, 0, 0.05], [0, 0, 0.05], [0.05, 0, 0], [0.05, 0, 0]],
+                channel="location")
+    return rig
+
+
+def test_classic_bvh_arms_fk_and_ik_with_a_pole_reach(ext, classic, blender):
+    import blendutil as bu
+
+    names = [pb.name for pb in classic.pose.bones]
+    i = {n: k for k, n in enumerate(names)}
+    before = bu.evaluated_matrices(classic, FRAMES, names)
+    call(blender, "extent", classic, method="REACH", factor=0.8)
+    after = bu.evaluated_matrices(classic, FRAMES, names)
+    for side in ("Left", "Right"):  # RightShoulder is the upper arm here, under RightCollar
+        s, h = i[f"{side}Shoulder"], i[f"{side}Wrist"]
+        d0, d1 = head_distance(before, s, h), head_distance(after, s, h)
+        assert d1.mean() == pytest.approx(0.8 * d0.mean(), rel=0.01), side
+        np.testing.assert_allclose(d1 - d1.mean(), d0 - d0.mean(), atol=0.01 * d0.mean())
+    still = [i[n] for n in ("Hips", "Chest", "Neck", "LeftCollar", "RightCollar", "RightElbowPole")]
+    np.testing.assert_allclose(after[:, still], before[:, still], atol=1e-6)
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.3])
+def test_classic_bvh_arms_fk_and_ik_with_a_pole_shoulder_extent(ext, classic, blender, factor):
+    import blendutil as bu
+
+    names = [pb.name for pb in classic.pose.bones]
+    i = {n: k for k, n in enumerate(names)}
+    before = bu.evaluated_matrices(classic, FRAMES, names)
+    call(blender, "extent", classic, method="SHOULDER", factor=factor)
+    after = bu.evaluated_matrices(classic, FRAMES, names)
+    for side in ("Left", "Right"):
+        a0 = away_from_torso(before, i, f"{side}Shoulder", "Chest")
+        a1 = away_from_torso(after, i, f"{side}Shoulder", "Chest")
+        if factor < 1:
+            assert np.all(a1 < a0 - np.radians(5)), (side, np.degrees(a0), np.degrees(a1))
+        else:
+            assert np.all(a1 > a0 + np.radians(5)), (side, np.degrees(a0), np.degrees(a1))
+        s, e, h = (i[f"{side}{b}"] for b in ("Shoulder", "Elbow", "Wrist"))
+        # A rigid swing about the shoulder: the elbow's bend (shoulder-wrist distance) stays.
+        np.testing.assert_allclose(head_distance(after, s, h), head_distance(before, s, h), atol=2e-3)
+
+
+@pytest.mark.parametrize("chains,message", [
+    ("RightWrist, RightElbow, RightShoulder", "does not run from parent to child: 'RightWrist' is not above"),
+    ("RightShoulder, RightShoulder, RightWrist", "names RightShoulder more than once"),
+    ("LeftShoulder, RightElbow", "'LeftShoulder' is not above 'RightElbow'"),
+])
+def test_arm_chains_property_is_checked_against_the_hierarchy(ext, classic, blender, chains, message):
+    import blendutil as bu
+
+    before = bu.snapshot(classic.animation_data.action)
+    blender.context.view_layer.objects.active = classic
+    with blender.context.temp_override(object=classic, active_object=classic,
+                                       selected_pose_bones=list(classic.pose.bones)):
+        with pytest.raises(RuntimeError, match=message):
+            blender.ops.aesthetic.extent(only_selected=False, method="REACH", factor=0.8, arm_chains=chains)
+        assert not bu.differences(before, bu.snapshot(classic.animation_data.action)), "nothing changed"
+        # A chain in order is accepted.
+        assert blender.ops.aesthetic.extent(only_selected=False, method="REACH", factor=0.8,
+                                            arm_chains="LeftShoulder, LeftElbow, LeftWrist") == {"FINISHED"}
