@@ -57,7 +57,8 @@ def test_no_arm_found_says_what_was_looked_for():
 
 
 @pytest.mark.parametrize("chain,message", [
-    (ArmChain("L", "forearm.L", "upper_arm.L", "hand.L"), "does not run from parent to child: 'forearm.L' is not above"),
+    (ArmChain("L", "forearm.L", "upper_arm.L", "hand.L"),
+     "does not run from parent to child: 'forearm.L' is not above"),
     (ArmChain("L", "hand.L", "forearm.L", "upper_arm.L"), "does not run from parent to child"),
     (ArmChain("L", "upper_arm.L", "upper_arm.L", "hand.L"), "names upper_arm.L more than once"),
     (ArmChain("L", "upper_arm.L", "forearm.L", "forearm.L"), "names forearm.L more than once"),
@@ -93,7 +94,8 @@ def raised_arms(raises=RAISES, forward=(0, 0, 0, 0, 100.0), limits=None):
         q = []
         for r, f in zip(raises, forward):
             a, b = np.radians(r), np.radians(f)
-            d = np.cos(a) * down + np.sin(a) * outward if not f else -np.cos(b) * up + np.sin(b) * np.array([0, -1.0, 0])
+            ahead = np.array([0.0, -1.0, 0.0])  # Blender characters face -Y
+            d = np.cos(a) * down + np.sin(a) * outward if not f else -np.cos(b) * up + np.sin(b) * ahead
             q.append(rot.quat_between(np.array([[0.0, 1, 0]]), (rest.T @ d)[None])[0])
         tracks.append(make_track(len(tracks), f"upper_arm.{side}", "rotation_quaternion", [1, 20, 32, 52, 64],
                                  np.array(q)))
