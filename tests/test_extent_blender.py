@@ -270,3 +270,37 @@ def test_arm_chains_property_is_checked_against_the_hierarchy(ext, classic, blen
         # A chain in order is accepted.
         assert blender.ops.aesthetic.extent(only_selected=False, method="REACH", factor=0.8,
                                             arm_chains="LeftShoulder, LeftElbow, LeftWrist") == {"FINISHED"}
+
+
+def test_far_shoulder_extent_on_mocap_stays_on_each_arms_side_within_the_bound(ext, scene, blender):
+    import blendutil as bu
+    from test_edits_blender import take_setup
+
+    from aesthetic_edits.edits.extent import FAR_MAX_RAISE
+
+    obj, bones, frames = take_setup(scene, "bandai_respond_normal_001.bvh")  # raises an arm to 141 degrees
+    i = {n: k for k, n in enumerate(bones)}
+    before = bu.evaluated_matrices(obj, frames, bones)
+    call(blender, "extent", obj, method="SHOULDER", factor=1.5)
+    after = bu.evaluated_matrices(obj, frames, bones)
+
+    def measure(m, side):
+        """Angle from the torso's down axis, sideways component, and per-frame turn of the upper arm."""
+        arm = m[:, i[f"UpperArm_{side}"], :3, 1]
+        arm = arm / np.linalg.norm(arm, axis=1, keepdims=True)
+        up = m[:, i["Chest"], :3, 3] - m[:, i["Hips"], :3, 3]
+        up /= np.linalg.norm(up, axis=1, keepdims=True)
+        out = m[:, i[f"UpperArm_{side}"], :3, 3] - m[:, i["Chest"], :3, 3]
+        out -= up * np.einsum("ij,ij->i", out, up)[:, None]
+        out /= np.linalg.norm(out, axis=1, keepdims=True)
+        turn = np.arccos(np.clip(np.einsum("ij,ij->i", arm[1:], arm[:-1]), -1, 1))
+        return np.arccos(np.clip(-np.einsum("ij,ij->i", arm, up), -1, 1)), np.einsum("ij,ij->i", arm, out), turn
+
+    for side in "LR":
+        e0, s0, t0 = measure(before, side)
+        e1, s1, t1 = measure(after, side)
+        assert np.all(e1 >= e0 - np.radians(1)), f"{side}: far extent never brings an arm in"
+        assert e1.max() <= FAR_MAX_RAISE + np.radians(1), side
+        outside = s0 > 0.2
+        assert np.all(s1[outside] > 0), f"{side}: an arm out on its side stays on that side"
+        assert t1.max() < 2.5 * t0.max() + np.radians(0.5), f"{side}: no jumps"
