@@ -78,6 +78,7 @@ def _ik_drives(obj, rep, chain, owner: str) -> bool:
 def find_ik_arms(obj, rep, chains) -> list[IKArm]:
     """The arms among `chains` that an IK constraint poses from a keyed target, one per side."""
     sk = rep.skeleton
+    chains = [c for c in chains if all(b in sk for b in c.bones)]  # the engine says which names are wrong
     evaluate = Evaluator(obj)
     found: dict[str, IKArm] = {}
     for pb in obj.pose.bones:

@@ -256,6 +256,7 @@ def test_classic_bvh_arms_fk_and_ik_with_a_pole_shoulder_extent(ext, classic, bl
     ("RightWrist, RightElbow, RightShoulder", "does not run from parent to child: 'RightWrist' is not above"),
     ("RightShoulder, RightShoulder, RightWrist", "names RightShoulder more than once"),
     ("LeftShoulder, RightElbow", "'LeftShoulder' is not above 'RightElbow'"),
+    ("RightShoulder, RightElbo", "no bone.* named RightElbo"),
 ])
 def test_arm_chains_property_is_checked_against_the_hierarchy(ext, classic, blender, chains, message):
     import blendutil as bu
@@ -304,3 +305,18 @@ def test_far_shoulder_extent_on_mocap_stays_on_each_arms_side_within_the_bound(e
         outside = s0 > 0.2
         assert np.all(s1[outside] > 0), f"{side}: an arm out on its side stays on that side"
         assert t1.max() < 2.5 * t0.max() + np.radians(0.5), f"{side}: no jumps"
+
+
+def test_extent_on_a_selected_ik_control_edits_that_arm_only(ext, rigify, blender):
+    import blendutil as bu
+
+    bu.new_action(rigify, "IK")
+    key_ik_arms(bu, rigify)
+    before = {s: curve_keys(rigify, f"hand_ik.{s}") for s in "LR"}
+    blender.context.view_layer.objects.active = rigify
+    with blender.context.temp_override(object=rigify, active_object=rigify,
+                                       selected_pose_bones=[rigify.pose.bones["hand_ik.L"]]):
+        assert blender.ops.aesthetic.extent(method="REACH", factor=0.8) == {"FINISHED"}
+    after = {s: curve_keys(rigify, f"hand_ik.{s}") for s in "LR"}
+    assert any(not np.array_equal(after["L"][k], v) for k, v in before["L"].items())
+    assert all(np.array_equal(after["R"][k], v) for k, v in before["R"].items())
