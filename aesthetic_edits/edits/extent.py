@@ -2,12 +2,18 @@
 """Extent (paper 3.3, 4.3.3): how far from the body the arms move; near, mid or far.
 
 SHOULDER: blend the arm poses with an arms-down pose close to the torso (derived from the rig), which varies the
-shoulder angle: pulled in (factor < 1) or pushed out into space, away from that pose (factor > 1).
+shoulder angle: pulled in (factor < 1) or pushed out into space, away from that pose (factor > 1). Far extent is
+bounded: the arm rises in its own vertical plane, on its own side, at most FAR_MAX_RAISE from straight down and
+within the rig's joint limits (`far_swing`).
 
 REACH: the distance from the hand to the shoulder. Over the edited poses the average distance is computed, and
 each pose's offset from it; the average is scaled and the offsets kept, so a whole wave comes nearer or goes
 farther without editing each pose. It is realised through the shoulder and elbow rotations (two-bone IK in the
-arm's own swivel plane), and the hand keeps its orientation.
+arm's own swivel plane), and the hand keeps its orientation. Every key of the arm's bones inside the targeted
+spans of any of them moves, so keys a succession staggered are edited too.
+
+Arms posed by IK are edited through their target and pole instead (`_ik_extent`), measured on the pose the rig
+evaluates, which the Blender layer supplies as a callable.
 """
 
 from __future__ import annotations
