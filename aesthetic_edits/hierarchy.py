@@ -24,6 +24,20 @@ from .tracks import Track
 POSE_TIME_TOLERANCE = 1e-3  # frames: key columns closer than this are one pose
 
 
+@dataclass(frozen=True)
+class Loop:
+    """The action loops from `start` to `end`: its first and last poses are one pose, between its last transition and
+    its first (the DOFs whose first and last keys sit on the loop's ends and match are joined there)."""
+
+    start: float
+    end: float
+    reason: str  # why it is taken as a loop, for people
+
+    @property
+    def length(self) -> float:
+        return self.end - self.start
+
+
 @dataclass
 class Pose:
     number: int  # position in the whole action
@@ -32,6 +46,7 @@ class Pose:
     cycle: "Cycle"
     name: str | None = None
     properties: dict = field(default_factory=dict)
+    start: float | None = None  # first frame of its key columns (poses found within a window span a few frames)
 
     @property
     def label(self) -> str:
@@ -128,13 +143,16 @@ class Action:
     def __init__(self, name: str, tracks: list[Track], pose_times: np.ndarray, *, pose_names: dict | None = None,
                  cycle_starts: list[float] | None = None, hold_tolerance: float = 0.0,
                  repeat_tolerance: float = 1e-4, script_properties: dict | None = None,
-                 structure: dict | None = None) -> None:
+                 structure: dict | None = None, pose_starts: np.ndarray | None = None) -> None:
         self.name = name
         self.tracks = tracks
         self.properties: dict = {}
         self.script_properties = script_properties if script_properties is not None else {}
         self.hold_tolerance = hold_tolerance
         self.pose_times = np.asarray(pose_times, dtype=np.float64)
+        # A pose found within a window ends its transitions anywhere from its start to its time.
+        self.pose_starts = self.pose_times.copy() if pose_starts is None else np.asarray(pose_starts, np.float64)
+        self.loop = None  # a Loop when the action loops (set by build_action)
         self.cycles: list[Cycle] = []
         self.poses: list[Pose] = []
         if structure is None:
@@ -163,8 +181,11 @@ class Action:
                 reps[index] = 0
             cycle = Cycle(number=number, index=index, repetition=reps[index], action=self)
             for i, p in enumerate(members):
-                pose = Pose(number=int(p), index=i, time=float(self.pose_times[p]), cycle=cycle)
-                pose.name = pose_names.get(int(round(pose.time * 1000)))
+                pose = Pose(number=int(p), index=i, time=float(self.pose_times[p]), cycle=cycle,
+                            start=float(self.pose_starts[p]))
+                pose.name = next((n for f, n in pose_names.items()
+                                  if pose.start - POSE_TIME_TOLERANCE <= f / 1000 <= pose.time + POSE_TIME_TOLERANCE),
+                                 None)
                 cycle.poses.append(pose)
                 self.poses.append(pose)
             self.cycles.append(cycle)
@@ -178,7 +199,8 @@ class Action:
                                      repeated=c["repeated"]))
         for number, p in enumerate(structure["poses"]):
             cycle = self.cycles[p["cycle"]]
-            pose = Pose(number=number, index=p["index"], time=p["time"], cycle=cycle, name=p["name"])
+            pose = Pose(number=number, index=p["index"], time=p["time"], cycle=cycle, name=p["name"],
+                        start=p.get("start", p["time"]))
             cycle.poses.append(pose)
             self.poses.append(pose)
 
@@ -188,7 +210,8 @@ class Action:
         return {
             "cycles": [dict(number=c.number, index=c.index, repetition=c.repetition, repeated=c.repeated)
                        for c in self.cycles],
-            "poses": [dict(time=p.time, name=p.name, cycle=p.cycle.number, index=p.index) for p in self.poses],
+            "poses": [dict(time=p.time, start=p.start, name=p.name, cycle=p.cycle.number, index=p.index)
+                      for p in self.poses],
             "tracks": {t.dof.data_path: dict(keys=t.times[t.pose_keys].tolist(), segments=t.segment_pose.tolist(),
                                              dense=bool(t.dense)) for t in self.tracks},
         }
@@ -233,7 +256,8 @@ class Action:
         ends = track.times[p[1:]]
         idx = np.searchsorted(self.pose_times, ends - POSE_TIME_TOLERANCE)
         idx = np.clip(idx, 0, max(len(self.pose_times) - 1, 0))
-        hit = (np.abs(self.pose_times[idx] - ends) <= POSE_TIME_TOLERANCE) if len(self.pose_times) else \
+        hit = ((ends >= self.pose_starts[idx] - POSE_TIME_TOLERANCE) &
+               (ends <= self.pose_times[idx] + POSE_TIME_TOLERANCE)) if len(self.pose_times) else \
             np.zeros(len(ends), dtype=bool)
         return np.where(~flat & hit, idx, -1)
 

@@ -14,11 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import keyposes
-from .hierarchy import POSE_TIME_TOLERANCE, Action
+from . import rotations as rot
+from .hierarchy import POSE_TIME_TOLERANCE, Action, Loop
 from .skeleton import Skeleton
 from .tracks import Track
 
 HOLD_FRACTION = 0.125
+DEFAULT_POSE_WINDOW = 2.0  # frames: on keyed motion, key columns this close are one pose
+LOOP_MODES = ("AUTO", "ON", "OFF")
 
 
 @dataclass(frozen=True)
@@ -62,27 +65,59 @@ class UnderlyingRepresentation:
         return seen
 
 
-def _cluster(times: np.ndarray) -> np.ndarray:
+def _cluster(times: np.ndarray, window: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Key columns grouped into poses: (pose times, pose starts). Columns within `window` frames of a pose's first
+    column are that pose (its time is its last column, when all of its transitions have ended)."""
     times = np.sort(times)
     if len(times) == 0:
-        return times
-    keep = np.concatenate([[True], np.diff(times) > POSE_TIME_TOLERANCE])
-    return times[keep]
+        return times, times
+    if window <= POSE_TIME_TOLERANCE:
+        keep = np.concatenate([[True], np.diff(times) > POSE_TIME_TOLERANCE])
+        return times[keep], times[keep]
+    starts, lasts = [float(times[0])], [float(times[0])]
+    for t in times[1:]:
+        if t - starts[-1] <= window + POSE_TIME_TOLERANCE:
+            lasts[-1] = float(t)
+        else:
+            starts.append(float(t))
+            lasts.append(float(t))
+    return np.array(lasts), np.array(starts)
+
+
+def _size(representation: UnderlyingRepresentation) -> float:
+    """The character's size (its rest pose's largest extent): locations count relative to it."""
+    heads = representation.skeleton.rest[:, :3, 3]
+    return float(np.ptp(heads, axis=0).max()) if len(heads) > 1 else 1.0
 
 
 def build_action(name: str, representation: UnderlyingRepresentation, markers: dict[float, str] | None = None, *,
                  key_poses: str = "AUTO", tolerance: float = keyposes.DEFAULT_TOLERANCE,
-                 script_properties: dict | None = None, structure: dict | None = None) -> Action:
+                 script_properties: dict | None = None, structure: dict | None = None,
+                 pose_window: float = DEFAULT_POSE_WINDOW, loop: str = "AUTO",
+                 loop_range: tuple[float, float] | None = None, loop_reason: str | None = None) -> Action:
     """Lay actions > cycles > poses > transition elements over the tracks.
 
     key_poses: 'KEYS' (every key column is a pose), 'DETECT' (find key poses within `tolerance`), or 'AUTO'
-    (detect on dense tracks only). Markers named `cycle...` start cycles; any other marker names the pose at its frame.
+    (detect on dense tracks only). On keyed (sparse) motion, key columns within `pose_window` frames are one pose.
+    Markers named `cycle...` start cycles; any other marker names the pose at its frames.
     A `structure` recorded by `recorded_structure` after earlier edits is used instead when it still fits the keys
     and was found with the same options, so poses keep their numbers and labels across edits.
+    loop: 'ON' (the action loops over `loop_range`, or its keys' range), 'OFF', or 'AUTO' (it loops when its first
+    and last poses are equal within `tolerance`); see `find_loop`.
     """
+    if loop not in LOOP_MODES:
+        raise ValueError(f"loop must be one of {', '.join(LOOP_MODES)}, not {loop!r}")
+    if not np.isfinite(pose_window) or pose_window < 0:
+        raise ValueError(f"the pose window must be a finite number of frames, at least 0, not {pose_window}")
+    action = _build(name, representation, markers, key_poses, tolerance, script_properties, structure, pose_window)
+    action.loop = find_loop(action, loop, tolerance, loop_range, loop_reason)
+    return action
+
+
+def _build(name, representation, markers, key_poses, tolerance, script_properties, structure, pose_window):
     markers = markers or {}
     tracks = representation.tracks
-    restored = _restore(name, representation, structure, key_poses, tolerance, script_properties)
+    restored = _restore(name, representation, structure, key_poses, tolerance, script_properties, pose_window)
     if restored is not None:
         return restored
     # On dense curves a DOF holds where it stays within a fraction of the key-pose tolerance: slow drifts still
@@ -93,8 +128,7 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
     dense = [t for t in tracks if t.dense]
     if dense:
         # Locations count relative to the character's size: moving one body height weighs like one radian.
-        heads = representation.skeleton.rest[:, :3, 3]
-        size = float(np.ptp(heads, axis=0).max()) if len(heads) > 1 else 1.0
+        size = _size(representation)
         # Poses are told by rotations and by where the whole body goes (root locations), not by scale or by the
         # constant offsets mocap puts on every joint.
         animated = {t.dof.bone for t in tracks}
@@ -116,24 +150,30 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
         if len(p) > 1:
             flat = track.segment_is_flat(hold_tolerance if track.dense else 0.0)
             ends.append(track.times[p[1:]][~flat])
-    pose_times = _cluster(np.concatenate(ends)) if ends else np.zeros(0)
+    # On keyed motion an animator's overlaps (a joint arriving a frame or two after the others) are one pose;
+    # dense motion has found its key poses already.
+    window = 0.0 if dense else pose_window
+    pose_times, pose_starts = _cluster(np.concatenate(ends), window) if ends else (np.zeros(0), np.zeros(0))
     action = Action(name, tracks, pose_times, pose_names=pose_names, cycle_starts=cycle_starts,
                     hold_tolerance=hold_tolerance, repeat_tolerance=max(1e-4, tolerance if dense else 1e-4),
-                    script_properties=script_properties)
+                    script_properties=script_properties, pose_starts=pose_starts)
     action.representation = representation
     return action
 
 
-def recorded_structure(action: Action, key_poses: str, tolerance: float) -> dict:
+def recorded_structure(action: Action, key_poses: str, tolerance: float,
+                       pose_window: float = DEFAULT_POSE_WINDOW) -> dict:
     """The action's hierarchy as plain data, with the options it was found with (see `build_action`)."""
-    return dict(version=1, key_poses=key_poses, tolerance=float(tolerance), **action.structure())
+    return dict(version=1, key_poses=key_poses, tolerance=float(tolerance), pose_window=float(pose_window),
+                **action.structure())
 
 
 def _restore(name: str, representation: UnderlyingRepresentation, structure: dict | None, key_poses: str,
-             tolerance: float, script_properties: dict | None) -> Action | None:
+             tolerance: float, script_properties: dict | None, pose_window: float) -> Action | None:
     """The recorded hierarchy, if every track still has the recorded pose keys; otherwise None (build afresh)."""
     if not structure or structure.get("version") != 1 or structure.get("key_poses") != key_poses or \
-            abs(structure.get("tolerance", -1) - tolerance) > 1e-9:
+            abs(structure.get("tolerance", -1) - tolerance) > 1e-9 or \
+            abs(structure.get("pose_window", -1) - pose_window) > 1e-9:
         return None
     recorded = structure.get("tracks", {})
     tracks = representation.tracks
@@ -153,10 +193,70 @@ def _restore(name: str, representation: UnderlyingRepresentation, structure: dic
         return None
     for track, (idx, seg, dense) in zip(tracks, found):
         track.pose_keys, track.segment_pose, track.dense = idx, seg, dense
-    action = Action(name, tracks, np.array([p["time"] for p in structure["poses"]]), hold_tolerance=tolerance *
-                    HOLD_FRACTION, script_properties=script_properties, structure=structure)
+    poses = structure["poses"]
+    action = Action(name, tracks, np.array([p["time"] for p in poses]), hold_tolerance=tolerance * HOLD_FRACTION,
+                    script_properties=script_properties, structure=structure,
+                    pose_starts=np.array([p.get("start", p["time"]) for p in poses]))
     action.representation = representation
     return action
+
+
+def find_loop(action: Action, mode: str, tolerance: float, loop_range: tuple[float, float] | None = None,
+              reason: str | None = None) -> Loop | None:
+    """Does the action loop, and which DOFs are joined at its seam (`Track.seam`)?
+
+    'OFF': never. 'ON': it loops over `loop_range` (the Blender layer passes a cyclic action's manual frame range)
+    or else over its keys' range. 'AUTO': it loops when, on every DOF whose keys span that range (except the travel
+    of the root's location, which a cycle repeats with an offset), the first and last poses are equal within the
+    key-pose tolerance. A DOF is joined at the seam when its first and last keys sit on the loop's ends and are equal
+    within the tolerance: its first and last pose are then one pose, between its last transition and its first.
+    """
+    tracks = action.tracks
+    for track in tracks:
+        track.seam = False
+    if mode == "OFF" or not tracks:
+        return None
+    if loop_range is not None:
+        start, end = float(loop_range[0]), float(loop_range[1])
+    else:
+        start, end = min(float(t.times[0]) for t in tracks), max(float(t.times[-1]) for t in tracks)
+    if not end - start > POSE_TIME_TOLERANCE:
+        return None
+    rep = getattr(action, "representation", None)
+    size = _size(rep) if rep is not None else 1.0
+    animated = {t.dof.bone for t in tracks}
+    spanning, closed = [], []
+    for track in tracks:
+        if len(track.times) < 2 or abs(track.times[0] - start) > POSE_TIME_TOLERANCE or \
+                abs(track.times[-1] - end) > POSE_TIME_TOLERANCE:
+            continue
+        travel = track.dof.channel == "location" and (
+            track.dof.bone is None or rep is None or rep.skeleton.parent(track.dof.bone) not in animated)
+        joined = _first_equals_last(track, tolerance, size)
+        if not travel:
+            spanning.append(joined)
+        if joined:
+            closed.append(track)
+    if mode == "AUTO":
+        moves = any(np.ptp(t.values, axis=0).max() > 0 for t in closed)
+        if not spanning or not all(spanning) or not moves or len(action.poses) < 2:
+            return None
+        reason = reason or "its first and last poses are equal"
+    for track in closed:
+        track.seam = True
+    return Loop(start, end, reason or "Loop is On")
+
+
+def _first_equals_last(track: Track, tolerance: float, size: float) -> bool:
+    a, b = track.values[:1], track.values[-1:]
+    channel = track.dof.channel
+    if track.dof.is_whole_rotation and channel != "rotation_euler":
+        qa = rot.quat_from_rotation_mode(a, track.dof.rotation_mode)
+        qb = rot.quat_from_rotation_mode(b, track.dof.rotation_mode)
+        return float(np.linalg.norm(rot.quat_log(rot.quat_mul(rot.quat_inverse(qa), qb)))) <= tolerance
+    limit = tolerance * size if channel == "location" else tolerance if channel in (
+        "rotation_euler", "scale", "rotation_quaternion") else 1e-6 * max(1.0, float(np.abs(a).max()))
+    return float(np.abs(a - b).max()) <= limit
 
 
 @dataclass

@@ -75,6 +75,7 @@ class Track:
     source: np.ndarray = field(default=None)  # (n,) the F-curve key each key came from, -1 for a new key
     unread: frozenset = frozenset()  # key arrays the mapping did not read (placeholders, never written back)
     dense: bool = False  # a key on every frame (mocap, bakes): holds are found within the key-pose tolerance
+    seam: bool = False  # the action loops and this DOF's first and last keys are one pose (see hierarchy.Loop)
     _original: tuple = field(default=None, repr=False)
 
     def __post_init__(self) -> None:

@@ -93,7 +93,7 @@ def test_edits_of_one_pose_leave_other_poses_keys_alone(motion, pose):
     for i, t in enumerate(action.tracks):
         seg = t.segment_pose
         ends_before[i] = {int(k): t.values[k].copy() for s, k in zip(seg, t.pose_keys[1:])
-                          if s >= 0 and abs(s - pose) > 1}
+                          if s >= 0 and s != pose}
     run(action, Amplitude(factor=1.8), target)
     for i, t in enumerate(action.tracks):
         for k, v in ends_before[i].items():

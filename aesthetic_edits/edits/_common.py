@@ -21,6 +21,17 @@ def targeted(action: Action, target: Target) -> list[tuple[int, np.ndarray]]:
     return [(i, m) for i, m in enumerate(target.segment_masks(action)) if m.any()]
 
 
+def first_key_moves(action: Action, target: Target) -> bool:
+    """May an edit move a DOF's first key, its state before any transition ends (which is no pose)?
+
+    Targets above pose level (the whole action, a cycle, a repetition) that reach the action's first pose do: that
+    state is where the first pose's transitions start, and amplitude scales it with them as the paper does. A pose
+    or element target never does: it edits its own transitions' end values and holds only."""
+    if target.pose is not None or not action.poses:
+        return False
+    return bool(target.pose_mask(action)[0])
+
+
 def segment_of_keys(track: Track) -> tuple[np.ndarray, np.ndarray]:
     """For every key, the segment (between pose keys) its left and right side lie in."""
     p = track.pose_keys

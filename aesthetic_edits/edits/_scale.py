@@ -38,15 +38,19 @@ def hermite(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
 DENSE_SMOOTHING = 3.0  # frames (Gaussian sigma) of smoothing of the reference on dense motion
 
 
-def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float) -> np.ndarray:
-    """Values along the keys smoothed with a Gaussian of `sigma` frames (keys about a frame apart); 0: unchanged."""
+def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float, periodic: bool = False) -> np.ndarray:
+    """Values along the keys smoothed with a Gaussian of `sigma` frames (keys about a frame apart); 0: unchanged.
+    `periodic`: the keys are a loop whose first and last keys are one (the smoothing runs on across the seam)."""
     if sigma <= 0 or len(times) < 3:
         return values
     step = max(float(np.median(np.diff(times))), 1e-9)
     half = int(np.ceil(3 * sigma / step))
     kernel = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma) ** 2)
     kernel /= kernel.sum()
-    padded = np.pad(values, ((half, half), (0, 0)), mode="edge")
+    if periodic and len(values) > half + 1:
+        padded = np.concatenate([values[-1 - half:-1], values, values[1:half + 1]])
+    else:
+        padded = np.pad(values, ((half, half), (0, 0)), mode="edge")
     return np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(values.shape[1])], axis=1)
 
 
@@ -116,37 +120,98 @@ def region_of(track: Track, targeted: np.ndarray) -> np.ndarray:
     return targeted | (~is_transition & touched[run[:-1]])
 
 
+def moving_runs(track: Track, targeted: np.ndarray, initial: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Per run (a pose with its holds): does it move, and is it a fixed start (an anchor) of a targeted transition?
+
+    A targeted transition moves its end pose and that pose's holds, never the pose it starts from: targeting pose 1
+    leaves pose 0 where it is. The track's first run (its state before any transition ends, which is no pose) moves
+    with its first transition when `initial` (targets above pose level that reach the action's start). On a loop
+    joined at its seam the first and last runs are one pose, the end of the last transition, and move together.
+    """
+    run, is_transition = runs(track)
+    n_runs = run[-1] + 1
+    on = targeted[np.flatnonzero(is_transition)]
+    moves = np.zeros(n_runs, dtype=bool)
+    if not len(on):
+        return moves, moves.copy()
+    moves[1:] |= on
+    if track.seam and n_runs > 1:
+        moves[0] = moves[-1] = moves[0] | moves[-1]
+    elif initial and on[0]:
+        moves[0] = True
+    anchors = np.zeros(n_runs, dtype=bool)
+    anchors[:-1] |= on
+    if track.seam and n_runs > 1:
+        anchors[-1] |= on[0]
+    return moves, anchors & ~moves
+
+
+def _seam_period(track: Track) -> float | None:
+    """The loop's length if the track is joined at its seam, else None."""
+    if not track.seam or len(track.times) < 2:
+        return None
+    return float(track.times[-1] - track.times[0])
+
+
 def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, targeted: np.ndarray,
-                sphere: bool) -> bool:
+                sphere: bool, *, initial: bool = True) -> bool:
     """Scale the track about per-pose-key `reference` values (in the track's units, or quaternions if `sphere`)
-    by per-pose-key factors, within the targeted segments. Returns True if any key changed."""
+    by per-pose-key factors, within the targeted segments. Returns True if any key changed.
+
+    Only the poses `moving_runs` says move change; the start of a targeted transition that does not move is kept
+    bit for bit and its transition's in-between keys blend from it. On a loop joined at its seam the first and last
+    pose keys get one reference and one factor, and the reference curve runs on across the seam, so the loop stays
+    closed."""
     p = track.pose_keys
     if len(p) < 2 or not targeted.any():
         return False
     times, old = track.times, track.values
-    region = region_of(track, targeted)
+    run, is_transition = runs(track)
+    moves, anchors = moving_runs(track, targeted, initial)
+    period = _seam_period(track)
+    pose_factor = np.asarray(pose_factor, dtype=np.float64).copy()
+    reference = np.asarray(reference, dtype=np.float64).copy()
+    if period is not None and moves[0]:
+        on = targeted[np.flatnonzero(is_transition)]
+        ends = [pose_factor[0]] if on[0] else []
+        ends += [pose_factor[-1]] if on[-1] else []
+        pose_factor[(run == 0) | (run == run[-1])] = float(np.mean(ends)) if ends else 1.0
+        reference[-1] = reference[0]
+    region = targeted | (~is_transition & moves[run[:-1]])
     left, right = segment_of_keys(track)
     in_region = region[left] | region[right]
     in_region[p] = False
     pose_in = np.zeros(len(p), dtype=bool)
     pose_in[:-1] |= region
     pose_in[1:] |= region
+    pose_in |= moves[run]
     in_region[p[pose_in]] = True
+    fixed = pose_in & ~moves[run]  # anchors: in the region's bounds, never moved
+    pose_factor[fixed] = 1.0
     # Regions are scaled about a smooth reference through the pose keys of the region. On dense motion the
     # reference is also smoothed over a few frames: poses found a few frames apart would otherwise make it step.
     idx = np.flatnonzero(in_region)
-    a = np.interp(times[idx], times[p][pose_in], pose_factor[pose_in])
+    cx, cy, cf = times[p][pose_in], reference[pose_in], pose_factor[pose_in]
+    wrap = period is not None and pose_in[0] and pose_in[-1] and len(cx) > 2
+    if wrap:  # the curves run on across the seam: the controls of the loop's other end, a period away
+        k = min(5, len(cx) - 1)
+        cx = np.concatenate([cx[-1 - k:-1] - period, cx, cx[1:k + 1] + period])
+        cy = np.concatenate([cy[-1 - k:-1], cy, cy[1:k + 1]])
+        cf = np.concatenate([cf[-1 - k:-1], cf, cf[1:k + 1]])
+    a = np.interp(times[idx], cx, cf)
     values = as_quaternions(track) if sphere else old
     new = values.copy()
     sigma = DENSE_SMOOTHING if track.dense else 0.0
     if sphere:
-        r = sphere_curve(times[p][pose_in], rot.quat_normalize(reference[pose_in]), times, sigma)[idx]
+        r = sphere_curve(cx, rot.quat_normalize(cy), times, sigma)[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
         new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(a[:, None] * detail)), values[idx])
     else:
-        r = _smoothed(times, hermite(times[p][pose_in], reference[pose_in], times), sigma)[idx]
+        r = _smoothed(times, hermite(cx, cy, times), sigma, periodic=wrap)[idx]
         new[idx] = r + a[:, None] * (values[idx] - r)
+    new[p[fixed]] = values[p[fixed]]
+    closed = period is not None and moves[0] and bool(np.all(old[p[0]] == old[p[-1]]))
     # Untargeted segments between a moved pose key and an unmoved one follow with an eased displacement.
     pose_moved = np.any(new[p] != values[p], axis=1)
     is_pose = np.zeros(len(times), dtype=bool)
@@ -177,6 +242,8 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         out[touched] = rot.quat_normalize(new[touched])
     else:
         out[touched] = new[touched]
+    if closed:  # one pose: the loop's last key is its first, bit for bit
+        out[p[-1]] = out[p[0]]
     # Handles keep their offsets, scaled inside the region; untouched keys keep every bit.
     factor = np.ones(len(times))
     factor[idx] = a

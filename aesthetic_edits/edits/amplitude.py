@@ -18,7 +18,7 @@ from ..hierarchy import Target
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script
 from ..tracks import Track
-from ._common import as_quaternions, clamp_to_limits, runs, targeted
+from ._common import as_quaternions, clamp_to_limits, first_key_moves, runs, targeted
 from ._scale import run_endpoints, scale_about
 
 REST_VALUES = {"rotation_quaternion": (1.0, 0.0, 0.0, 0.0), "rotation_axis_angle": (0.0, 0.0, 1.0, 0.0),
@@ -81,7 +81,7 @@ class Amplitude(MovementProperty):
                 run, _ = runs(track)
                 _, run_factor = run_endpoints(track, mask, seg_factor)
                 before = track.values.copy()
-                if scale_about(track, ref, run_factor[run], mask, sphere):
+                if scale_about(track, ref, run_factor[run], mask, sphere, initial=first_key_moves(action, target)):
                     clamped += clamp_to_limits(track, action.representation.limits.get(track.dof.bone), before)
                     report.tracks_changed += 1
         if clamped:
@@ -107,6 +107,10 @@ def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool, spread_hol
     right = np.concatenate([on, [False]])  # run r starts transition r
     mid_l = np.concatenate([u[:1], mid])
     mid_r = np.concatenate([mid, u[-1:]])
+    seam = track.seam and len(u) > 1
+    if seam:  # a loop: its first and last pose are one, between its last transition and its first
+        left[0], mid_l[0] = left[-1], mid_l[-1]
+        right[-1], mid_r[-1] = right[0], mid_r[0]
     ref = u.copy()
     both = left & right
     ref[both] = rot.quat_slerp(mid_l[both], mid_r[both], 0.5) if sphere else 0.5 * (mid_l[both] + mid_r[both])
@@ -122,6 +126,8 @@ def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool, spread_hol
         np.maximum.at(last, run, times)
         span = last - first
         long = (span[run] > 0) & both[run]
+        if seam:  # the seam's pose is one pose: one reference
+            long &= (run != 0) & (run != run[-1])
         w = np.where(long, (times - first[run]) / np.where(span[run] > 0, span[run], 1.0), 0.0)
         if long.any():
             a, b = mid_l[run][long], mid_r[run][long]

@@ -21,7 +21,7 @@ from ..limbs import ArmChain, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
-from ._common import as_quaternions, rotations_into, runs, targeted
+from ._common import as_quaternions, first_key_moves, rotations_into, runs, targeted
 from ._scale import region_of, run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
@@ -59,7 +59,7 @@ class Extent(MovementProperty):
                 if target.bones is not None and not (set(chain.bones) & target.bones):
                     continue
                 if self["method"] == "SHOULDER":
-                    changed = _shoulder(action, rep, chain, reached, factor)
+                    changed = _shoulder(action, rep, chain, reached, factor, first_key_moves(action, target))
                 else:
                     changed = _reach(action, rep, chain, reached, factor, report)
                 report.tracks_changed += changed
@@ -110,7 +110,7 @@ def arms_down(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarray)
     return rot.quat_between(np.broadcast_to([0.0, 1.0, 0.0], local.shape), local)
 
 
-def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray) -> int:
+def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, initial: bool = True) -> int:
     """Blend the upper arm's targeted poses with arms-down: scaling about that pose, on the sphere."""
     track = rep.rotation_track(chain.upper)
     i = _track_index(action, track)
@@ -121,7 +121,7 @@ def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.nd
     run, _ = runs(track)
     _, run_factor = run_endpoints(track, mask, f)
     reference = arms_down(rep, chain, track.times[track.pose_keys])
-    return int(scale_about(track, reference, run_factor[run], mask, sphere=True))
+    return int(scale_about(track, reference, run_factor[run], mask, sphere=True, initial=initial))
 
 
 def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport) -> int:
