@@ -110,35 +110,83 @@ def onsets(action):
     return out
 
 
+def expected_steps(action, reverse):
+    """Per pose, each moving joint's steps, worked out here from the skeleton's parents alone: forward, the number
+    of its ancestors that move in the pose; reverse, the longest chain of moving joints below it."""
+    sk = action.representation.skeleton
+    movers = [set() for _ in action.poses]
+    for t in action.tracks:
+        for pose in t.segment_pose[t.segment_pose >= 0]:
+            movers[pose].add(t.dof.bone)
+    out = []
+    for bones in movers:
+        up = {b: [a for a in sk.ancestors(b) if a in bones] for b in bones}
+        if not reverse:
+            out.append({b: len(up[b]) for b in bones})
+            continue
+        height = {b: 0 for b in bones}
+        for b in sorted(bones, key=lambda n: -len(up[n])):
+            if up[b]:
+                height[up[b][0]] = max(height[up[b][0]], height[b] + 1)
+        out.append(height)
+    return out
+
+
 @settings(max_examples=50, deadline=None)
 @given(motion=motions, offset=st.floats(0.01, 0.3), reverse=st.booleans())
 def test_succession_delay_grows_with_depth_and_branches_match(motion, offset, reverse):
     rep, action = make_motion(motion)
-    before = onsets(action)
-    counts = [len(t.times) for t in action.tracks]
-    order = [t.times.copy() for t in action.tracks]
-    edit = Succession(offset=offset, direction="REVERSE" if reverse else "FORWARD")
-    run(action, edit)
-    after = onsets(action)
-    steps = edit.joint_steps(rep.skeleton, rep.animated_bones())
-    for bone in before:
-        assert after[bone] - before[bone] == pytest.approx(steps[bone] * offset * rep.fps, abs=1e-9)
-    for left, right in rep.skeleton.symmetric_pairs():
-        if left not in after:
-            continue
-        assert after[left] - before[left] == pytest.approx(after[right] - before[right])
-    # One offset for every transition: every key of a joint moves together; none is added, dropped or reordered.
-    for t, n, o in zip(action.tracks, counts, order):
-        assert len(t.times) == n
+    old_times = [t.times.copy() for t in action.tracks]
+    steps = expected_steps(action, reverse)
+    run(action, Succession(offset=offset, direction="REVERSE" if reverse else "FORWARD"))
+    for i, (t, old) in enumerate(zip(action.tracks, old_times)):
         assert np.all(np.diff(t.times) > 0)
-        shift = t.times - o
-        assert np.allclose(shift[:-1], shift[0]) or np.all(np.diff(t.times) >= MIN_SPACING - 1e-9)
-    if not reverse:
-        d = {b: after[b] - before[b] for b in before}
-        assert d["hips"] == 0 and d["spine"] < d["chest"] < d["shoulder.L"] < d["upper_arm.L"] < d["hand.L"]
-    else:
-        d = {b: after[b] - before[b] for b in before}
-        assert d["hand.L"] == 0 and d["head"] == 0 and d["forearm.L"] < d["upper_arm.L"] < d["chest"]
+        shift = t.times - old[t.source]  # a key split off by the succession is a copy of its source key
+        wanted = []
+        for n, e in enumerate(action.elements(i)):
+            delay = steps[e.pose.number][t.dof.bone] * offset * rep.fps
+            wanted.append(delay)
+            # Each transition keeps its duration and starts `depth x t` late (later only if a hold was too short).
+            assert shift[e.end_key] == pytest.approx(shift[e.start_key], abs=1e-9), "the duration changed"
+            assert shift[e.start_key] >= delay - 1e-9
+            if n == 0:
+                assert shift[e.start_key] == pytest.approx(delay, abs=1e-9)
+        if np.ptp(wanted) == 0:  # one delay for every transition of the DOF: every key from its first start to
+            first, last = action.elements(i)[0].start_key, action.elements(i)[-1].end_key  # its last end moves by
+            np.testing.assert_allclose(shift[first:last + 1], wanted[0], atol=1e-9)  # it; holds before and after
+            outer = np.r_[shift[:first], shift[last:]]  # absorb it
+            assert np.all((outer >= -1e-9) & (outer <= wanted[0] + 1e-9))
+    if len(steps[0]) == len(rep.animated_bones()):  # everything moves in pose 0: the whole tree, as in the paper
+        full = steps[0]
+        for left, right in rep.skeleton.symmetric_pairs():  # both branches in parallel
+            if left in full:
+                assert full[left] == full[right]
+        if not reverse:
+            assert full["hips"] == 0 and full["spine"] < full["chest"] < full["shoulder.L"] < full["upper_arm.L"] \
+                < full["hand.L"]
+        else:
+            assert full["hand.L"] == 0 and full["head"] == 0 and full["forearm.L"] < full["upper_arm.L"] < \
+                full["chest"]
+
+
+def test_succession_depth_counts_only_the_joints_that_move():
+    """Only the arm moves in pose 1: the upper arm, its first moving joint, starts on time at any target level."""
+    sk = humanoid()
+    frames = [1, 25, 37, 61]
+    still = quat_keys([0, 20, 20, 20])  # moves in pose 0, holds in pose 1
+    arm = quat_keys([0, 30, 30, -30])  # a hold after pose 0 absorbs that pose's delays
+    tracks = [make_track(i, b, "rotation_quaternion", frames, still) for i, b in enumerate(["hips", "spine",
+                                                                                             "chest"])]
+    tracks += [make_track(3 + i, b, "rotation_quaternion", frames, arm) for i, b in enumerate(
+        ["upper_arm.L", "forearm.L", "hand.L"])]
+    for label in ("", "a", "a_0", "a_0_1"):
+        fresh = [make_track(t.dof.index, t.dof.bone, t.dof.channel, frames, t.values) for t in tracks]
+        action = build_action("a", UnderlyingRepresentation(sk, fresh, 24.0))
+        Succession(offset=0.1).apply(Script([action]), Target.parse(label, ["a"]))
+        upper, fore, hand = fresh[3:]
+        second = lambda track: track.times[track.pose_keys[np.flatnonzero(track.segment_pose == 1)[0]]]  # noqa
+        assert second(upper) == pytest.approx(37.0), f"target '{label}': the first moving joint is on time"
+        assert second(fore) == pytest.approx(37.0 + 2.4) and second(hand) == pytest.approx(37.0 + 4.8)
 
 
 def test_succession_hold_absorbs_then_later_keys_move():
@@ -362,15 +410,32 @@ def test_tension_flows_down_and_is_set_per_element():
 
 
 def test_edits_combine_in_documented_order_deterministically():
-    def result(order):
+    """Together, edits run by stage (tension, amplitude, extent, succession) whatever order they are given in: the
+    same keys as applying them one by one in that order, which differ from other orders."""
+    def edits():
+        return {"s": Succession(offset=0.1), "a": Amplitude(factor=1.4), "e": Extent(factor=0.7),
+                "t": Tension(value=0.2)}
+
+    def together(order):
         rep, action = posed_humanoid(seed=7)
-        edits = {"s": Succession(offset=0.1), "a": Amplitude(factor=1.4), "e": Extent(factor=0.7),
-                 "t": Tension(value=0.2)}
-        apply_edits(Script([action]), [(edits[k], Target()) for k in order])
+        e = edits()
+        reports = apply_edits(Script([action]), [(e[k], Target()) for k in order])
+        assert [r.edit for r in reports] == ["tension", "amplitude", "extent", "succession"]
         return state(action)
 
-    first = result("saet")
-    assert same(first, result("tesa")) and same(first, result("aste"))
+    def one_by_one(order):
+        rep, action = posed_humanoid(seed=7)
+        e = edits()
+        for k in order:
+            e[k].apply(Script([action]), Target())
+        return state(action)
+
+    documented = one_by_one("taes")
+    assert not same(documented, one_by_one("saet")) and not same(documented, one_by_one("tesa")), \
+        "the order must matter here, or this test could not fail"
+    for order in ("saet", "tesa", "aste", "taes"):
+        assert same(together(order), documented), f"edits given as {order} did not run in the documented order"
+    assert same(together("saet"), together("saet"))
 
 
 def test_target_labels_parse():

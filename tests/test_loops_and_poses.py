@@ -136,3 +136,77 @@ def test_a_whole_action_target_still_scales_the_first_key():
         action = build_action("x", UnderlyingRepresentation(humanoid(), [track], 24.0))
         Amplitude(factor=2.0).apply(Script([action]), target)
         assert track.values[0, 0] == pytest.approx(first)
+
+
+# -- item 8 and 11: succession depth, negative offsets, loops keep their length ---------------------------------
+def test_negative_offsets_let_the_deepest_joints_lead_and_move_no_key_earlier():
+    rep, action = posed_humanoid(loop="OFF")
+    old = [t.times.copy() for t in action.tracks]
+    end = max(t.times[-1] for t in action.tracks)
+    report = Succession(offset=-0.1).apply(Script([action]), Target())
+    onset = {}
+    for t, o in zip(action.tracks, old):
+        assert np.all(t.times >= o[t.source] - 1e-9), f"{t.dof.bone}: a key moved earlier than it was"
+        first = action.elements(action.tracks.index(t))[0]
+        onset[t.dof.bone] = t.times[first.start_key] - o[t.source[first.start_key]]
+    steps = Succession(offset=0.1).joint_steps(rep.skeleton, rep.animated_bones())
+    deepest = max(steps.values())
+    for bone, s in steps.items():
+        assert onset[bone] == pytest.approx((deepest - s) * 0.1 * rep.fps), bone
+    assert onset["hand.L"] == 0.0 and onset["hips"] == pytest.approx(deepest * 2.4)
+    moved = max(t.times[-1] for t in action.tracks) - end
+    assert moved > 0 and any(f"end moved {moved:.1f} frame(s)" in n for n in report.notes), report.notes
+
+
+@pytest.mark.parametrize("offset", [0.1, -0.1, 0.3])
+def test_succession_on_a_loop_keeps_its_length_and_wraps_the_delay(offset):
+    rep, action = walk()
+    original = [t.original() for t in action.tracks]
+    report = Succession(offset=offset).apply(Script([action]), Target())
+    assert report.tracks_changed > 0
+    steps = Succession(offset=abs(offset)).joint_steps(rep.skeleton, rep.animated_bones())
+    deepest = max(steps.values())
+    frames = np.linspace(1, 25, 97)
+    for t, o in zip(action.tracks, original):
+        assert t.times[0] == 1.0 and t.times[-1] == 25.0, f"{t.dof.bone}: the loop changed length"
+        np.testing.assert_array_equal(t.values[-1], t.values[0])
+        depth = steps[t.dof.bone] if offset > 0 else deepest - steps[t.dof.bone]
+        d = depth * abs(offset) * rep.fps
+        # Every pose moves every joint here, so each joint's whole curve is its old one, d frames later, round the
+        # loop: what runs past frame 25 comes back at frame 1.
+        np.testing.assert_allclose(t.value_at(frames), o.value_at((frames - d - 1) % 24 + 1), atol=2e-5)
+    assert any("wrap round" in n for n in report.notes) and not any("end moved" in n for n in report.notes)
+
+
+# -- item 9: poses within a window ----------------------------------------------------------------------------
+def overlapping_bow(**build):
+    """The bow keyed with an animator's overlap: each joint a frame after its parent."""
+    sk = humanoid()
+    q = quat_keys([0, 40, -20])
+    tracks = [make_track(i, b, "rotation_quaternion", [1, 25 + i, 49 + i], q)
+              for i, b in enumerate(["hips", "spine", "chest"])]
+    return tracks, build_action("bow", UnderlyingRepresentation(sk, tracks, fps=24.0), loop="OFF", **build)
+
+
+def test_key_columns_within_the_pose_window_are_one_pose():
+    _, apart = overlapping_bow(pose_window=0.0)
+    assert len(apart.poses) == 6
+    tracks, action = overlapping_bow()
+    assert len(action.poses) == 2 and [p.start for p in action.poses] == [25.0, 49.0]
+    assert [p.time for p in action.poses] == [27.0, 51.0]
+    assert all([e.pose.number for e in action.elements(i)] == [0, 1] for i in range(3))
+    # The bow's per-pose offsets land on its two poses: the chest (depth 2) 0.2 s late, then 0.3 s.
+    Succession(offset={0: 0.2, 1: 0.3}).apply(Script([action]), Target())
+    np.testing.assert_allclose(tracks[2].times, [1 + 9.6, 27 + 9.6, 27 + 14.4, 51 + 14.4])
+
+
+def test_recorded_structure_keeps_its_pose_window():
+    tracks, action = overlapping_bow()
+    Succession(offset=0.1).apply(Script([action]), Target())
+    recorded = recorded_structure(action, "AUTO", np.radians(4.0), 2.0)
+    assert recorded["pose_window"] == 2.0
+    rep = action.representation
+    again = build_action("bow", rep, structure=recorded, tolerance=np.radians(4.0), loop="OFF")
+    assert again.structure() == action.structure()  # restored: the same poses, though the columns moved
+    other = build_action("bow", rep, structure=recorded, tolerance=np.radians(4.0), pose_window=0.0, loop="OFF")
+    assert len(other.poses) != 2  # found with another window: built afresh

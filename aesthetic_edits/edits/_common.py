@@ -109,12 +109,15 @@ def clamp_to_limits(track: Track, limit, before: np.ndarray) -> int:
     return int(bad.sum())
 
 
-def retime(track: Track, delay: np.ndarray) -> bool:
+def retime(track: Track, delay: np.ndarray, end_limit: float | None = None, outcome: dict | None = None) -> bool:
     """Shift each transition's start by `delay` frames (per segment; holds are ignored), keeping its shape and
     duration. A following hold absorbs the delay; when it cannot, later keys of the DOF move later. Keys are never
     reordered, dropped or put on one frame; a key shared by two transitions that now start apart is split into two
     (the first ends its transition, the copy starts the next, with a constant hold between). Returns True if
-    anything moved."""
+    anything moved.
+
+    With `end_limit` (a loop's end) no key moves past that frame: delays are cut short where they would, and
+    `outcome["limited"]` says by how many frames at most."""
     segp = track.segment_pose
     trans = np.flatnonzero(segp >= 0)
     if len(trans) == 0 or not np.any(delay[trans] != 0):
@@ -131,6 +134,13 @@ def retime(track: Track, delay: np.ndarray) -> bool:
     if start_key[0] > 0:
         wanted[0] = max(wanted[0], t[0] + start_key[0] * MIN_SPACING)
     x = np.maximum.accumulate(wanted - offset) + offset  # each start as wanted, but never before the last end
+    if end_limit is not None:
+        tail = (len(t) - 1 - end_key[-1]) * MIN_SPACING
+        latest = np.maximum(end_limit - tail - dur[-1] - offset[-1] + offset, s)
+        capped = np.minimum(x, latest)
+        if outcome is not None:
+            outcome["limited"] = float(np.max(x - capped))
+        x = capped
     shift = x - s
 
     new_t = t.copy()

@@ -16,6 +16,7 @@ from ..hierarchy import Target
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script
 from ._common import retime, targeted
+from ._loop import retime_loop
 
 
 class Succession(MovementProperty):
@@ -35,7 +36,31 @@ class Succession(MovementProperty):
         present = [b for b in bones if b in skeleton]
         if self["direction"] == "REVERSE":
             return skeleton.heights(present)
-        return skeleton.depths(present, root=self["root"] or None)
+        root = self["root"] or None
+        if root is not None and root in skeleton and root not in present:
+            present.append(root)  # the succession spreads from the root joint even where it holds
+        return skeleton.depths(present, root=root)
+
+    def pose_steps(self, action, reached) -> list[dict[str, int]]:
+        """Per pose, the steps of the joints that move in it (have a targeted transition ending at it): a joint's
+        depth counts only moving joints, so the first joint that moves in a pose starts on time."""
+        movers: list[set[str]] = [set() for _ in action.poses]
+        for i, mask in reached:
+            track = action.tracks[i]
+            if track.dof.bone:
+                for pose in np.unique(track.segment_pose[mask]):
+                    movers[pose].add(track.dof.bone)
+        root = self["root"] or None
+        if root is not None and self["direction"] == "FORWARD" and root not in action.representation.skeleton:
+            raise KeyError(f"the rig has no joint named '{root}' to start the succession from")
+        cache: dict[frozenset, dict[str, int]] = {}
+        out = []
+        for bones in movers:
+            key = frozenset(bones)
+            if key not in cache:
+                cache[key] = self.joint_steps(action.representation.skeleton, sorted(bones)) if bones else {}
+            out.append(cache[key])
+        return out
 
     def apply(self, script: Script, target: Target) -> EditReport:
         report = EditReport(self.name)
@@ -46,15 +71,44 @@ class Succession(MovementProperty):
             if not reached:
                 continue
             rep = action.representation
-            bones = sorted({action.tracks[i].dof.bone for i, _ in reached if action.tracks[i].dof.bone})
-            steps = self.joint_steps(rep.skeleton, bones)
+            steps = self.pose_steps(action, reached)
             pose_on = target.pose_mask(action)
-            offset = per_pose(self["offset"], action, pose_on)
+            offset = np.nan_to_num(per_pose(self["offset"], action, pose_on), nan=0.0)
+            # Per pose and joint, the delay in frames. With a negative offset the deepest joints lead: each pose's
+            # delays are shifted so the smallest is zero, and no key moves earlier than it was.
+            lowest = np.zeros(len(action.poses))
+            for pose, joint_steps in enumerate(steps):
+                if joint_steps:
+                    delays = np.array(list(joint_steps.values()), float) * offset[pose] * rep.fps
+                    lowest[pose] = min(0.0, float(delays.min()))
+            end_before = max(float(t.times[-1]) for t in action.tracks)
+            loop = getattr(action, "loop", None)
+            limited: list[float] = []
+            wraps = 0
             for i, mask in reached:
                 track = action.tracks[i]
-                depth = steps.get(track.dof.bone, 0)
-                seconds = np.nan_to_num(offset[np.clip(track.segment_pose, 0, None)], nan=0.0)
-                delay = np.where(mask, depth * seconds * rep.fps, 0.0)
-                if retime(track, delay):
+                seg = np.clip(track.segment_pose, 0, None)
+                depth = np.array([steps[p].get(track.dof.bone, 0) if track.dof.bone else 0 for p in seg], float)
+                delay = np.where(mask, depth * offset[seg] * rep.fps - lowest[seg], 0.0)
+                outcome: dict = {}
+                wrapped = retime_loop(track, delay, float(track.times[0]), float(track.times[-1])) \
+                    if loop is not None and track.seam else None
+                if wrapped is not None:
+                    report.tracks_changed += int(wrapped)
+                    wraps += int(wrapped)
+                elif retime(track, delay, end_limit=loop.end if loop is not None else None, outcome=outcome):
                     report.tracks_changed += 1
+                if outcome.get("limited", 0.0) > 1e-6:
+                    limited.append(outcome["limited"])
+            end_after = max(float(t.times[-1]) for t in action.tracks)
+            if wraps:
+                report.notes.append(f"the action loops (frames {loop.start:g}-{loop.end:g}, {loop.reason}): delays "
+                                    "past its end wrap round to its start, so it keeps its length")
+            if limited:
+                report.notes.append(
+                    f"the action loops (frames {loop.start:g}-{loop.end:g}, {loop.reason}): to keep its length, "
+                    f"{len(limited)} DOF(s) were delayed less than asked, by up to {max(limited):.1f} frame(s)")
+            if end_after > end_before + 1e-6:
+                report.notes.append(f"the action's end moved {end_after - end_before:.1f} frame(s) later, to frame "
+                                    f"{end_after:.1f}")
         return report
