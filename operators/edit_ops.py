@@ -24,6 +24,12 @@ _RAMP_ITEMS = (
     ('POSE', "Over Poses", "Ramp over the targeted poses in order"),
     ('TIME', "Over Time", "Ramp linearly in time"),
 )
+_LOOP_ITEMS = (
+    ('AUTO', "Auto", "Loop when an F-curve has a Cycles modifier, the action is Cyclic Animation, or its first and "
+                     "last poses are equal within the key pose tolerance"),
+    ('ON', "On", "The action loops: its first and last pose are one pose, and a succession keeps its length"),
+    ('OFF', "Off", "The action does not loop"),
+)
 _KEY_POSE_ITEMS = (
     ('AUTO', "Auto", "Every key is a pose, except on dense (baked, mocap) curves, where key poses are found"),
     ('KEYS', "Every Key", "Every key column is a pose"),
@@ -51,6 +57,11 @@ class _AestheticEdit:
     key_poses: EnumProperty(name="Key Poses", items=_KEY_POSE_ITEMS, default='AUTO')
     tolerance: FloatProperty(name="Key Pose Tolerance", default=4.0, min=0.1, max=45.0, subtype='NONE',
                              description="Degrees a straight blend between found key poses may deviate")
+    loop: EnumProperty(name="Loop", items=_LOOP_ITEMS, default='AUTO',
+                       description="Edit the action as a loop, so it stays closed and keeps its length")
+    pose_window: FloatProperty(name="Pose Window", default=2.0, min=0.0, max=24.0,
+                               description="Frames: on keyed motion, key columns this close are one pose (an "
+                                           "animator's overlap); dense motion finds its key poses instead")
     skip_unusable: BoolProperty(name="Skip Unusable Channels", default=False,
                                 description="Leave F-curves of missing bones or inactive rotation modes alone "
                                             "instead of stopping")
@@ -83,7 +94,8 @@ class _AestheticEdit:
             if not bones:
                 self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")
                 return {'CANCELLED'}
-        options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable)
+        options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable,
+                              loop=self.loop, pose_window=self.pose_window)
         wm = context.window_manager
         wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
         try:

@@ -419,3 +419,16 @@ def _copy_keys(src, dst) -> None:
         buf = np.empty(n, dtype=dtype)
         s.foreach_get(name, buf)
         d.foreach_set(name, buf)
+
+
+def loop_hint(mapping: Mapping) -> tuple[tuple[float, float] | None, str] | None:
+    """Does Blender say the action loops? (its frame range if it says so, and why), or None. A Cyclic Animation
+    action loops over its manual frame range; F-curves with a Cycles modifier loop over their keys."""
+    action = mapping.action
+    if action.use_cyclic:
+        span = (float(action.frame_start), float(action.frame_end)) if action.use_frame_range else None
+        return span, "the action is set to Cyclic Animation"
+    for fc in mapping.curves.values():
+        if any(m.type == 'CYCLES' and not m.mute for m in fc.modifiers):
+            return None, f"F-curve {fc.data_path}[{fc.array_index}] has a Cycles modifier"
+    return None

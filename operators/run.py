@@ -26,6 +26,8 @@ class EditOptions:
     key_poses: str = "AUTO"
     tolerance_deg: float = 4.0
     skip_unusable: bool = False
+    loop: str = "AUTO"  # AUTO (a Cycles modifier, a cyclic action, or first and last poses equal), ON or OFF
+    pose_window: float = 2.0  # frames: on keyed motion, key columns this close are one pose
 
 
 @dataclass
@@ -59,8 +61,13 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
             raise fa.MappingError("None of the chosen bones is animated in action "
                                   f"'{mapping.action.name}'")
     tolerance = np.radians(options.tolerance_deg)
+    loop, loop_range, loop_reason = options.loop, None, None
+    hint = fa.loop_hint(mapping) if options.loop != "OFF" else None
+    if hint is not None:  # Blender says it loops: Auto is On, over the action's own range if it has one
+        loop, (loop_range, loop_reason) = "ON", hint
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
-                          tolerance=tolerance, structure=fa.read_structure(mapping.action))
+                          tolerance=tolerance, structure=fa.read_structure(mapping.action),
+                          pose_window=options.pose_window, loop=loop, loop_range=loop_range, loop_reason=loop_reason)
     step(0.4)
     target = Target.parse(options.label, [action.name], options.bones)
     if target.action is not None and not target.matches_action(action.name):
@@ -80,7 +87,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
         return EditResult(0, [], notes, len(action.poses))
     fa.ensure_original(mapping.action)
     written = fa.write(mapping)
-    fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance))
+    fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance, options.pose_window))
     obj.update_tag(refresh={'OBJECT'})
     end = max((float(t.times[-1]) for t in changed), default=None)
     scene = obj.users_scene[0] if obj.users_scene else None
