@@ -112,12 +112,15 @@ def onsets(action):
 
 def expected_steps(action, reverse):
     """Per pose, each moving joint's steps, worked out here from the skeleton's parents alone: forward, the number
-    of its ancestors that move in the pose; reverse, the longest chain of moving joints below it."""
+    of its ancestors that move in the pose; reverse, the longest chain of moving joints below it. On dense motion a
+    joint that moves anywhere moves in every pose."""
     sk = action.representation.skeleton
     movers = [set() for _ in action.poses]
     for t in action.tracks:
         for pose in t.segment_pose[t.segment_pose >= 0]:
             movers[pose].add(t.dof.bone)
+    dense = {t.dof.bone for t in action.tracks if t.dense and (t.segment_pose >= 0).any()}
+    movers = [m | dense if m else m for m in movers]  # dense motion: moving anywhere counts in every pose
     out = []
     for bones in movers:
         up = {b: [a for a in sk.ancestors(b) if a in bones] for b in bones}

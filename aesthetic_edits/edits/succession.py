@@ -43,13 +43,23 @@ class Succession(MovementProperty):
 
     def pose_steps(self, action, reached) -> list[dict[str, int]]:
         """Per pose, the steps of the joints that move in it (have a targeted transition ending at it): a joint's
-        depth counts only moving joints, so the first joint that moves in a pose starts on time."""
+        depth counts only moving joints, so the first joint that moves in a pose starts on time. On dense motion a
+        joint counts as moving in every pose if it moves in any."""
         movers: list[set[str]] = [set() for _ in action.poses]
+        always: set[str] = set()
         for i, mask in reached:
             track = action.tracks[i]
-            if track.dof.bone:
-                for pose in np.unique(track.segment_pose[mask]):
-                    movers[pose].add(track.dof.bone)
+            if not track.dof.bone:
+                continue
+            if track.dense:
+                # Dense motion (mocap, bakes) never quite stops: a joint that holds within the tolerance in one key
+                # pose still moves around it, and counting it there and not in the next pose would stall its
+                # children between the two (a frozen frame in the middle of captured motion).
+                always.add(track.dof.bone)
+            for pose in np.unique(track.segment_pose[mask]):
+                movers[pose].add(track.dof.bone)
+        if always:
+            movers = [m | always if m else m for m in movers]
         root = self["root"] or None
         if root is not None and self["direction"] == "FORWARD" and root not in action.representation.skeleton:
             raise KeyError(f"the rig has no joint named '{root}' to start the succession from")
