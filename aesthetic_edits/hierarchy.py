@@ -287,15 +287,18 @@ class Action:
 
     def describe(self) -> list[str]:
         """The action's poses with their labels, for people."""
+        loop = f", loops over frames {self.loop.start:g}-{self.loop.end:g} ({self.loop.reason})" if self.loop else ""
         lines = [f"action '{self.name}': {len(self.cycles)} cycle(s), {len(self.poses)} pose(s), "
-                 f"{len(self.tracks)} DOF track(s)"]
+                 f"{len(self.tracks)} DOF track(s){loop}"]
         for cycle in self.cycles:
             rep = f", repetition {cycle.repetition}" if cycle.repeated else ""
             lines.append(f"  cycle {cycle.label} (cycle {cycle.index}{rep})")
             for pose in cycle.poses:
                 count = sum(int(np.sum(self.segment_poses(t) == pose.number)) for t in self.tracks)
                 name = f" '{pose.name}'" if pose.name else ""
-                lines.append(f"    pose {pose.label}{name} at frame {pose.time:g}: sets {count} DOF(s)")
+                frames = f"frames {pose.start:g}-{pose.time:g}" if pose.start is not None and \
+                    pose.start < pose.time else f"frame {pose.time:g}"
+                lines.append(f"    pose {pose.label}{name} at {frames}: sets {count} DOF(s)")
         return lines
 
 

@@ -50,9 +50,9 @@ def curves(bu, obj):
     return out
 
 
-def seam_degrees(bu, obj, bone):
+def seam_degrees(bu, obj, bone, ends=(FRAMES[0], FRAMES[-1])):
     """The evaluated rotation between the loop's first and last frame (0: closed)."""
-    m = bu.evaluated_matrices(obj, [FRAMES[0], FRAMES[-1]], [bone])[:, 0, :3, :3]
+    m = bu.evaluated_matrices(obj, list(ends), [bone])[:, 0, :3, :3]
     r = m[0].T @ m[1]  # its skew part measures small angles precisely (arccos of the trace does not)
     return float(np.degrees(np.arcsin(min(1.0, np.linalg.norm(r - r.T) / (2 * np.sqrt(2))))))
 
@@ -129,3 +129,25 @@ def test_an_overlap_of_two_frames_is_one_pose_and_a_pose_target_edits_only_it(ex
     assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, target="Bow_0_3",
                 pose_window=0.0) == {"FINISHED"}
     assert fa.read_structure(action)["pose_window"] == 0.0 and len(fa.read_structure(action)["poses"]) == 6
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.5])
+def test_a_mocap_walk_loop_stays_closed(ext, bu, blender, factor):
+    """The shared walk take is a loop (frames 1-31, its first pose equals its last): amplitude keeps it closed,
+    and a succession keeps its length. With Loop Off the seam opens, as it did before loops were known."""
+    import rigs
+
+    obj = rigs.import_bvh("bandai_walk_normal_002.bvh")
+    legs = [b.name for b in obj.data.bones if "Leg" in b.name or "Foot" in b.name]
+    closed = {k for k, co in curves(bu, obj).items() if co[0, 1] == co[-1, 1]}
+    assert len(closed) > 60
+    assert call(blender, "amplitude", obj, only_selected=False, factor=factor) == {"FINISHED"}
+    for key, co in curves(bu, obj).items():
+        assert key not in closed or co[0, 1] == co[-1, 1], f"{key}: the first and last keys differ now"
+    assert max(seam_degrees(bu, obj, b, (1, 31)) for b in legs) < 1e-3
+    assert call(blender, "succession", obj, only_selected=False, offset=0.05) == {"FINISHED"}
+    for key, co in curves(bu, obj).items():
+        assert co[0, 0] == 1.0 and co[-1, 0] == 31.0, f"{key}: the loop changed length"
+    torn = rigs.import_bvh("bandai_walk_normal_002.bvh")
+    assert call(blender, "amplitude", torn, only_selected=False, factor=factor, loop='OFF') == {"FINISHED"}
+    assert max(seam_degrees(bu, torn, b, (1, 31)) for b in legs) > 1.0
