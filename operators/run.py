@@ -38,9 +38,9 @@ class EditResult:
     poses: int
 
     def summary(self, what: str) -> str:
-        if not self.changed:
-            return f"{what}: nothing to change"
         extra = f" ({'; '.join(self.notes)})" if self.notes else ""
+        if not self.changed:  # the notes may say why (a loop that kept its length)
+            return f"{what}: nothing to change{extra}"
         return f"{what}: {len(self.written)} channel(s) edited over {self.poses} pose(s){extra}"
 
 

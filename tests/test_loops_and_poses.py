@@ -82,7 +82,6 @@ def test_a_loop_that_is_off_tears_and_auto_does_not():
 
 def test_shoulder_extent_keeps_a_loop_closed():
     frames = [1, 9, 17, 25]
-    rep, _ = posed_humanoid()
     tracks = []
     for bone, angles in (("upper_arm.L", [30, 70, 10, 30]), ("forearm.L", [10, 50, 20, 10]),
                          ("upper_arm.R", [-20, 40, 60, -20])):
@@ -210,3 +209,16 @@ def test_recorded_structure_keeps_its_pose_window():
     assert again.structure() == action.structure()  # restored: the same poses, though the columns moved
     other = build_action("bow", rep, structure=recorded, tolerance=np.radians(4.0), pose_window=0.0, loop="OFF")
     assert len(other.poses) != 2  # found with another window: built afresh
+
+
+def test_a_loop_that_cannot_be_closed_again_limits_the_delay_and_says_so():
+    """Easing interpolations (here Sine) cannot be cut on the curve: the delays are cut short instead, so no key
+    passes the loop's end, and a note says so."""
+    rep, action = walk()
+    for t in action.tracks:
+        t.interpolation[:] = 12  # SINE
+    old = [t.times.copy() for t in action.tracks]
+    report = Succession(offset=0.1).apply(Script([action]), Target())
+    for t, o in zip(action.tracks, old):
+        assert t.times[0] == 1.0 and t.times[-1] == 25.0 and np.all(t.times >= o[t.source] - 1e-9)
+    assert any("delayed less than asked" in n for n in report.notes), report.notes
