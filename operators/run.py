@@ -27,6 +27,8 @@ class EditOptions:
     key_poses: str = "AUTO"
     tolerance_deg: float = 4.0
     skip_unusable: bool = False
+    loop: str = "AUTO"  # AUTO (a Cycles modifier, a cyclic action, or first and last poses equal), ON or OFF
+    pose_window: float = 2.0  # frames: on keyed motion, key columns this close are one pose
 
 
 @dataclass
@@ -37,9 +39,9 @@ class EditResult:
     poses: int
 
     def summary(self, what: str) -> str:
-        if not self.changed:
-            return f"{what}: nothing to change"
         extra = f" ({'; '.join(self.notes)})" if self.notes else ""
+        if not self.changed:  # the notes may say why (a loop that kept its length)
+            return f"{what}: nothing to change{extra}"
         return f"{what}: {len(self.written)} channel(s) edited over {self.poses} pose(s){extra}"
 
 
@@ -60,8 +62,13 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
             raise fa.MappingError("None of the chosen bones is animated in action "
                                   f"'{mapping.action.name}'" + "".join(f" ({n})" for n in mapping.notes))
     tolerance = np.radians(options.tolerance_deg)
+    loop, loop_range, loop_reason = options.loop, None, None
+    hint = fa.loop_hint(mapping) if options.loop != "OFF" else None
+    if hint is not None:  # Blender says it loops: Auto is On, over the action's own range if it has one
+        loop, (loop_range, loop_reason) = "ON", hint
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
-                          tolerance=tolerance, structure=fa.read_structure(mapping.action))
+                          tolerance=tolerance, structure=fa.read_structure(mapping.action),
+                          pose_window=options.pose_window, loop=loop, loop_range=loop_range, loop_reason=loop_reason)
     step(0.4)
     target = Target.parse(options.label, [action.name], options.bones)
     if target.action is not None and not target.matches_action(action.name):
@@ -80,7 +87,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
         return EditResult(0, [], notes, len(action.poses))
     originals.keep(mapping)
     written = fa.write(mapping)
-    fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance))
+    fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance, options.pose_window))
     originals.record(mapping)
     obj.update_tag(refresh={'OBJECT'})
     end = max((float(t.times[-1]) for t in changed), default=None)

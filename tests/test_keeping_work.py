@@ -47,14 +47,16 @@ def no_holds(bu):
     return obj
 
 
-@pytest.mark.parametrize("rig", ["holds", "shared keys"])
+@pytest.mark.parametrize("rig", ["holds", "shared keys", "loop"])
 def test_tension_survives_a_later_succession_on_every_transition(ext, bu, blender, rig):
+    """Also on a declared loop, where the succession wraps keys round from the end to the start."""
     obj = keyed(bu) if rig == "holds" else no_holds(bu)
+    loop = dict(loop='ON') if rig == "loop" else {}
     fa, ae = ext.operators.fcurve_adapter, ext.aesthetic_edits
     assert call(blender, "tension", obj, only_selected=False, value=0.9) == {"FINISHED"}
     times_before = {t.dof.data_path: t.times.copy() for t in fa.read(obj).representation.tracks}
-    offsets = dict(offset=0.1) if rig == "holds" else dict(offsets="0.05, 0.15, 0.1")  # unequal: keys split
-    assert call(blender, "succession", obj, only_selected=False, **offsets) == {"FINISHED"}
+    offsets = dict(offsets="0.05, 0.15, 0.1") if rig == "shared keys" else dict(offset=0.1)  # unequal: keys split
+    assert call(blender, "succession", obj, only_selected=False, **offsets, **loop) == {"FINISHED"}
     mapping = fa.read(obj)
     action = ae.build_action(mapping.action.name, mapping.representation, mapping.markers,
                              tolerance=np.radians(4.0), structure=fa.read_structure(mapping.action))

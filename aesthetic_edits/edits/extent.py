@@ -27,7 +27,7 @@ from ..limbs import LOOKED_FOR, ArmChain, check_chain, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
-from ._common import as_quaternions, clamp_to_limits, rotations_into, runs, targeted
+from ._common import as_quaternions, clamp_to_limits, first_key_moves, rotations_into, runs, targeted
 from ._ik_extent import IKArm, ik_reach, ik_shoulder  # noqa: F401  (IKArm: for the Blender layer)
 from ._scale import region_of, run_endpoints, scale_about
 
@@ -79,7 +79,8 @@ class Extent(MovementProperty):
                 if target.bones is not None and not (set(chain.bones) & target.bones):
                     continue
                 if self["method"] == "SHOULDER":
-                    changed = _shoulder(action, rep, chain, reached, factor, why, report)
+                    changed = _shoulder(action, rep, chain, reached, factor, why, report,
+                                        first_key_moves(action, target))
                 else:
                     changed = _reach(action, rep, chain, reached, factor, report, why)
                 report.tracks_changed += changed
@@ -180,7 +181,7 @@ def _swing_rule(q, reference, up, lateral, factor):
 
 
 def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, why: list[str],
-              report: EditReport) -> int:
+              report: EditReport, initial: bool = True) -> int:
     """Blend the upper arm's targeted poses with arms-down: scaling about that pose, on the sphere. Past a factor
     of 1 the arm rises in its own vertical plane, bounded (`far_swing`), and stays inside the rig's joint limits."""
     track = rep.rotation_track(chain.upper)
@@ -210,7 +211,8 @@ def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.nd
         return out
 
     before = track.values.copy()
-    changed = scale_about(track, reference, run_factor[run], mask, sphere=True, rotate=bounded)
+    changed = scale_about(track, reference, run_factor[run], mask, sphere=True, rotate=bounded,
+                          initial=initial)
     limited = clamp_to_limits(track, rep.limits.get(chain.upper), before) if changed else 0
     if capped[0]:
         report.notes.append(f"{chain.side} arm: {capped[0]} key(s) raised only to {np.degrees(FAR_MAX_RAISE):.0f} "
