@@ -39,7 +39,10 @@ class Parameter:
                 raise ValueError(f"{self.name} must be one of {', '.join(self.choices)}, not {value!r}")
             return value
         if isinstance(value, dict):
-            return {k: self.check(v) for k, v in value.items()}
+            bad = [k for k in value if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0]
+            if bad:
+                raise ValueError(f"{self.name} per pose takes {{pose number: value}}; {bad[0]!r} is not a pose number")
+            return {int(k): self.check(v) for k, v in value.items()}
         if isinstance(self.default, (int, float)) and not isinstance(self.default, bool):
             value = float(value)
             if not np.isfinite(value):
@@ -91,6 +94,8 @@ def per_pose(value: Any, action: Action, targeted: np.ndarray) -> np.ndarray:
     if isinstance(value, dict):
         out = np.full(n, np.nan)
         for k, v in value.items():
+            if int(k) >= n:
+                raise ValueError(f"there is no pose {k}: '{action.name}' has {n} pose(s), numbered from 0")
             out[int(k)] = float(v)
         return out
     return np.full(n, float(value))

@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The aesthetic edit operators: `aesthetic.succession`, `.amplitude`, `.extent`, `.tension`, `.restore_original`.
 
-Public, stable names for scripts and batch jobs. Each acts on the selected pose bones of the active armature (or all
-bones with `only_selected=False`), runs headless with a context override, reports bad input and cancels with nothing
-changed. The edit itself is the engine's; these classes only gather options.
+Public, stable names for scripts and batch jobs. Each acts on the selected pose bones (or all bones with
+`only_selected=False`) of the active armature and of every other armature with selected pose bones (multi-object pose
+mode), runs headless with a context override, reports bad input and cancels with nothing changed on any rig. The edit itself is the engine's; these classes only gather options.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from ..aesthetic_edits.limbs import ArmChain
 from ..aesthetic_edits.properties import Ramp
 from ..aesthetic_edits.skeleton import side_of
 from . import fcurve_adapter as fa
-from .run import EditOptions, apply_to_object
+from .run import EditOptions, nla_message, prepare, summarise
 
 _RAMP_ITEMS = (
     ('NONE', "Constant", "The same intensity everywhere"),
@@ -61,6 +61,10 @@ class _AestheticEdit:
         if obj is None:
             cls.poll_message_set("Select an armature")
             return False
+        message = nla_message(obj)
+        if message:
+            cls.poll_message_set(message)
+            return False
         if obj.animation_data is None or obj.animation_data.action is None:
             cls.poll_message_set("The armature has no action")
             return False
@@ -72,29 +76,82 @@ class _AestheticEdit:
     def intensity(self, start: float, end: float):
         return start if self.ramp == 'NONE' else Ramp(start, end, self.ramp.lower())
 
-    def execute(self, context):
+    def rigs(self, context) -> list[tuple[object, frozenset[str] | None]]:
+        """The armatures to edit, the active one first, with the bones to edit on each (None: every bone).
+
+        In multi-object pose mode the selected pose bones span several rigs: each rig with selected bones is edited,
+        with its own action."""
         obj = _armature(context)
-        bones = None
+        selected = getattr(context, "selected_pose_bones", None)
+        if selected is None:
+            selected = [pb for pb in obj.pose.bones if pb.select]
+        chosen: dict = {obj: set()}
+        for pb in selected:
+            rig = pb.id_data
+            if rig is not None and rig.type == 'ARMATURE':
+                chosen.setdefault(rig, set()).add(pb.name)
         if self.only_selected:
-            selected = getattr(context, "selected_pose_bones", None)
-            if selected is None:
-                selected = [pb for pb in obj.pose.bones if pb.select]
-            bones = frozenset(pb.name for pb in selected if pb.id_data == obj)
-            if not bones:
-                self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")
+            return [(rig, frozenset(bones)) for rig, bones in chosen.items() if bones]
+        return [(rig, None) for rig in chosen]
+
+    def execute(self, context):
+        rigs = self.rigs(context)
+        if not rigs:
+            self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")
+            return {'CANCELLED'}
+        shared = {}
+        for rig, _ in rigs:
+            ad = rig.animation_data
+            key = (ad.action, ad.action_slot_handle) if ad is not None and ad.action is not None else None
+            if key is not None and key in shared:
+                self.report({'ERROR'}, f"'{shared[key]}' and '{rig.name}' play the same action "
+                                       f"'{ad.action.name}': select bones on only one of them")
                 return {'CANCELLED'}
-        options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable)
+            shared[key] = rig.name
         wm = context.window_manager
         wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
+        pending = []
         try:
-            result = apply_to_object(obj, [self.make_edit()], options, progress=lambda f: wm.progress_update(100 * f))
+            edit = self.make_edit()
+            for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
+                options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable)
+                try:
+                    pending.append(prepare(rig, [edit], options,
+                                           progress=lambda f: wm.progress_update(100 * (n + f) / len(rigs))))
+                except (fa.MappingError, ValueError, KeyError) as error:
+                    error.rig = rig.name if len(rigs) > 1 else None
+                    raise
+            results = [p.commit() for p in pending]
         except (fa.MappingError, ValueError, KeyError) as error:
-            self.report({'ERROR'}, str(error).strip("'\""))
+            self.report({'ERROR'}, message_of(error))
             return {'CANCELLED'}
         finally:
             wm.progress_end()
-        self.report({'INFO'}, result.summary(self.bl_label))
+        self.report({'INFO'}, summarise(self.bl_label, results))
         return {'FINISHED'}
+
+
+def message_of(error: Exception) -> str:
+    """The error's message as written: a KeyError's str() adds quotes around it, other errors keep their own."""
+    text = error.args[0] if isinstance(error, KeyError) and error.args else str(error)
+    rig = getattr(error, "rig", None)
+    return f"{rig}: {text}" if rig else str(text)
+
+
+def parse_offsets(text: str) -> list[float]:
+    """The Per-Pose Offsets field: seconds separated by ',' or ';'. Checked like the Offset field (see
+    `_SuccessionByPose`)."""
+    values = []
+    for part in text.replace(";", ",").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            values.append(float(part))
+        except ValueError:
+            raise ValueError(f"Per-Pose Offsets: '{part}' is not a number of seconds (give e.g. '0.2, 0.3')") \
+                from None
+    return values
 
 
 class AESTHETIC_OT_succession(_AestheticEdit, bpy.types.Operator):
@@ -117,7 +174,7 @@ class AESTHETIC_OT_succession(_AestheticEdit, bpy.types.Operator):
     def make_edit(self):
         offset = self.intensity(self.offset, self.offset_to)
         if self.offsets.strip():
-            offset = ("per_pose", [float(x) for x in self.offsets.replace(";", ",").split(",") if x.strip()])
+            offset = ("per_pose", parse_offsets(self.offsets))
         return _SuccessionByPose(direction=self.direction, offset=offset, root=self.root)
 
 
@@ -128,9 +185,21 @@ class _SuccessionByPose(Succession):
         offset = values.get("offset")
         self._listed = None
         if isinstance(offset, tuple) and offset and offset[0] == "per_pose":
-            self._listed = offset[1]
+            self._listed = [self._check_offset(v) for v in offset[1]]
             values["offset"] = 0.0
         super().__init__(**values)
+
+    @classmethod
+    def _check_offset(cls, value):
+        """Each listed offset is checked as the Offset field is (finite, within the parameter's limits)."""
+        try:
+            return cls.offset_parameter().check(value)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"Per-Pose Offsets: {error}") from None
+
+    @classmethod
+    def offset_parameter(cls):
+        return next(p for p in cls.parameters if p.name == "offset")
 
     def is_neutral(self) -> bool:
         if self._listed is not None:
@@ -144,7 +213,7 @@ class _SuccessionByPose(Succession):
                 if len(self._listed) not in (1, len(chosen)):
                     raise ValueError(f"{len(self._listed)} per-pose offsets given for {len(chosen)} targeted poses")
                 values = self._listed * len(chosen) if len(self._listed) == 1 else self._listed
-                self.values["offset"] = {p: v for p, v in zip(chosen, values)}
+                self.values["offset"] = self.offset_parameter().check(dict(zip(chosen, values)))
         return super().apply(script, target)
 
 

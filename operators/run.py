@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..aesthetic_edits.hierarchy import Target
-from ..aesthetic_edits.properties import MovementProperty, apply_edits
+from ..aesthetic_edits.properties import MovementProperty, Ramp, apply_edits
 from ..aesthetic_edits.representation import Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
 
@@ -34,20 +34,113 @@ class EditResult:
     written: list[str]
     notes: list[str]
     poses: int
+    tension_set: int = 0  # transition elements whose tension this edit set
+    rig: str = ""
 
     def summary(self, what: str) -> str:
         if not self.changed:
             return f"{what}: nothing to change"
+        done = []
+        if self.written:
+            done.append(f"{len(self.written)} channel(s) edited")
+        if self.tension_set:
+            done.append(f"tension set on {self.tension_set} transition(s)")
         extra = f" ({'; '.join(self.notes)})" if self.notes else ""
-        return f"{what}: {len(self.written)} channel(s) edited over {self.poses} pose(s){extra}"
+        return f"{what}: {' and '.join(done)} over {self.poses} pose(s){extra}"
 
 
-def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
-                    progress: Callable[[float], None] | None = None) -> EditResult:
-    """Apply edits to the object's assigned action. Raises fa.MappingError or ValueError; then nothing changed.
+def summarise(what: str, results: list[EditResult]) -> str:
+    """One report for edits of several rigs: each rig's summary, named."""
+    if len(results) == 1:
+        return results[0].summary(what)
+    return f"{what} on {len(results)} rigs: " + "; ".join(
+        f"{r.rig}: {r.summary('').lstrip(': ')}" for r in results)
 
-    `progress`, if given, is called with the fraction done (reading, finding poses, editing, writing)."""
+
+def nla_message(obj) -> str | None:
+    """What to do when the armature's motion lives only in NLA strips (no active action), or None."""
+    ad = getattr(obj, "animation_data", None)
+    if ad is None or ad.action is not None:
+        return None
+    if any(strip.action is not None for track in ad.nla_tracks for strip in track.strips):
+        return (f"'{obj.name}' has its motion in NLA strips only: select a strip in the NLA Editor and press Tab "
+                "(tweak mode) to edit its action")
+    return None
+
+
+def tweaked_strip(obj):
+    """The NLA strip being edited in tweak mode (its action is the assigned one), or None."""
+    ad = obj.animation_data
+    if ad is None or not ad.use_tweak_mode or ad.action is None:
+        return None
+    tracks = [ad.nla_tracks.active] if ad.nla_tracks.active is not None else []
+    tracks += [t for t in ad.nla_tracks if t not in tracks]
+    for track in tracks:
+        found = [s for s in track.strips if s.action == ad.action]
+        found.sort(key=lambda s: (not s.active, not s.select))
+        if found:
+            return found[0]
+    return None
+
+
+@dataclass
+class PendingEdit:
+    """An edit computed and checked on one rig but not yet written (see `prepare`); `commit` writes it."""
+
+    obj: object
+    mapping: object
+    action: object
+    changed: list
+    tension_set: int
+    notes: list[str]
+    options: EditOptions
+    old_end: float
+    tolerance: float
+
+    def commit(self) -> EditResult:
+        obj, mapping, action = self.obj, self.mapping, self.action
+        poses = len(action.poses)
+        if not self.changed and not self.tension_set:
+            return EditResult(0, [], self.notes, poses, rig=obj.name)
+        fa.ensure_original(mapping.action)
+        written = fa.write(mapping)
+        fa.write_structure(mapping.action, recorded_structure(action, self.options.key_poses, self.tolerance))
+        obj.update_tag(refresh={'OBJECT'})
+        notes = list(self.notes)
+        end = max((float(t.times[-1]) for t in mapping.representation.tracks), default=self.old_end)
+        if end > self.old_end + 1e-6:
+            notes += _end_notes(obj, self.old_end, end)
+        return EditResult(len(self.changed) + int(self.tension_set > 0), written, notes, poses, self.tension_set,
+                          obj.name)
+
+
+def _end_notes(obj, old_end: float, end: float) -> list[str]:
+    """Notes (and the NLA strip's longer range) when the edit moved the action's end later, in scene time."""
+    notes = []
+    strip = tweaked_strip(obj)
+    where = "motion"
+    scene_end = end
+    if strip is not None:
+        if strip.action_frame_end >= old_end - 1e-3 and end > strip.action_frame_end:
+            strip.action_frame_end = end  # Blender moves the strip's end too, with its scale and repeats
+            notes.append(f"the NLA strip '{strip.name}' now plays action frames {strip.action_frame_start:g}-"
+                         f"{strip.action_frame_end:.1f}, to scene frame {strip.frame_end:.1f}")
+        scene_end = strip.frame_end  # scene time, after the strip's scale and repeats
+        where = "strip's motion"
+    scene = obj.users_scene[0] if obj.users_scene else None
+    if scene is not None and scene_end > scene.frame_end:
+        notes.append(f"the {where} now runs to frame {scene_end:.1f}, past the scene's end ({scene.frame_end})")
+    return notes
+
+
+def prepare(obj, edits: list[MovementProperty], options: EditOptions,
+            progress: Callable[[float], None] | None = None) -> PendingEdit:
+    """Read the object's assigned action and apply the edits to it in memory, checking everything that can go wrong.
+    Raises fa.MappingError or ValueError; nothing in Blender is changed until `commit`."""
     step = progress or (lambda fraction: None)
+    message = nla_message(obj)
+    if message:
+        raise fa.MappingError(message)
     mapping = fa.read(obj, skip_unusable=options.skip_unusable)
     step(0.25)
     rep = mapping.representation
@@ -68,22 +161,47 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
     if options.label and not target.pose_mask(action).any():
         raise ValueError(f"'{options.label}' matches no pose of '{action.name}' "
                          f"({len(action.poses)} poses, labels like {action.poses[0].label if action.poses else '-'})")
+    for edit in edits:
+        check_ramps(edit, action, target)
+    old_end = max(float(t.times[-1]) for t in rep.tracks)
+    tension_before = [t.tension.copy() for t in rep.tracks]
     reports = apply_edits(Script([action]), [(edit, target) for edit in edits])
     step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]
-    tension_changed = any(r.edit == "tension" and r.tracks_changed for r in reports)
     for track in changed:
         if not (np.isfinite(track.values).all() and np.isfinite(track.times).all()):
             raise ValueError(f"the edit produced invalid values on {track.dof.name}; nothing was changed")
+    tension_set = 0
+    if any(r.edit == "tension" and r.tracks_changed for r in reports):
+        for before, track in zip(tension_before, rep.tracks):
+            now = track.tension
+            if len(now) == len(before):
+                tension_set += int(np.sum(~((now == before) | (np.isnan(now) & np.isnan(before)))))
+            else:
+                tension_set += int(np.sum(~np.isnan(now)))
     notes = [n for r in reports for n in r.notes]
-    if not changed and not tension_changed:
-        return EditResult(0, [], notes, len(action.poses))
-    fa.ensure_original(mapping.action)
-    written = fa.write(mapping)
-    fa.write_structure(mapping.action, recorded_structure(action, options.key_poses, tolerance))
-    obj.update_tag(refresh={'OBJECT'})
-    end = max((float(t.times[-1]) for t in changed), default=None)
-    scene = obj.users_scene[0] if obj.users_scene else None
-    if end is not None and scene is not None and end > scene.frame_end:
-        notes.append(f"the motion now runs to frame {end:.1f}, past the scene's end ({scene.frame_end})")
-    return EditResult(len(changed) + int(tension_changed), written, notes, len(action.poses))
+    return PendingEdit(obj, mapping, action, changed, tension_set, notes, options, old_end, tolerance)
+
+
+def check_ramps(edit: MovementProperty, action, target) -> None:
+    """A ramp over repetitions needs at least two targeted cycles (repetitions) to ramp over: refuse it otherwise,
+    rather than quietly using only its start value."""
+    for name, value in edit.values.items():
+        if not isinstance(value, Ramp) or value.over != "repetition" or value.start == value.end:
+            continue
+        cycles = {p.cycle.number for p, on in zip(action.poses, target.pose_mask(action)) if on}
+        if len(cycles) < 2:
+            raise ValueError(f"Ramp Over Repetitions needs at least two cycles to ramp over, but the target reaches "
+                             f"{'one' if cycles else 'no'} cycle of '{action.name}' (cycles start at pose markers "
+                             "named 'cycle'); ramp Over Poses or Over Time instead")
+
+
+def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
+                    progress: Callable[[float], None] | None = None) -> EditResult:
+    """Apply edits to the object's assigned action. Raises fa.MappingError or ValueError; then nothing changed.
+
+    `progress`, if given, is called with the fraction done (reading, finding poses, editing, writing)."""
+    result = prepare(obj, edits, options, progress).commit()
+    if progress is not None:
+        progress(1.0)
+    return result
