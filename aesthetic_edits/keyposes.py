@@ -1,12 +1,17 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Finding key poses in dense motion (motion capture, baked actions: a key on every frame).
+"""Finding key poses in dense motion (motion capture, baked actions: a key on every frame), or in any keys when
+asked to (Find Key Poses).
 
-A key pose is where the body comes (nearly) to rest or turns: a local minimum of the whole body's speed. Among
-those candidates, poses are added where the motion strays farthest from a straight blend between the poses found so
-far, until every DOF follows that blend within the tolerance or no candidate is left (a Ramer-Douglas-Peucker
-simplification of the pose curve, cut only at moments of least motion). The tolerance is in radians for rotations,
-so "key poses within 4 degrees" means what it says. The in-between keys are kept: edits move the key poses and carry
-the detail along.
+A key pose is preferably where the body comes (nearly) to rest or turns: a local minimum of the whole body's speed.
+Poses are added where the motion strays farthest from a blend between the poses found so far (a Ramer-Douglas-Peucker
+simplification of the pose curve), until the blend follows every joint within the tolerance at every key; poses the
+blend does not need are then dropped again. The blend moves each joint along the shortest arc from its rotation at
+one key pose to its rotation at the next, with the joint's own timing (which the in-between keys keep): it may speed
+up and slow down, but never turns back. The deviation is the rotation angle between the joint and the blend, so "key
+poses within 4 degrees" means 4 degrees of rotation. Other channels (root locations, weighted by the character's
+size, see `location_weight`) are blended linearly in time. A cut is made at the moment of least motion that strays
+most if it strays beyond the tolerance, otherwise where the motion strays most (a breakdown pose), so the tolerance
+always holds. The in-between keys are kept: edits move the key poses and carry the detail along.
 """
 
 from __future__ import annotations
@@ -33,17 +38,78 @@ def speed_minima(times: np.ndarray, values: np.ndarray, smooth: int = 3) -> np.n
     return out
 
 
-def simplify(times: np.ndarray, values: np.ndarray, tolerance: float, allowed: np.ndarray | None = None
-             ) -> np.ndarray:
-    """Indices of the key poses of a (n,) x (n, d) curve; the first and last samples are always poses.
+class PoseCurve:
+    """All the given tracks sampled on a shared grid of frames: rotations as unit quaternions (one per joint), the
+    other channels as weighted columns. `deviation(a, b)` says how far the samples between a and b stray from the
+    blend between them."""
 
-    Only samples marked `allowed` (default: all) may become poses.
+    def __init__(self, tracks: list, grid: np.ndarray, location_weight: float = 1.0) -> None:
+        from . import rotations as rot
+
+        self.grid = grid
+        quats, columns = [], []
+        for track in tracks:
+            same = len(track.times) == len(grid) and np.array_equal(track.times, grid)
+            values = np.asarray(track.values if same else track.value_at(grid), dtype=np.float64)
+            if track.dof.is_rotation and track.dof.is_whole_rotation:
+                q = rot.quat_normalize(rot.quat_from_rotation_mode(values, track.dof.rotation_mode))
+                quats.append(rot.quat_make_continuous(q))
+                continue
+            scale = location_weight if track.dof.channel in ("location", "scale") else 1.0
+            columns += [scale * values[:, c] for c in range(values.shape[1])]
+        n = len(grid)
+        self.quats = np.stack(quats, axis=1) if quats else np.zeros((n, 0, 4))
+        self.columns = np.stack(columns, axis=1) if columns else np.zeros((n, 0))
+
+    def deviation(self, a: int, b: int) -> np.ndarray:
+        """(b - a - 1,) for each sample strictly between a and b: the largest deviation of any joint (radians) or
+        weighted channel from the blend between samples a and b."""
+        t = self.grid
+        w = (t[a + 1:b] - t[a]) / (t[b] - t[a])
+        out = np.zeros(len(w))
+        if self.columns.shape[1]:
+            line = self.columns[a] * (1.0 - w[:, None]) + self.columns[b] * w[:, None]
+            out = np.abs(self.columns[a + 1:b] - line).max(axis=1)
+        if self.quats.shape[1]:
+            out = np.maximum(out, self._rotation_deviation(a, b).max(axis=1))
+        return out
+
+    def _rotation_deviation(self, a: int, b: int) -> np.ndarray:
+        """(m, joints) radians: the rotation angle between each joint's rotation and the blend at that sample.
+
+        The blend moves each joint along the shortest arc from its rotation at a to its rotation at b, with the
+        joint's own timing: it may speed up and slow down but never turns back. At each sample it is as far along
+        the arc as the joint has come so far (the nearest point of the arc, or the farthest point reached before, if
+        the joint has since turned back)."""
+        qa, qb = self.quats[a], self.quats[b]
+        qb = np.where(np.sum(qa * qb, axis=1, keepdims=True) < 0, -qb, qb)  # the short way round
+        cos_arc = np.sum(qa * qb, axis=1, keepdims=True)
+        ortho = qb - cos_arc * qa
+        norm = np.linalg.norm(ortho, axis=1, keepdims=True)
+        e2 = np.where(norm > 1e-12, ortho / np.where(norm > 1e-12, norm, 1.0), 0.0)  # (J, 4), in the arc's plane
+        arc = np.arctan2(norm[:, 0], cos_arc[:, 0])  # half the rotation angle from a to b
+        q = self.quats[a + 1:b]  # (m, J, 4)
+        x, y = np.sum(q * qa, axis=-1), np.sum(q * e2, axis=-1)
+        facing = np.cos(0.5 * arc) * x + np.sin(0.5 * arc) * y < 0  # q and -q are one rotation: face the arc
+        x, y = np.where(facing, -x, x), np.where(facing, -y, y)
+        q = np.where(facing[..., None], -q, q)
+        phi = np.maximum.accumulate(np.clip(np.arctan2(y, x), 0.0, arc), axis=0)
+        blend = np.cos(phi)[..., None] * qa + np.sin(phi)[..., None] * e2
+        # The angle between two unit quaternions as rotations, stable for small angles.
+        return 4.0 * np.arctan2(np.linalg.norm(q - blend, axis=-1), np.linalg.norm(q + blend, axis=-1))
+
+
+def simplify(curve: PoseCurve, tolerance: float, preferred: np.ndarray | None = None) -> np.ndarray:
+    """Indices of the key poses of the curve; the first and last samples are always poses.
+
+    Poses are added until every sample follows the blend between its neighbouring poses within `tolerance`. Each
+    cut is made at the `preferred` sample (default: none) that strays most if it strays beyond the tolerance,
+    otherwise at the sample that strays most; then `prune` drops the poses the blend does not need.
     """
-    n = len(times)
+    n = len(curve.grid)
     if n <= 2:
         return np.arange(n)
-    values = values.reshape(n, -1)
-    allowed = np.ones(n, dtype=bool) if allowed is None else allowed
+    preferred = np.zeros(n, dtype=bool) if preferred is None else preferred
     keep = np.zeros(n, dtype=bool)
     keep[[0, n - 1]] = True
     stack = [(0, n - 1)]
@@ -51,20 +117,33 @@ def simplify(times: np.ndarray, values: np.ndarray, tolerance: float, allowed: n
         a, b = stack.pop()
         if b - a < 2:
             continue
-        t = times[a + 1:b]
-        w = ((t - times[a]) / (times[b] - times[a]))[:, None]
-        line = values[a] * (1.0 - w) + values[b] * w
-        dev = np.abs(values[a + 1:b] - line).max(axis=1)
-        if dev.max() <= tolerance:
-            continue
-        dev = np.where(allowed[a + 1:b], dev, -1.0)
+        dev = curve.deviation(a, b)
         worst = int(np.argmax(dev))
-        if dev[worst] >= 0:
-            k = a + 1 + worst
-            keep[k] = True
-            stack.append((a, k))
-            stack.append((k, b))
-    return np.flatnonzero(keep)
+        if dev[worst] <= tolerance:
+            continue
+        liked = np.where(preferred[a + 1:b], dev, -1.0)
+        best = int(np.argmax(liked))
+        k = a + 1 + (best if liked[best] > tolerance else worst)
+        keep[k] = True
+        stack.append((a, k))
+        stack.append((k, b))
+    return prune(curve, np.flatnonzero(keep), tolerance, preferred)
+
+
+def prune(curve: PoseCurve, poses: np.ndarray, tolerance: float, preferred: np.ndarray) -> np.ndarray:
+    """Drop the poses the blend does not need: a pose goes if the blend from the pose before it to the pose after it
+    still follows every joint within the tolerance. Breakdowns (poses away from the moments of least motion) are
+    tried first."""
+    poses = list(poses)
+    for keep_preferred in (False, True):
+        i = 1
+        while i < len(poses) - 1:
+            a, k, b = poses[i - 1], poses[i], poses[i + 1]
+            if bool(preferred[k]) == keep_preferred and curve.deviation(a, b).max() <= tolerance:
+                del poses[i]
+            else:
+                i += 1
+    return np.asarray(poses, dtype=np.int64)
 
 
 def is_dense(times: np.ndarray, min_keys: int = 12) -> bool:
@@ -75,12 +154,13 @@ def is_dense(times: np.ndarray, min_keys: int = 12) -> bool:
 
 
 def pose_signal(tracks: list, grid: np.ndarray, location_weight: float = 1.0) -> np.ndarray:
-    """All DOFs sampled on a shared frame grid, rotations in radian-like units, for the simplification."""
+    """All DOFs sampled on a shared frame grid as plain columns (quaternion components doubled, about the angle they
+    turn), for the whole body's speed."""
     columns = []
     for track in tracks:
         scale = 1.0
         if track.dof.channel == "rotation_quaternion":
-            scale = 2.0  # a quaternion component moves about half the rotation angle
+            scale = 2.0
         elif track.dof.channel in ("location", "scale"):
             scale = location_weight
         for c in range(track.size):
@@ -91,12 +171,13 @@ def pose_signal(tracks: list, grid: np.ndarray, location_weight: float = 1.0) ->
 
 
 def find_pose_times(tracks: list, tolerance: float = DEFAULT_TOLERANCE, location_weight: float = 1.0) -> np.ndarray:
-    """Frames of the whole body's key poses over the given dense tracks."""
+    """Frames of the whole body's key poses over the given tracks (candidates: the frames they have keys on)."""
     if not tracks:
         return np.zeros(0)
     grid = np.unique(np.concatenate([t.times for t in tracks]))
-    signal = pose_signal(tracks, grid, location_weight).astype(np.float32)  # precise enough, twice as fast
-    poses = simplify(grid, signal, tolerance, allowed=speed_minima(grid, signal))
+    curve = PoseCurve(tracks, grid, location_weight)
+    rest = speed_minima(grid, pose_signal(tracks, grid, location_weight).astype(np.float32))
+    poses = simplify(curve, tolerance, preferred=rest)
     return grid[split_large_turns(grid, tracks, poses)]
 
 

@@ -264,7 +264,11 @@ def test_amplitude_on_mocap_scales_ranges_without_jitter(ext, scene, blender, fa
 
     obj, bones, frames = take_setup(scene, "bandai_bye_normal_001.bvh")
     before = local_rotations(obj, frames, bones)
-    call(blender, "amplitude", obj, factor=factor, reference=reference)
+    # About the inter-pose averages the factor applies between the take's extremes (its 18 moments of least motion,
+    # which 10 degrees finds). At the default 4 degrees the blend needs breakdown poses on the arm's raise and fall
+    # as well, and the paper's averages then keep those transitions nearly as they are.
+    tolerance = 10.0 if reference == "AVERAGE" else 4.0
+    call(blender, "amplitude", obj, factor=factor, reference=reference, tolerance=tolerance)
     after = local_rotations(obj, frames, bones)
     ratios, jitter = [], []
     identity = np.array([1.0, 0, 0, 0])

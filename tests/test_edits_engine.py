@@ -92,8 +92,12 @@ def test_edits_of_one_pose_leave_other_poses_keys_alone(motion, pose):
     ends_before = {}
     for i, t in enumerate(action.tracks):
         seg = t.segment_pose
+        # The targeted transition starts from the DOF's previous transition's pose (and its hold): usually pose - 1,
+        # an earlier pose when the DOF holds through pose - 1 (dense motion found within the tolerance).
+        moving = [s for s in seg if s >= 0]
+        start = {moving[j - 1] for j in range(1, len(moving)) if moving[j] == pose}
         ends_before[i] = {int(k): t.values[k].copy() for s, k in zip(seg, t.pose_keys[1:])
-                          if s >= 0 and abs(s - pose) > 1}
+                          if s >= 0 and abs(s - pose) > 1 and s not in start}
     run(action, Amplitude(factor=1.8), target)
     for i, t in enumerate(action.tracks):
         for k, v in ends_before[i].items():

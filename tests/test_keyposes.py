@@ -1,0 +1,96 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Key Pose Tolerance means what the README says: poses are added until a blend between them follows every joint
+within the tolerance. Measured here independently of the engine, with Blender's own quaternions (mathutils): the
+rotation angle between each joint's rotation at each key and the blend between the key poses around it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rigs
+
+TOLERANCES = (10.0, 4.0, 2.0, 0.5)
+TAKES = ("bandai_bye_normal_001.bvh", "bandai_bow_normal_001.bvh", "cmu_12_01_walk.bvh",
+         "mixamo_like_gesture.bvh")
+
+
+def turn(q1, q2) -> float:
+    """Radians between two rotations (mathutils' angle of q1^-1 q2 runs to 2 pi for q and -q)."""
+    angle = q1.rotation_difference(q2).angle
+    return min(angle, 2.0 * np.pi - angle)
+
+
+def blend_deviation(action) -> float:
+    """Degrees: the largest angle between a joint's rotation and the blend at that key, over every rotation track.
+
+    The blend moves each joint from its rotation at one key pose to its rotation at the next along the shortest arc,
+    with the joint's own timing (it may speed up and slow down, never turn back): at each key it is the point of the
+    arc the joint has come nearest to, or the farthest point reached before if the joint has since turned back."""
+    from mathutils import Quaternion
+
+    from aesthetic_edits import rotations as rot
+
+    worst = 0.0
+    for track in action.tracks:
+        if not (track.dof.is_rotation and track.dof.is_whole_rotation):
+            continue
+        q = rot.quat_normalize(rot.quat_from_rotation_mode(track.values, track.dof.rotation_mode))
+        p = track.pose_keys
+        for a, b in zip(p[:-1], p[1:]):
+            if b - a < 2:
+                continue
+            qa, qb = Quaternion(q[a]), Quaternion(q[b])
+            if qa.dot(qb) < 0:
+                qb.negate()
+            arc = turn(qa, qb)
+            reached = 0.0
+            for k in range(a + 1, b):
+                qk = Quaternion(q[k])
+                if arc < 1e-9:
+                    blend = qa
+                else:  # where the joint is along the arc: the arc point nearest to it (sampled finely)
+                    ts = np.linspace(0.0, 1.0, 401)
+                    angles = [turn(qk, qa.slerp(qb, t)) for t in ts]
+                    reached = max(reached, float(ts[int(np.argmin(angles))]))
+                    blend = qa.slerp(qb, reached)
+                worst = max(worst, np.degrees(turn(qk, blend)))
+    return worst
+
+
+@pytest.mark.parametrize("take", TAKES)
+def test_found_key_poses_follow_every_joint_within_the_tolerance(ext, scene, blender, take):
+    obj = rigs.import_bvh(take)
+    fa, ae = ext.operators.fcurve_adapter, ext.aesthetic_edits
+    mapping = fa.read(obj)
+    counts = []
+    for tolerance in TOLERANCES:
+        action = ae.build_action("take", mapping.representation, mapping.markers, key_poses="DETECT",
+                                 tolerance=np.radians(tolerance))
+        deviation = blend_deviation(action)
+        # The fine sampling of the arc in the measure is good to about 0.2 degrees on the longest arcs.
+        assert deviation <= tolerance + 0.2, f"{take} at {tolerance} deg: the blend strays {deviation:.2f} deg"
+        counts.append(len(action.poses))
+    assert counts == sorted(counts), f"{take}: poses at {TOLERANCES} deg: {counts}"
+    assert counts[-1] > counts[0], f"{take}: a smaller tolerance finds no more poses: {counts}"
+
+
+def test_find_key_poses_on_sparse_keys_honours_the_tolerance(ext, scene, blender):
+    import blendutil as bu
+
+    obj = bu.make_rig("Sparse")
+    bu.new_action(obj, "Sway")
+    frames = np.arange(1.0, 42.0, 4.0)  # 11 keys, an animator's spacing
+    swing = 35.0 * np.sin(np.linspace(0, 2.2 * np.pi, len(frames))) + 6.0 * np.cos(np.arange(len(frames)))
+    bu.key_bone(obj, "spine", frames, np.radians(np.stack([swing, 0.3 * swing, 0 * swing], axis=1)))
+    bu.key_bone(obj, "forearm.L", frames, np.radians(np.stack([0.5 * swing + 20, 0 * swing, 0 * swing], axis=1)))
+    fa, ae = ext.operators.fcurve_adapter, ext.aesthetic_edits
+    mapping = fa.read(obj)
+    counts = []
+    for tolerance in (45.0, 10.0, 4.0, 0.1):
+        action = ae.build_action("Sway", mapping.representation, mapping.markers, key_poses="DETECT",
+                                 tolerance=np.radians(tolerance))
+        assert blend_deviation(action) <= tolerance + 0.2
+        counts.append(len(action.poses))
+    assert counts == sorted(counts) and counts[0] < counts[-1], counts
+    assert counts[-1] == len(frames) - 1, "at 0.1 degrees every key of this sway is a pose"
