@@ -122,9 +122,15 @@ def _end_notes(obj, old_end: float, end: float) -> list[str]:
     scene_end = end
     if strip is not None:
         if strip.action_frame_end >= old_end - 1e-3 and end > strip.action_frame_end:
+            track = next((t for t in obj.animation_data.nla_tracks if strip in t.strips.values()), None)
+            later = [(s, s.frame_start) for s in (track.strips if track else []) if s.frame_start >= strip.frame_end]
             strip.action_frame_end = end  # Blender moves the strip's end too, with its scale and repeats
             notes.append(f"the NLA strip '{strip.name}' now plays action frames {strip.action_frame_start:g}-"
                          f"{strip.action_frame_end:.1f}, to scene frame {strip.frame_end:.1f}")
+            moved = [s.name for s, start in later if s.frame_start != start]
+            if moved:  # Blender makes room on the track rather than overlapping strips
+                notes.append(f"the strips after it on track '{track.name}' moved later to make room: "
+                             f"{', '.join(moved)}")
         scene_end = strip.frame_end  # scene time, after the strip's scale and repeats
         where = "strip's motion"
     scene = obj.users_scene[0] if obj.users_scene else None

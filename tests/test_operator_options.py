@@ -230,3 +230,17 @@ def test_tweak_mode_edit_extends_the_strip_and_reports_scene_time(ext, bu, blend
     scene.frame_set(int(np.floor(10.0 + (end - 1.0) * scale)))  # the first repeat's last frame
     late = obj.pose.bones["forearm.R"].rotation_quaternion[0]
     assert late == pytest.approx(0.96593, abs=2e-3), "the strip must play the action to its new last key"
+
+
+def test_extending_a_strip_says_when_later_strips_make_room(ext, bu, blender):
+    obj = keyed(bu)
+    action = obj.animation_data.action
+    strip = to_strip(bu, obj, start=10.0)
+    track = next(t for t in obj.animation_data.nla_tracks if strip.name in t.strips)
+    after = track.strips.new("After", 50, action.copy())
+    tweak(obj, strip)
+    E, run = ext.aesthetic_edits.edits, ext.operators.run
+    result = run.apply_to_object(obj, [E.Succession(offset=0.2)], run.EditOptions())
+    assert strip.frame_end > 50.0, "the delayed end runs past where the next strip started"
+    assert after.frame_start >= strip.frame_end  # Blender never overlaps strips on a track
+    assert any("moved later to make room: After" in n for n in result.notes), result.notes
