@@ -118,10 +118,13 @@ def _end_notes(obj, old_end: float, end: float) -> list[str]:
     """Notes (and the NLA strip's longer range) when the edit moved the action's end later, in scene time."""
     notes = []
     strip = tweaked_strip(obj)
-    where = "motion"
-    scene_end = end
+    scene_end, where = end, "motion"
     if strip is not None:
-        if strip.action_frame_end >= old_end - 1e-3 and end > strip.action_frame_end:
+        if strip.action_frame_end < old_end - 1e-3:  # the strip plays part of the action only: leave it so
+            notes.append(f"the NLA strip '{strip.name}' plays action frames {strip.action_frame_start:g}-"
+                         f"{strip.action_frame_end:g} only; the keys now run to action frame {end:.1f}")
+            return notes
+        if end > strip.action_frame_end:
             track = next((t for t in obj.animation_data.nla_tracks if strip in t.strips.values()), None)
             later = [(s, s.frame_start) for s in (track.strips if track else []) if s.frame_start >= strip.frame_end]
             strip.action_frame_end = end  # Blender moves the strip's end too, with its scale and repeats
@@ -131,8 +134,7 @@ def _end_notes(obj, old_end: float, end: float) -> list[str]:
             if moved:  # Blender makes room on the track rather than overlapping strips
                 notes.append(f"the strips after it on track '{track.name}' moved later to make room: "
                              f"{', '.join(moved)}")
-        scene_end = strip.frame_end  # scene time, after the strip's scale and repeats
-        where = "strip's motion"
+        scene_end, where = strip.frame_end, "strip's motion"  # scene time, after the strip's scale and repeats
     scene = obj.users_scene[0] if obj.users_scene else None
     if scene is not None and scene_end > scene.frame_end:
         notes.append(f"the {where} now runs to frame {scene_end:.1f}, past the scene's end ({scene.frame_end})")

@@ -244,3 +244,16 @@ def test_extending_a_strip_says_when_later_strips_make_room(ext, bu, blender):
     assert strip.frame_end > 50.0, "the delayed end runs past where the next strip started"
     assert after.frame_start >= strip.frame_end  # Blender never overlaps strips on a track
     assert any("moved later to make room: After" in n for n in result.notes), result.notes
+
+
+def test_a_strip_playing_part_of_its_action_is_left_as_set(ext, bu, blender):
+    obj = keyed(bu)
+    strip = to_strip(bu, obj, start=10.0)
+    strip.action_frame_end = 20.0  # the animator plays frames 1-20 of the action only
+    frame_end = strip.frame_end
+    tweak(obj, strip)
+    E, run = ext.aesthetic_edits.edits, ext.operators.run
+    result = run.apply_to_object(obj, [E.Succession(offset=0.2)], run.EditOptions())
+    assert strip.action_frame_end == 20.0 and strip.frame_end == frame_end
+    assert any("plays action frames 1-20 only" in n for n in result.notes), result.notes
+    assert not any("past the scene's end" in n for n in result.notes)
