@@ -503,7 +503,10 @@ def axis_angle_from_quat(q: ArrayLike, compat: ArrayLike | None = None) -> Float
     s = _norm(v)
     angle = 2.0 * np.arctan2(s, w)
     zero = s == 0.0
-    axis = v / np.where(zero, 1.0, s)[..., None]
+    # Scaled up before dividing: a subnormal vector part's norm is rounded too coarsely to make a unit axis.
+    big = np.max(np.abs(v), axis=-1, keepdims=True)
+    scaled = v / np.where(big > 0.0, big, 1.0)
+    axis = scaled / np.where(zero, 1.0, np.sqrt(np.sum(scaled * scaled, axis=-1)))[..., None]
     axis = np.where(zero[..., None], np.array([0.0, 1.0, 0.0]), axis)
     if compat is None:
         return np.concatenate([angle[..., None], axis], axis=-1)

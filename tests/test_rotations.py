@@ -491,3 +491,10 @@ def test_quat_between_nearly_opposite_with_underflowing_axis(v: list[float]) -> 
     assert np.isclose(np.linalg.norm(q), 1.0)
     assert np.allclose(rot.quat_rotate(q, u), [-1.0, 0.0, 0.0], atol=1e-12)
     assert np.isclose(rotation_angle(q), np.pi)
+
+
+def test_axis_angle_of_a_subnormal_turn_has_a_unit_axis() -> None:
+    """Found by hypothesis: a vector part of subnormals (5e-324) once gave the axis (0, 1, 1)."""
+    aa = rot.axis_angle_from_quat(np.array([1.0, 0.0, 5e-324, 5e-324]))
+    assert np.isclose(np.linalg.norm(aa[1:]), 1.0)
+    assert np.allclose(aa[1:], [0.0, np.sqrt(0.5), np.sqrt(0.5)])
