@@ -117,7 +117,8 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
 def _build(name, representation, markers, key_poses, tolerance, script_properties, structure, pose_window):
     markers = markers or {}
     tracks = representation.tracks
-    restored = _restore(name, representation, structure, key_poses, tolerance, script_properties, pose_window)
+    restored = _restore(name, representation, structure, key_poses, tolerance, script_properties, pose_window,
+                        markers)
     if restored is not None:
         return restored
     # On dense curves a DOF holds where it stays within a fraction of the key-pose tolerance: slow drifts still
@@ -161,19 +162,27 @@ def _build(name, representation, markers, key_poses, tolerance, script_propertie
     return action
 
 
+def _marker_list(markers: dict[float, str] | None) -> list:
+    return sorted([float(f), str(n)] for f, n in (markers or {}).items())
+
+
 def recorded_structure(action: Action, key_poses: str, tolerance: float,
-                       pose_window: float = DEFAULT_POSE_WINDOW) -> dict:
-    """The action's hierarchy as plain data, with the options it was found with (see `build_action`)."""
+                       pose_window: float = DEFAULT_POSE_WINDOW, markers: dict[float, str] | None = None) -> dict:
+    """The action's hierarchy as plain data, with the options and pose markers it was found with (see
+    `build_action`): a record found with other options, or before markers were added, moved or renamed, is not
+    reused."""
     return dict(version=1, key_poses=key_poses, tolerance=float(tolerance), pose_window=float(pose_window),
-                **action.structure())
+                markers=_marker_list(markers), **action.structure())
 
 
 def _restore(name: str, representation: UnderlyingRepresentation, structure: dict | None, key_poses: str,
-             tolerance: float, script_properties: dict | None, pose_window: float) -> Action | None:
+             tolerance: float, script_properties: dict | None, pose_window: float,
+             markers: dict[float, str] | None = None) -> Action | None:
     """The recorded hierarchy, if every track still has the recorded pose keys; otherwise None (build afresh)."""
     if not structure or structure.get("version") != 1 or structure.get("key_poses") != key_poses or \
             abs(structure.get("tolerance", -1) - tolerance) > 1e-9 or \
-            abs(structure.get("pose_window", -1) - pose_window) > 1e-9:
+            abs(structure.get("pose_window", -1) - pose_window) > 1e-9 or \
+            structure.get("markers", []) != _marker_list(markers):
         return None
     recorded = structure.get("tracks", {})
     tracks = representation.tracks

@@ -11,7 +11,7 @@ What the action keeps as ID properties (issue 10's edit stack will convert these
   [...], "values": [...]}}}`, one value per key that ends a transition element, keyed by that key's frame (as float32,
   the frame Blender stores), so it travels with the keys when an edit retimes them. Entries keyed by a data path at
   the top level are the older, slot-less format: they are read for any slot that has none of its own.
-- `aesthetic_structure`: the pose structure recorded by the last edit (JSON text), see `read_structure`.
+- `aesthetic_structure`: per slot, the pose structure recorded by the last edit (JSON text), see `read_structure`.
 - The kept originals, per action and slot: see `operators/originals.py`.
 """
 
@@ -465,19 +465,44 @@ def _write_tension(mapping: Mapping) -> None:
     mapping._tension_read = now
 
 
-def read_structure(action) -> dict | None:
-    """The pose structure recorded with the action by an earlier edit (None if there is none or it is unreadable)."""
+def _structures(action) -> dict:
+    """Every slot's recorded structure, {"slot:<handle>": structure}; the older single record is under "*"."""
     text = action.get(STRUCTURE_PROP)
     if not isinstance(text, str):
-        return None
+        return {}
     try:
-        return json.loads(text)
+        data = json.loads(text)
     except ValueError:
-        return None
+        return {}
+    if not isinstance(data, dict):
+        return {}
+    if "slots" in data and isinstance(data["slots"], dict):
+        return dict(data["slots"])
+    return {"*": data} if "version" in data else {}
 
 
-def write_structure(action, structure: dict) -> None:
-    action[STRUCTURE_PROP] = json.dumps(structure, separators=(",", ":"))
+def read_structure(action, slot=None) -> dict | None:
+    """The pose structure an earlier edit recorded for this slot of the action (None if there is none or it is
+    unreadable). Without a slot: the record of the action's only recorded slot. A record from before structures
+    were kept per slot is read for any slot (it is checked against the keys before it is used)."""
+    records = _structures(action)
+    if slot is not None:
+        return records.get(_slot_key(slot), records.get("*"))
+    return next(iter(records.values())) if len(records) == 1 else None
+
+
+def write_structure(action, structure: dict | None, slot=None) -> None:
+    """Record (or with None, forget) the pose structure of one slot, leaving the other slots' records alone."""
+    records = {k: v for k, v in _structures(action).items() if k != "*"}
+    key = _slot_key(slot) if slot is not None else "*"
+    if structure is None:
+        records.pop(key, None)
+    else:
+        records[key] = structure
+    if records:
+        action[STRUCTURE_PROP] = json.dumps({"slots": records}, separators=(",", ":"))
+    elif STRUCTURE_PROP in action:
+        del action[STRUCTURE_PROP]
 
 
 # -- whole channelbags: fingerprints and exact copies (for the kept originals) ------------------------------------

@@ -160,11 +160,7 @@ def restore(obj) -> tuple[bpy.types.Action, list[str]]:
             notes.append(f"{why}: the keys before this restore are kept in '{kept.name}'")
     fa.copy_channelbag(source, cb)
     fa.set_tension_entries(action, slot, fa.tension_entries(original, slot))
-    for prop in (fa.STRUCTURE_PROP,):
-        if prop in action:
-            del action[prop]
-        if prop in original:
-            action[prop] = original[prop]
+    fa.write_structure(action, fa.read_structure(original, slot), slot)  # only this slot's record changes
     entry = _claim(action, slot, original, fingerprint=fa.fingerprint(cb))
     obj.update_tag(refresh={'OBJECT'})
     return action, notes

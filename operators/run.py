@@ -108,7 +108,8 @@ class PendingEdit:
         originals.keep(mapping)
         written = fa.write(mapping)
         fa.write_structure(mapping.action, recorded_structure(action, self.options.key_poses, self.tolerance,
-                                                              self.options.pose_window))
+                                                              self.options.pose_window, mapping.markers),
+                           mapping.slot)
         originals.record(mapping)
         obj.update_tag(refresh={'OBJECT'})
         notes = list(self.notes)
@@ -170,7 +171,7 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     if hint is not None:  # Blender says it loops: Auto is On, over the action's own range if it has one
         loop, (loop_range, loop_reason) = "ON", hint
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
-                          tolerance=tolerance, structure=fa.read_structure(mapping.action),
+                          tolerance=tolerance, structure=fa.read_structure(mapping.action, mapping.slot),
                           pose_window=options.pose_window, loop=loop, loop_range=loop_range, loop_reason=loop_reason)
     step(0.4)
     target = Target.parse(options.label, [action.name], options.bones)

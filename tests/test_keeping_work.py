@@ -379,3 +379,34 @@ def test_an_overridden_action_is_refused_because_its_key_edits_would_be_lost(ext
         call(blender, "amplitude", rig, only_selected=False, factor=1.5)
     assert {a.name: bu.differences(snaps[a.name], bu.snapshot(a)) for a in blender.data.actions} == \
         {name: [] for name in snaps}
+
+
+# -- the recorded pose structure: per slot, and read afresh when pose markers change ---------------------------------
+def test_each_slot_keeps_its_own_pose_structure(ext, bu, blender):
+    """Two characters sharing an action through two slots: an edit of one records its poses without replacing the
+    other's record, and restoring one leaves the other's record as it was."""
+    obj, other = two_slot_rigs(bu, blender)
+    fa = ext.operators.fcurve_adapter
+    act = obj.animation_data.action
+    s1, s2 = obj.animation_data.action_slot, other.animation_data.action_slot
+    assert call(blender, "succession", obj, only_selected=False, offset=0.1) == {"FINISHED"}
+    assert call(blender, "succession", other, only_selected=False, offset=0.1) == {"FINISHED"}
+    one, two = fa.read_structure(act, s1), fa.read_structure(act, s2)
+    assert one is not None and two is not None and one != two
+    assert set(one["tracks"]) != set(two["tracks"])  # each holds its own rig's DOFs
+    assert call(blender, "restore_original", obj) == {"FINISHED"}
+    assert fa.read_structure(act, s2) == two
+
+
+def test_a_cycle_marker_added_after_an_edit_is_honoured(ext, bu, blender):
+    """The recorded structure remembers the pose markers it was found with: a `cycle` marker added afterwards makes
+    the next edit read the poses afresh, so its cycles (and a ramp over them) are there."""
+    obj = keyed(bu)
+    act = obj.animation_data.action
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.2) == {"FINISHED"}
+    with pytest.raises(RuntimeError, match="at least two cycles"):
+        call(blender, "amplitude", obj, only_selected=False, factor=1.0, ramp='REPETITION', factor_to=1.4)
+    act.pose_markers.new("cycle").frame = 20
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.0, ramp='REPETITION',
+                factor_to=1.4) == {"FINISHED"}
+    assert len(ext.operators.fcurve_adapter.read_structure(act, obj.animation_data.action_slot)["cycles"]) == 2
