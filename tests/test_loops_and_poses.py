@@ -97,7 +97,9 @@ def test_shoulder_extent_keeps_a_loop_closed():
 
 # -- item 7: a pose target edits only that pose -----------------------------------------------------------------
 @pytest.mark.parametrize("edit", [Amplitude(factor=1.8), Amplitude(factor=0.4, reference="REST"),
-                                  Extent(factor=0.5), Extent(factor=1.5)], ids=["avg", "rest", "near", "far"])
+                                  Extent(factor=0.5), Extent(factor=1.5), Extent(method="REACH", factor=0.8),
+                                  Extent(method="REACH", factor=1.1)],
+                         ids=["avg", "rest", "near", "far", "reach-near", "reach-far"])
 def test_a_pose_target_leaves_the_poses_around_it_alone(edit):
     rep, action = posed_humanoid(frames=(1, 25, 37, 61, 80, 95), seed=5, loop="OFF")
     pose1 = action.poses[1].time

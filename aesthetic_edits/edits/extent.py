@@ -29,7 +29,7 @@ from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
 from ._common import as_quaternions, clamp_to_limits, first_key_moves, rotations_into, runs, targeted
 from ._ik_extent import IKArm, ik_reach, ik_shoulder  # noqa: F401  (IKArm: for the Blender layer)
-from ._scale import region_of, run_endpoints, scale_about
+from ._scale import moving_runs, region_of, run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
 FAR_MAX_RAISE = np.radians(175.0)  # far extent raises an arm at most this far from straight down: 5 degrees short
@@ -82,7 +82,8 @@ class Extent(MovementProperty):
                     changed = _shoulder(action, rep, chain, reached, factor, why, report,
                                         first_key_moves(action, target))
                 else:
-                    changed = _reach(action, rep, chain, reached, factor, report, why)
+                    changed = _reach(action, rep, chain, reached, factor, report, why,
+                                     first_key_moves(action, target))
                 report.tracks_changed += changed
         if not report.tracks_changed and why:
             raise ValueError("extent found nothing it can edit: " + "; ".join(why))
@@ -222,8 +223,29 @@ def _shoulder(action: Action, rep, chain: ArmChain, reached: dict, factor: np.nd
     return int(changed)
 
 
+def _moving_weights(track: Track, mask: np.ndarray, initial: bool) -> np.ndarray:
+    """(keys,) how much of the edit each key takes: 1 on the poses that move (the ends of targeted transitions and
+    their holds), 0 on the poses that stay (the start of a transition targeted on its own pose), eased in between
+    along the targeted transitions. So a pose target leaves the poses around it where they are, as amplitude does."""
+    p = track.pose_keys
+    run, is_transition = runs(track)
+    moves, _ = moving_runs(track, mask, initial)
+    pose_w = moves[run].astype(float)
+    region = region_of(track, mask)
+    w = np.zeros(len(track.times))
+    seg = np.clip(np.searchsorted(p, np.arange(len(track.times)), side="right") - 1, 0, max(len(p) - 2, 0))
+    if len(p) < 2:
+        return w
+    t0, t1 = track.times[p[seg]], track.times[p[seg + 1]]
+    u = np.clip((track.times - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)
+    u = u * u * (3 - 2 * u)
+    w = np.where(region[seg], pose_w[seg] * (1 - u) + pose_w[seg + 1] * u, 0.0)
+    w[p] = np.where(np.concatenate([region, [False]]) | np.concatenate([[False], region]), pose_w, 0.0)
+    return w
+
+
 def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport,
-           why: list[str]) -> int:
+           why: list[str], initial: bool = True) -> int:
     tracks = [rep.rotation_track(b) if b else None for b in (chain.upper, chain.fore, chain.hand)]
     if tracks[1] is None:
         why.append(f"{chain.side} arm: the forearm '{chain.fore}' has no rotation keys, and no IK target keyed in "
@@ -246,6 +268,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     # Poses edited: the targeted transitions of every arm track, each on its own key times (a succession staggers
     # the arm's keys, so spans found on one track do not cover the others'); the holds of those poses move too.
     pose_times, span_start, span_end, span_factor = [], [], [], []
+    weights = {}  # per arm track: how much of the edit each of its keys takes (see `_moving_weights`)
     for which, (track, i) in enumerate(zip(tracks, idx)):
         if track is None or i not in reached:
             continue
@@ -260,6 +283,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         span_start.append(track.times[track.pose_keys[:-1][region]])
         span_end.append(track.times[track.pose_keys[1:][region]])
         span_factor.append(seg_factor[region])
+        weights[which] = _moving_weights(track, mask, initial)
     pose_times = np.unique(np.concatenate(pose_times))
     span_start, span_end, span_factor = (np.concatenate(x) for x in (span_start, span_end, span_factor))
     fixed_upper = tracks[0] is None
@@ -288,10 +312,18 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
             sel = (t >= a - 1e-6) & (t <= b + 1e-6)
             inside |= sel
             k_factor = np.where(sel, fac, k_factor)
+        # A key of a track the target reaches takes that track's own share of the edit; the keys of the other arm
+        # tracks (a succession staggers them) take the share of the targeted track nearest in time.
+        own = weights.get(which)
+        if own is None:
+            ref = next(iter(weights))
+            ref_track = tracks[ref]
+            own = np.interp(t, ref_track.times, weights[ref])
+        inside &= own > 0
         if not inside.any():
             continue
         q_u, q_f, q_h, S, E, H, dist = solve(t[inside])
-        goal = dist + (k_factor[inside] - 1.0) * mean
+        goal = dist + own[inside] * (k_factor[inside] - 1.0) * mean
         new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing=not fixed_upper)
         clipped_keys = max(clipped_keys, clipped)
         updates.append((track, inside, (new_u, new_f, new_h)[which]))
