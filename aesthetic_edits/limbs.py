@@ -116,3 +116,26 @@ def check_chain(skeleton: Skeleton, chain: ArmChain) -> None:
         if above not in skeleton.ancestors(below):
             raise ValueError(f"arm chain '{', '.join(bones)}' does not run from parent to child: '{above}' is not "
                              f"above '{below}' in the hierarchy (give upper arm, forearm, hand in that order)")
+
+
+def check_chains(skeleton: Skeleton, chains: list[ArmChain], animated: set[str] | frozenset[str] = frozenset()
+                 ) -> None:
+    """`check_chain` on each, and more: no bone in two chains (an arm given twice would be edited twice), and no
+    animated bone skipped between two of a chain's bones (`upper_arm, hand` skipping the keyed forearm would edit a
+    joint that is not the elbow)."""
+    seen: dict[str, int] = {}
+    for n, chain in enumerate(chains):
+        check_chain(skeleton, chain)
+        for bone in chain.bones:
+            if bone in seen:
+                raise ValueError(f"bone '{bone}' is in two arm chains (chains {seen[bone] + 1} and {n + 1}): give "
+                                 "each arm once")
+            seen[bone] = n
+        links = [b for b in (chain.collar, chain.upper, chain.fore, chain.hand) if b]
+        for above, below in zip(links, links[1:]):
+            between = skeleton.ancestors(below)
+            between = between[:between.index(above)]
+            skipped = [b for b in between if b in animated]
+            if skipped:
+                raise ValueError(f"arm chain '{', '.join(links)}' skips the animated bone '{skipped[-1]}' between "
+                                 f"'{above}' and '{below}': name it in the chain")

@@ -184,3 +184,39 @@ def test_reach_on_an_unkeyed_forearm_says_why_not():
         run(action, Extent(method="REACH", factor=0.8))
     assert snapshot(action) == before
 
+
+
+@pytest.mark.parametrize("selected", [{"forearm.L"}, {"upper_arm.L", "forearm.L"}, {"forearm.L", "hand.L"}])
+def test_reach_edits_only_the_selected_bones_of_an_arm(selected):
+    """Only Selected holds for reach too: the elbow alone bends when the upper arm is not edited, and a hand that is
+    not edited turns with its forearm. Found by a fresh user: reach used to rewrite the whole chain."""
+    rep, action = posed_humanoid(seed=3)
+    before = snapshot(action)
+    report = Extent(method="REACH", factor=0.8).apply(Script([action]), Target(bones=frozenset(selected)))
+    after = snapshot(action)
+    changed = {t.dof.bone for t, b, a in zip(action.tracks, before, after) if a != b}
+    assert changed == selected
+    assert report.tracks_changed == len(selected)
+
+
+def test_reach_without_the_forearm_says_it_works_through_the_elbow():
+    rep, action = posed_humanoid(seed=3)
+    before = snapshot(action)
+    report = Extent(method="REACH", factor=0.8).apply(Script([action]), Target(bones=frozenset({"upper_arm.L"})))
+    assert snapshot(action) == before and any("through the elbow" in n for n in report.notes)
+
+
+@pytest.mark.parametrize("chains, message", [
+    ([("upper_arm.L", "forearm.L", "hand.L"), ("upper_arm.L", "forearm.L", "hand.L")], "in two arm chains"),
+    ([("upper_arm.L", "forearm.L"), ("upper_arm.L", "forearm.L", "hand.L")], "in two arm chains"),
+    ([("upper_arm.L", "hand.L")], "skips the animated bone 'forearm.L'"),
+])
+def test_arm_chains_given_twice_or_skipping_a_joint_are_refused(chains, message):
+    """Found by a fresh user: an arm given twice was edited twice (reach 0.8 gave 0.64), and a chain skipping the
+    keyed forearm was accepted and changed nothing."""
+    rep, action = posed_humanoid(seed=3)
+    before = snapshot(action)
+    given = [ArmChain("L", *c) for c in chains]
+    with pytest.raises(ValueError, match=message):
+        Extent(method="REACH", factor=0.8, chains=given).apply(Script([action]), Target())
+    assert snapshot(action) == before

@@ -15,7 +15,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 BONES = ("hips", "spine", "neck", "upper_arm.L", "forearm.L", "upper_arm.R", "forearm.R")
-ARMS = {"upper_arm.L", "forearm.L", "upper_arm.R", "forearm.R"}
 
 
 @st.composite
@@ -72,12 +71,8 @@ def key_motion(bu, motion):
 
 
 def touched_by(which: str, params: dict, bones: set[str] | None) -> set[str] | None:
-    """The bones an edit may change (None: any)."""
-    if bones is None:
-        return None
-    if which == "extent":  # an arm chain moves as a whole when any of its bones is edited
-        sides = {b[-1] for b in bones & ARMS}
-        return bones | {b for b in ARMS if b[-1] in sides}
+    """The bones an edit may change (None: any): only the edited ones, for every edit (reach bends the elbow alone
+    when the upper arm is not edited, and a hand that is not edited turns with its forearm)."""
     return bones
 
 

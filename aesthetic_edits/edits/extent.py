@@ -23,7 +23,7 @@ import numpy as np
 from .. import rotations as rot
 from ..hierarchy import Action, Target
 from ..kinematics import pose_matrices
-from ..limbs import LOOKED_FOR, ArmChain, check_chain, find_arm_chains
+from ..limbs import LOOKED_FOR, ArmChain, check_chains, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
@@ -61,8 +61,8 @@ class Extent(MovementProperty):
                 continue
             rep = action.representation
             chains = self["chains"] or find_arm_chains(rep.skeleton)
-            for chain in self["chains"] or ():
-                check_chain(rep.skeleton, chain)
+            if self["chains"]:
+                check_chains(rep.skeleton, list(self["chains"]), set(rep.animated_bones()))
             if not chains and not self["ik_arms"]:
                 raise ValueError(f"no arm chains found on this rig; looked for {LOOKED_FOR}. Name them in Arm "
                                  "Chains (upper arm, forearm, hand)")
@@ -83,7 +83,7 @@ class Extent(MovementProperty):
                                         first_key_moves(action, target))
                 else:
                     changed = _reach(action, rep, chain, reached, factor, report, why,
-                                     first_key_moves(action, target))
+                                     first_key_moves(action, target), target.bones)
                 report.tracks_changed += changed
         if not report.tracks_changed and why:
             raise ValueError("extent found nothing it can edit: " + "; ".join(why))
@@ -245,7 +245,9 @@ def _moving_weights(track: Track, mask: np.ndarray, initial: bool) -> np.ndarray
 
 
 def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarray, report: EditReport,
-           why: list[str], initial: bool = True) -> int:
+           why: list[str], initial: bool = True, bones: frozenset[str] | None = None) -> int:
+    """Reach on one FK arm. Only the chain's bones in `bones` (None: all) are written: without the upper arm the
+    elbow alone bends, without the hand it turns with the forearm; without the forearm nothing can change."""
     tracks = [rep.rotation_track(b) if b else None for b in (chain.upper, chain.fore, chain.hand)]
     if tracks[1] is None:
         why.append(f"{chain.side} arm: the forearm '{chain.fore}' has no rotation keys, and no IK target keyed in "
@@ -253,6 +255,11 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         return 0
     idx = [_track_index(action, t) for t in tracks]
     if not any(i in reached for i in idx[:2] if i is not None):
+        return 0
+    editable = [t is not None and (bones is None or t.dof.bone in bones) for t in tracks]
+    if not editable[1]:
+        report.notes.append(f"{chain.side} arm: reach works through the elbow, and the forearm '{chain.fore}' is not "
+                            "being edited (select it too)")
         return 0
     sk = rep.skeleton
     for b in (chain.upper, chain.fore):
@@ -286,10 +293,14 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         weights[which] = _moving_weights(track, mask, initial)
     pose_times = np.unique(np.concatenate(pose_times))
     span_start, span_end, span_factor = (np.concatenate(x) for x in (span_start, span_end, span_factor))
-    fixed_upper = tracks[0] is None
+    fixed_upper = not editable[0]
     if fixed_upper:
-        report.notes.append(f"{chain.side} arm: the upper arm '{chain.upper}' has no rotation keys, so reach bends "
-                            "the elbow only (the hand's direction from the shoulder changes)")
+        why_fixed = "has no rotation keys" if tracks[0] is None else "is not being edited"
+        report.notes.append(f"{chain.side} arm: the upper arm '{chain.upper}' {why_fixed}, so reach bends the elbow "
+                            "only (the hand's direction from the shoulder changes)")
+    if tracks[2] is not None and not editable[2]:
+        report.notes.append(f"{chain.side} arm: the hand '{chain.hand}' is not being edited, so it turns with the "
+                            "forearm")
 
     def solve(times: np.ndarray):
         q = [rot.quat_normalize(as_quaternions(t, t.value_at(times))) if t is not None else
@@ -303,7 +314,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     updates = []
     clipped_keys = 0
     for which, track in enumerate(tracks):
-        if track is None:
+        if not editable[which]:
             continue
         t = track.times
         inside = np.zeros(len(t), dtype=bool)
