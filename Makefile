@@ -10,7 +10,7 @@ EXT_TAGS := --valid-tags $(SCRIPTS)/modules/_bpy_internal/extensions/tags.py
 
 NO_PY311 = Python 3.11 is required ('$(PYTHON)' is missing or not 3.11): run make PYTHON=/path/to/python3.11 ...
 
-.PHONY: venv test demo bench validate extension clean
+.PHONY: venv test test-compat demo bench validate extension clean
 
 venv: $(STAMP)
 
@@ -22,6 +22,24 @@ $(STAMP): requirements.txt
 
 test: venv
 	$(PY) -m pytest $(ARGS)
+
+# Older Blender releases that the manifest's minimum promises: one venv each (.venv-4.5, .venv-4.4), pinned by
+# requirements-<version>.txt. test-compat runs the Blender-layer tests (marker `blender`) in each and fails if any does.
+COMPAT_VERSIONS := 4.5 4.4
+COMPAT_STAMPS := $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)/.requirements-installed)
+
+.venv-%/.requirements-installed: requirements-%.txt
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null || { echo "$(NO_PY311)" >&2; exit 1; }
+	$(PYTHON) -m venv .venv-$*
+	.venv-$*/bin/python -m pip install --disable-pip-version-check -q -r requirements-$*.txt
+	touch $@
+
+test-compat: $(COMPAT_STAMPS)
+	@failed=""; for v in $(COMPAT_VERSIONS); do \
+	  echo "== Blender $$v: Blender-layer tests"; \
+	  .venv-$$v/bin/python -m pytest -m blender $(ARGS) || failed="$$failed $$v"; \
+	done; \
+	if [ -n "$$failed" ]; then echo "test-compat failed on Blender$$failed" >&2; exit 1; fi
 
 demo: venv
 	$(PY) -m demo $(ARGS)
@@ -37,5 +55,5 @@ extension: validate
 	$(EXT_TOOL) build $(EXT_TAGS) --source-dir . --output-dir dist
 
 clean:
-	rm -rf $(VENV) dist build .pytest_cache .hypothesis
+	rm -rf $(VENV) $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)) dist build .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

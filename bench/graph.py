@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
+from demo.session import compat
+
 from . import rig
 
 
@@ -92,7 +94,7 @@ class GraphEditor:
         obj.select_set(True)
         view_layer.objects.active = obj
         for pb in obj.pose.bones:
-            pb.select = True
+            compat().select_pose_bone(pb)
         for fc in rig.fcurves_of(obj):
             fc.hide = False
             fc.select = True

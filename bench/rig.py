@@ -13,7 +13,8 @@ from pathlib import Path
 
 import bpy
 import numpy as np
-from bpy_extras import anim_utils
+
+from demo.session import compat
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 MOCAP_DIR = REPO_ROOT.parent / "shared" / "data" / "mocap"
@@ -107,7 +108,7 @@ def build_dense_action(obj: bpy.types.Object, n_keys: int = 2000, name: str = "B
             values = _channel_values(b, channel, size, frames)
             path = f'pose.bones["{pb.name}"].{channel}'
             for index in range(size):
-                fc = cb.fcurves.new(path, index=index, group_name=pb.name)
+                fc = compat().new_fcurve(cb, path, index, pb.name)
                 kp = fc.keyframe_points
                 kp.add(n_keys)
                 kp.foreach_set("co", np.stack([frames, values[:, index]], axis=1).astype(np.float32).ravel())
@@ -154,7 +155,7 @@ def import_take(path: Path) -> bpy.types.Object:
 
 def fcurves_of(obj: bpy.types.Object) -> list[bpy.types.FCurve]:
     """The F-curves of the object's assigned action slot."""
-    cb = anim_utils.animdata_get_channelbag_for_assigned_slot(obj.animation_data)
+    cb = compat().assigned_channelbag(obj.animation_data)
     return list(cb.fcurves)
 
 

@@ -62,6 +62,8 @@ import bpy
 import numpy as np
 from mathutils import Euler, Vector
 
+from .session import compat
+
 __all__ = [
     "ANIMATED_BONES",
     "BONE_NAMES",
@@ -296,7 +298,7 @@ def key_pose_sequence(obj: bpy.types.Object, action: bpy.types.Action,
             for i in range(size):
                 fc = existing.get((path, i))
                 if fc is None:
-                    fc = cb.fcurves.new(path, index=i, group_name=bone)
+                    fc = compat().new_fcurve(cb, path, i, bone)
                 _write_curve(fc, frames, vals[:, i], interp, handle)
                 written.append(fc)
 

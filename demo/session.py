@@ -39,6 +39,15 @@ def build_zip(out_dir: Path) -> Path:
     return next(out_dir.glob(f"{PKG_ID}-*.zip"))
 
 
+def compat():
+    """The installed extension's compatibility module (operators/compat.py): every Blender version difference.
+
+    The demo and the benchmarks call it instead of checking versions themselves. start() (or the test suite's `ext`
+    fixture) must have installed the extension first.
+    """
+    return importlib.import_module(f"bl_ext.user_default.{PKG_ID}.operators.compat")
+
+
 def start():
     """Returns (bpy, the installed extension package)."""
     if "bpy" in sys.modules:

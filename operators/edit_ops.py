@@ -15,6 +15,7 @@ from ..aesthetic_edits.edits import Amplitude, Extent, Succession, Tension
 from ..aesthetic_edits.limbs import ArmChain
 from ..aesthetic_edits.properties import Ramp
 from ..aesthetic_edits.skeleton import side_of
+from . import compat
 from . import fcurve_adapter as fa
 from .run import EditOptions, apply_to_object
 
@@ -78,7 +79,7 @@ class _AestheticEdit:
         if self.only_selected:
             selected = getattr(context, "selected_pose_bones", None)
             if selected is None:
-                selected = [pb for pb in obj.pose.bones if pb.select]
+                selected = [pb for pb in obj.pose.bones if compat.pose_bone_selected(pb)]
             bones = frozenset(pb.name for pb in selected if pb.id_data == obj)
             if not bones:
                 self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")

@@ -9,7 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 import bpy
-from bpy_extras import anim_utils
+import rigs
+
+compat = rigs.compat()  # the installed extension's: tests never check Blender versions themselves
 
 KEY_ATTRS = {"co": (np.float32, 2), "handle_left": (np.float32, 2), "handle_right": (np.float32, 2),
              "interpolation": (np.int32, 1), "easing": (np.int32, 1), "handle_left_type": (np.int32, 1),
@@ -57,14 +59,14 @@ def new_action(obj, name: str = "Act"):
 
 
 def channelbag(obj):
-    return anim_utils.animdata_get_channelbag_for_assigned_slot(obj.animation_data)
+    return compat.assigned_channelbag(obj.animation_data)
 
 
 def write_curve(obj, data_path: str, index: int, frames, values, group: str | None = None, *,
                 interpolation=None, handle_type=None, easing=None, key_type=None, handles=None):
     """Make an F-curve with keys in bulk (foreach_set), then `update()` like any keying tool does."""
     cb = channelbag(obj)
-    fc = cb.fcurves.new(data_path, index=index, group_name=group or "")
+    fc = compat.new_fcurve(cb, data_path, index, group or "")
     n = len(frames)
     kp = fc.keyframe_points
     kp.add(n)

@@ -8,7 +8,7 @@ Fixtures:
   BLENDER_USER_RESOURCES; the imported package `bl_ext.user_default.aesthetic_edits`.
 - `scene` (function): an empty file (`wm.read_homefile(use_empty=True)`) with the extension still enabled and its
   classes registered; returns bpy.context.scene.
-Tests using blender/ext/scene (or a fixture named bpy) are marked `blender` automatically:
+Tests using blender/ext/scene/ext_tool/extension_zip (or a fixture named bpy) are marked `blender` automatically:
 `pytest -m "not blender"` runs only the pure ones.
 """
 
@@ -36,7 +36,8 @@ import rigs  # noqa: E402  (tests/ is on sys.path; rigs imports no bpy)
 REPO_ROOT = rigs.REPO_ROOT
 PKG_ID = "aesthetic_edits"
 EXT_MODULE = f"bl_ext.user_default.{PKG_ID}"
-BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene"}  # "bpy": test_rotations.py has its own
+# "bpy": test_rotations.py has its own; ext_tool/extension_zip run the bpy wheel's extension tool.
+BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene", "ext_tool", "extension_zip"}
 
 
 def pytest_unconfigure(config):

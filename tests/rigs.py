@@ -15,6 +15,16 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 # Real mocap beside the clone (never copied into the repo); absent in a user's fresh clone.
 MOCAP_DIR = REPO_ROOT.parent / "shared" / "data" / "mocap"
+EXT_MODULE = "bl_ext.user_default.aesthetic_edits"
+
+
+def compat():
+    """The installed extension's compatibility module (operators/compat.py): every Blender version difference.
+
+    Tests call it for anything that differs between 4.4, 4.5 and 5.0 instead of checking versions themselves.
+    Needs the extension installed (the `ext` fixture, which `scene` uses).
+    """
+    return importlib.import_module(EXT_MODULE + ".operators.compat")
 
 
 def mocap_takes() -> list[Path]:

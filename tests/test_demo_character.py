@@ -15,7 +15,7 @@ pictures = None
 
 
 @pytest.fixture(autouse=True)
-def _demo_modules(blender):
+def _demo_modules(blender, ext):  # ext: the demo takes Blender's version differences from the installed extension
     global bpy, character, pictures
     from demo import character as _character
     from demo import pictures as _pictures

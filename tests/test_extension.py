@@ -15,7 +15,7 @@ import rigs
 PKG_ID = "aesthetic_edits"
 EXT_MODULE = f"bl_ext.user_default.{PKG_ID}"
 REQUIRED = ("blender_manifest.toml", "__init__.py", "aesthetic_edits/", "operators/", "panels/")
-FORBIDDEN = ("tests/", "bench/", "demo/", "Makefile", ".ci/", ".venv/", ".git/", "dist/", "build/",
+FORBIDDEN = ("tests/", "bench/", "demo/", "Makefile", ".ci/", ".venv/", ".venv-", ".git/", "dist/", "build/",
              "requirements", "pyproject.toml", ".gitignore", ".hypothesis/", ".pytest_cache/")
 ERROR_TEXT = re.compile(r"error|traceback|exception|warning", re.IGNORECASE)
 
