@@ -37,11 +37,24 @@ REPO_ROOT = rigs.REPO_ROOT
 PKG_ID = "aesthetic_edits"
 EXT_MODULE = f"bl_ext.user_default.{PKG_ID}"
 # "bpy": test_rotations.py has its own; ext_tool/extension_zip run the bpy wheel's extension tool.
+_EXIT_STATUS = pytest.StashKey[int]()
 BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene", "ext_tool", "extension_zip"}
 
 
+def pytest_sessionfinish(session, exitstatus):
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
     shutil.rmtree(USER_RESOURCES, ignore_errors=True)
+    if "bpy" in sys.modules and _EXIT_STATUS in config.stash:
+        # Everything is reported by now. End the process here: Blender's exit-time destructors can deadlock (bpy
+        # 4.5.17 hangs for ever in its audio thread's teardown once Rigify has generated a rig), and a test run must
+        # end with its own status, not wait on the wheel.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(config.stash[_EXIT_STATUS])
 
 
 def pytest_collection_modifyitems(config, items):

@@ -8,6 +8,8 @@ The Blender tests run on every tested release (`make test` on 5.0, `make test-co
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import tomllib
 
 import numpy as np
@@ -99,6 +101,19 @@ def test_compat_module_describes_the_running_blender(ext, blender):
     assert compat.VERSION == blender.app.version
     assert compat.VERSION_STRING == blender.app.version_string
     assert compat.__name__ == f"{rigs.EXT_MODULE}.operators.compat"  # the shipped module, not a copy
+
+
+@pytest.mark.slow
+def test_a_test_run_with_a_rigify_rig_ends_with_its_status(blender):
+    """bpy 4.5.17 deadlocks at interpreter exit once Rigify has generated a rig; the suite must end all the same."""
+    test = "tests/test_mapping.py::test_rigify_rig_with_keyed_controls_roundtrips"
+    try:
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", test],
+                              cwd=rigs.REPO_ROOT, capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired as hung:
+        pytest.fail(f"the test run did not end: {hung.stdout}")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "1 passed" in proc.stdout
 
 
 def test_no_version_dependent_api_outside_the_compat_module():
