@@ -27,6 +27,8 @@ test: venv
 # requirements-<version>.txt. test-compat runs the Blender-layer tests (marker `blender`) in each and fails if any does.
 COMPAT_VERSIONS := 4.5 4.4
 COMPAT_STAMPS := $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)/.requirements-installed)
+# Seconds per release (each takes 1-2 minutes here): a wheel that hangs fails the run instead of stalling CI.
+COMPAT_TIMEOUT := 900
 
 .venv-%/.requirements-installed: requirements-%.txt
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null || { echo "$(NO_PY311)" >&2; exit 1; }
@@ -37,7 +39,7 @@ COMPAT_STAMPS := $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)/.requirements-install
 test-compat: $(COMPAT_STAMPS)
 	@failed=""; for v in $(COMPAT_VERSIONS); do \
 	  echo "== Blender $$v: Blender-layer tests"; \
-	  .venv-$$v/bin/python -m pytest -m blender $(ARGS) || failed="$$failed $$v"; \
+	  timeout $(COMPAT_TIMEOUT) .venv-$$v/bin/python -m pytest -m blender $(ARGS) || failed="$$failed $$v"; \
 	done; \
 	if [ -n "$$failed" ]; then echo "test-compat failed on Blender$$failed" >&2; exit 1; fi
 
