@@ -15,6 +15,7 @@ from ..aesthetic_edits.edits import Amplitude, Extent, Succession, Tension
 from ..aesthetic_edits.limbs import ArmChain
 from ..aesthetic_edits.properties import Ramp
 from ..aesthetic_edits.skeleton import side_of
+from . import compat
 from . import fcurve_adapter as fa
 from . import originals
 from .run import EditOptions, nla_message, prepare, summarise
@@ -96,7 +97,7 @@ class _AestheticEdit:
         obj = _armature(context)
         selected = getattr(context, "selected_pose_bones", None)
         if selected is None:
-            selected = [pb for pb in obj.pose.bones if pb.select]
+            selected = [pb for pb in obj.pose.bones if compat.pose_bone_selected(pb)]
         chosen: dict = {obj: set()}
         for pb in selected:
             rig = pb.id_data

@@ -30,6 +30,7 @@ from ..aesthetic_edits import curves
 from ..aesthetic_edits.representation import JointLimit, UnderlyingRepresentation
 from ..aesthetic_edits.skeleton import Skeleton
 from ..aesthetic_edits.tracks import EULER_ORDERS, ROTATION_CHANNELS, TRANSFORM_CHANNELS, Dof, Track
+from . import compat
 
 _BONE_PATH = re.compile(r'^pose\.bones\["((?:[^"\\]|\\.)*)"\]\.(\w+)$')  # names escaped as Blender escapes them
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -553,7 +554,7 @@ def copy_channelbag(src, dst) -> None:
     for key, fc in wanted.items():
         target = have.get(key)
         if target is None:
-            target = dst.fcurves.new(fc.data_path, index=fc.array_index, group_name=fc.group.name if fc.group else "")
+            target = compat.new_fcurve(dst, fc.data_path, fc.array_index, fc.group.name if fc.group else "")
         target.extrapolation = fc.extrapolation
         source = _all_keys(fc)
         if len(target.keyframe_points) == len(fc.keyframe_points) and all(

@@ -8,7 +8,7 @@ Fixtures:
   BLENDER_USER_RESOURCES; the imported package `bl_ext.user_default.aesthetic_edits`.
 - `scene` (function): an empty file (`wm.read_homefile(use_empty=True)`) with the extension still enabled and its
   classes registered; returns bpy.context.scene.
-Tests using blender/ext/scene (or a fixture named bpy) are marked `blender` automatically:
+Tests using blender/ext/scene/ext_tool/extension_zip (or a fixture named bpy) are marked `blender` automatically:
 `pytest -m "not blender"` runs only the pure ones.
 """
 
@@ -44,7 +44,9 @@ if budget.SOAK:
 REPO_ROOT = rigs.REPO_ROOT
 PKG_ID = "aesthetic_edits"
 EXT_MODULE = f"bl_ext.user_default.{PKG_ID}"
-BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene"}  # "bpy": test_rotations.py has its own
+# "bpy": test_rotations.py has its own; ext_tool/extension_zip run the bpy wheel's extension tool.
+_EXIT_STATUS = pytest.StashKey[int]()
+BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene", "ext_tool", "extension_zip"}
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
@@ -57,8 +59,20 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     write(f"soak: {sum(budget.ran.values())} generated cases in all")
 
 
+def pytest_sessionfinish(session, exitstatus):
+    session.config.stash[_EXIT_STATUS] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
     shutil.rmtree(USER_RESOURCES, ignore_errors=True)
+    if "bpy" in sys.modules and _EXIT_STATUS in config.stash:
+        # Everything is reported by now. End the process here: Blender's exit-time destructors can deadlock (bpy
+        # 4.5.17 hangs for ever in its audio thread's teardown once Rigify has generated a rig), and a test run must
+        # end with its own status, not wait on the wheel.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(config.stash[_EXIT_STATUS])
 
 
 def pytest_collection_modifyitems(config, items):
