@@ -341,7 +341,7 @@ class Target:
         for part in [p for p in rest.split("_") if p != ""] if rest else []:
             if part == "*":
                 fields.append(None)
-            elif re.fullmatch(r"\d+", part):
+            elif re.fullmatch(r"[0-9]+", part):  # ASCII digits only: int() reads other scripts' too
                 fields.append(int(part))
             else:
                 raise ValueError(f"'{label}' is not a label like wave_0_1_23: '{part}' is not a number")

@@ -8,6 +8,8 @@ mode), runs headless with a context override, reports bad input and cancels with
 
 from __future__ import annotations
 
+import re
+
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
@@ -160,12 +162,15 @@ def parse_offsets(text: str) -> list[float]:
         part = part.strip()
         if not part:
             continue
-        try:
-            values.append(float(part))
-        except ValueError:
-            raise ValueError(f"Per-Pose Offsets: '{part}' is not a number of seconds (give e.g. '0.2, 0.3')") \
-                from None
+        # Plain decimal numbers only: Python's float() also reads '1_0' as 10 and non-ASCII digits.
+        if not _NUMBER.fullmatch(part):
+            raise ValueError(f"Per-Pose Offsets: '{part}' is not a number of seconds (give e.g. '0.2, 0.3')")
+        values.append(float(part))
     return values
+
+
+_NUMBER = re.compile(r"[+-]?(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)",
+                     re.IGNORECASE)  # nan and inf are read, so the Offset field's checks can say what is wrong
 
 
 class AESTHETIC_OT_succession(_AestheticEdit, bpy.types.Operator):

@@ -15,9 +15,12 @@ import numpy as np
 
 from ..aesthetic_edits.hierarchy import Target
 from ..aesthetic_edits.properties import MovementProperty, Ramp, apply_edits
-from ..aesthetic_edits.representation import Script, build_action, recorded_structure
+from ..aesthetic_edits.representation import LOOP_MODES, Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
 from . import ik_arms, originals
+
+
+KEY_POSE_MODES = ("AUTO", "KEYS", "DETECT")
 
 
 @dataclass(frozen=True)
@@ -29,6 +32,27 @@ class EditOptions:
     skip_unusable: bool = False
     loop: str = "AUTO"  # AUTO (a Cycles modifier, a cyclic action, or first and last poses equal), ON or OFF
     pose_window: float = 2.0  # frames: on keyed motion, key columns this close are one pose
+
+    def __post_init__(self) -> None:
+        """Scripts build these directly: check every field as the operators' properties are checked, so bad input
+        gets a message in words (ValueError) before anything is read."""
+        if self.label is None:
+            object.__setattr__(self, "label", "")
+        if not isinstance(self.label, str):
+            raise ValueError(f"the target label must be text like 'Wave_0_1', not {self.label!r}")
+        if self.bones is not None:
+            if isinstance(self.bones, str) or not all(isinstance(b, str) for b in self.bones):
+                raise ValueError("bones must be a set of bone names (or None for every bone)")
+            object.__setattr__(self, "bones", frozenset(self.bones))
+        if self.key_poses not in KEY_POSE_MODES:
+            raise ValueError(f"key_poses must be one of {', '.join(KEY_POSE_MODES)}, not {self.key_poses!r}")
+        if self.loop not in LOOP_MODES:
+            raise ValueError(f"loop must be one of {', '.join(LOOP_MODES)}, not {self.loop!r}")
+        for name, low, high in (("tolerance_deg", 0.1, 45.0), ("pose_window", 0.0, 24.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or \
+                    not low <= value <= high:
+                raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
 
 
 @dataclass
@@ -177,6 +201,9 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     target = Target.parse(options.label, [action.name], options.bones)
     if target.action is not None and not target.matches_action(action.name):
         raise ValueError(f"'{options.label}' names action '{target.action}', but the action is '{action.name}'")
+    if target.dof is not None and not any(t.dof.index == target.dof for t in rep.tracks):
+        raise ValueError(f"'{options.label}' names DOF {target.dof}, but '{action.name}' has DOFs 0 to "
+                         f"{len(rep.tracks) - 1}")
     if options.label and not target.pose_mask(action).any():
         raise ValueError(f"'{options.label}' matches no pose of '{action.name}' "
                          f"({len(action.poses)} poses, labels like {action.poses[0].label if action.poses else '-'})")

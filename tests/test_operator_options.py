@@ -36,6 +36,8 @@ def unchanged(bpy, bu, before):
     ("inf", "Per-Pose Offsets: offset must be a finite number"),
     ("0.2; -inf", "Per-Pose Offsets: offset must be a finite number"),
     ("abc", "Per-Pose Offsets: 'abc' is not a number of seconds"),
+    ("1_0", "Per-Pose Offsets: '1_0' is not a number of seconds"),  # float() reads it as 10
+    ("\u0663", "is not a number of seconds"),  # an Arabic-Indic 3: float() reads it as 3
 ])
 def test_per_pose_offsets_are_checked_like_the_offset_field(ext, bu, blender, text, expect):
     obj = keyed(bu)
@@ -258,3 +260,37 @@ def test_a_strip_playing_part_of_its_action_is_left_as_set(ext, bu, blender):
     assert strip.action_frame_end == 20.0 and strip.frame_end == frame_end
     assert any("plays action frames 1-20 only" in n for n in result.notes), result.notes
     assert not any("past the scene's end" in n for n in result.notes)
+
+
+# -- found by a fresh user: scripts' options and labels checked in words ------------------------------------------
+@pytest.mark.parametrize("options,expect", [
+    (dict(tolerance_deg=float("nan")), "tolerance_deg must be a number from 0.1 to 45"),
+    (dict(tolerance_deg=-5), "tolerance_deg must be a number from 0.1 to 45"),
+    (dict(key_poses="BOGUS"), "key_poses must be one of AUTO, KEYS, DETECT"),
+    (dict(loop="SOMETIMES"), "loop must be one of AUTO, ON, OFF"),
+    (dict(pose_window=float("inf")), "pose_window must be a number from 0 to 24"),
+    (dict(label=3), "the target label must be text"),
+    (dict(bones="spine"), "bones must be a set of bone names"),
+])
+def test_script_options_are_checked_in_words(ext, options, expect):
+    with pytest.raises(ValueError, match=expect):
+        ext.operators.run.EditOptions(**options)
+
+
+def test_a_label_of_none_is_the_whole_action(ext, bu, blender):
+    obj = keyed(bu)
+    run, E = ext.operators.run, ext.aesthetic_edits.edits
+    result = run.apply_to_object(obj, [E.Amplitude(factor=1.3)], run.EditOptions(label=None))
+    assert result.changed
+
+
+@pytest.mark.parametrize("label,expect", [
+    ("Wave_0_1_999", "names DOF 999, but 'Wave' has DOFs 0 to"),
+    ("Wave_\u0660_\u0661", "is not a number"),  # Arabic-Indic digits are not label numbers
+])
+def test_labels_naming_what_is_not_there_are_refused(ext, bu, blender, label, expect):
+    obj = keyed(bu)
+    before = snapshots(blender, bu)
+    with pytest.raises(RuntimeError, match=expect):
+        call(blender, "amplitude", obj, only_selected=False, factor=1.5, target=label)
+    unchanged(blender, bu, before)
