@@ -43,6 +43,27 @@ def _armature(context):
     return obj if obj is not None and obj.type == 'ARMATURE' else None
 
 
+def rigs_of(context, only_selected: bool = True) -> list[tuple[object, frozenset[str] | None]]:
+    """The armatures an edit acts on, the active one first, with the bones to edit on each (None: every bone).
+
+    In multi-object pose mode the selected pose bones span several rigs: each rig with selected bones is edited,
+    with its own action; with `only_selected` off, the active rig is edited even without selected bones."""
+    obj = _armature(context)
+    if obj is None:
+        return []
+    selected = getattr(context, "selected_pose_bones", None)
+    if selected is None:
+        selected = [pb for pb in obj.pose.bones if pb.select]
+    chosen: dict = {obj: set()}
+    for pb in selected:
+        rig = pb.id_data
+        if rig is not None and rig.type == 'ARMATURE':
+            chosen.setdefault(rig, set()).add(pb.name)
+    if only_selected:
+        return [(rig, frozenset(bones)) for rig, bones in chosen.items() if bones]
+    return [(rig, None) for rig in chosen]
+
+
 class _AestheticEdit:
     """Shared properties and the execute path of the edit operators."""
 
@@ -89,22 +110,7 @@ class _AestheticEdit:
         return start if self.ramp == 'NONE' else Ramp(start, end, self.ramp.lower())
 
     def rigs(self, context) -> list[tuple[object, frozenset[str] | None]]:
-        """The armatures to edit, the active one first, with the bones to edit on each (None: every bone).
-
-        In multi-object pose mode the selected pose bones span several rigs: each rig with selected bones is edited,
-        with its own action."""
-        obj = _armature(context)
-        selected = getattr(context, "selected_pose_bones", None)
-        if selected is None:
-            selected = [pb for pb in obj.pose.bones if pb.select]
-        chosen: dict = {obj: set()}
-        for pb in selected:
-            rig = pb.id_data
-            if rig is not None and rig.type == 'ARMATURE':
-                chosen.setdefault(rig, set()).add(pb.name)
-        if self.only_selected:
-            return [(rig, frozenset(bones)) for rig, bones in chosen.items() if bones]
-        return [(rig, None) for rig in chosen]
+        return rigs_of(context, self.only_selected)
 
     def execute(self, context):
         rigs = self.rigs(context)
@@ -292,7 +298,8 @@ class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):
 
 
 class AESTHETIC_OT_restore_original(bpy.types.Operator):
-    """Put back the action slot's keys exactly as they were before its first aesthetic edit"""
+    """Put back the action slot's keys exactly as they were before its first aesthetic edit, on every rig an edit
+    would edit (the active one and those with selected pose bones)"""
 
     bl_idname = "aesthetic.restore_original"
     bl_label = "Restore Original"
@@ -300,20 +307,51 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        obj = _armature(context)
-        if obj is None or obj.animation_data is None or obj.animation_data.action is None:
+        rigs = [rig for rig, _ in rigs_of(context, only_selected=False)]
+        if not rigs:
             cls.poll_message_set("Select an armature with an action")
             return False
-        return True
+        reasons = [originals.nothing_to_restore(rig) for rig in rigs]
+        if any(reason is None for reason in reasons):
+            return True
+        cls.poll_message_set(reasons[0] if len(rigs) == 1 else
+                             "; ".join(f"{rig.name}: {reason}" for rig, reason in zip(rigs, reasons)))
+        return False
 
     def execute(self, context):
-        try:
-            action, notes = originals.restore(_armature(context))
+        rigs = [rig for rig, _ in rigs_of(context, only_selected=False)]
+        plans, skipped, seen = [], [], set()
+        try:  # every rig is checked before any is written
+            for rig in rigs:
+                ad = rig.animation_data
+                key = (ad.action, ad.action_slot_handle) if ad is not None and ad.action is not None else None
+                if key is not None and key in seen:
+                    continue  # the same slot played by two rigs: restored once
+                seen.add(key)
+                try:
+                    plans.append((rig, originals.plan_restore(rig)))
+                except originals.NothingToRestore as why:
+                    skipped.append((rig, str(why)))
+                except fa.MappingError as error:
+                    raise fa.MappingError(f"{rig.name}: {error}" if len(rigs) > 1 else str(error)) from None
         except fa.MappingError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
-        extra = f" ({'; '.join(notes)})" if notes else ""
-        self.report({'WARNING'} if notes else {'INFO'}, f"Restored the original keys of '{action.name}'{extra}")
+        if not plans:
+            self.report({'ERROR'}, "; ".join(f"{rig.name}: {why}" if len(rigs) > 1 else why for rig, why in skipped))
+            return {'CANCELLED'}
+        done = [(rig, plan.action, plan.commit()) for rig, plan in plans]
+        warn = any(notes for *_, notes in done) or bool(skipped)
+        if len(rigs) == 1:
+            rig, action, notes = done[0]
+            extra = f" ({'; '.join(notes)})" if notes else ""
+            text = f"Restored the original keys of '{action.name}'{extra}"
+        else:
+            parts = [f"{rig.name}: restored the original keys of '{action.name}'"
+                     + (f" ({'; '.join(notes)})" if notes else "") for rig, action, notes in done]
+            parts += [f"{rig.name}: not restored, {why[0].lower()}{why[1:]}" for rig, why in skipped]
+            text = f"Restore Original on {len(rigs)} rigs: " + "; ".join(parts)
+        self.report({'WARNING'} if warn else {'INFO'}, text)
         return {'FINISHED'}
 
 

@@ -3,25 +3,34 @@
 
 An original belongs to one action *and* one slot. Storage (plain ID properties; issue 10's edit stack will convert
 them into its PropertyGroups):
-- on the edited action, `aesthetic_originals`: `{"<slot.handle>": {"action": <Action>, "fingerprint": str,
-  "hand_edited": int}}`. `action` is a fake-user copy of the whole action taken just before the slot's first edit
-  (`<action> [original]`, `<action> [original <slot>]` when the action has several slots); `fingerprint` is the
-  digest of the slot's keys recorded after each edit's write; `hand_edited` is set when an edit finds the keys
-  changed since the last one (so hand edits in between are not lost without a word at restore).
+- on the edited action, `aesthetic_originals`: `{"<slot.handle>": {"action": <Action>, "name": str, "owner": str,
+  "fingerprint": str, "hand_edited": int, "nla": json}}`. `action` is a fake-user copy of the whole action taken just
+  before the slot's first edit (`<action> [original]`, `<action> [original <slot>]` when the action has several
+  slots); `name` and `owner` are its name and the edited action's name when it was kept (so a deleted original can
+  be told from one inherited by a copy); `fingerprint` is the digest of the slot's keys recorded after each edit's
+  write; `hand_edited` is set when an edit finds the keys changed since the last one; `nla` lists what the edits
+  changed on NLA strips in tweak mode (the strip's action range, the later strips Blender pushed), as they were.
 - on each kept original, `aesthetic_original_of`: a pointer back to the action it is the original of. `action.copy()`
   copies the ID properties, so a copy of an edited action holds its source's entries; they are not its own (the
   original points back to the source) and are ignored: the copy takes its own original at its first edit.
 - The older format, a single `aesthetic_original` pointer on the action, is read as the original of the assigned
   slot when it really is this action's (named `<action> [original]`, or no other action points to it); it is
-  converted at the next edit or restore. It has no fingerprint, so a restore from it always keeps the keys it
-  replaces.
+  converted at the next edit. It has no fingerprint, so a restore from it always keeps the keys it replaces.
 
-Restoring copies the original slot's keys back exactly. If the keys were changed by hand after the last edit (or
-that cannot be told), the keys being replaced are first kept as a fake-user copy `<action> [before restore]`, and
-the restore says so.
+Restoring copies the original slot's keys back exactly, and puts the NLA strips back as they were. If the keys were
+changed by hand after the last edit (or that cannot be told), the keys being replaced are first kept as a fake-user
+copy `<action> [before restore]`. After a restore the slot *is* its original again, so the original is released (the
+entry, and the fake-user copy unless something else uses it; undo brings both back): the next edit keeps a fresh
+original, with any hand edits made after the restore in it. An edit that finds the keys changed by hand since the
+last edit keeps them first as `<action> [hand edits]`. Bones renamed since the original was kept are followed: the
+original's curves, groups, tension and pose record take the bones' new names (found by lining the original's curves
+up with the current ones), or the restore refuses, changing nothing, when that cannot be told for sure.
 """
 
 from __future__ import annotations
+
+import json
+import re
 
 import bpy
 
@@ -32,6 +41,11 @@ OWNER_PROP = "aesthetic_original_of"
 LEGACY_PROP = "aesthetic_original"
 _PROPS_NOT_COPIED = (ORIGINALS_PROP, LEGACY_PROP, OWNER_PROP)
 _UNKNOWN = 2  # hand_edited for an original converted from the older format: no fingerprint to tell
+_BONE_PREFIX = re.compile(r'^pose\.bones\["((?:[^"\\]|\\.)*)"\](.*)$')
+
+
+class NothingToRestore(fa.MappingError):
+    """The slot has no kept original: for one rig of several a note, not an error."""
 
 
 def _own_entry(action, slot):
@@ -75,6 +89,30 @@ def has_original(obj) -> bool:
     return _original_and_entry(ad.action, ad.action_slot)[0] is not None
 
 
+def nothing_to_restore(obj) -> str | None:
+    """Why the object's assigned slot has nothing to restore (for the poll and the report), or None if it has."""
+    ad = getattr(obj, "animation_data", None)
+    if ad is None or ad.action is None or ad.action_slot is None:
+        return f"'{obj.name}' has no action"
+    if has_original(obj):
+        return None
+    action, slot = ad.action, ad.action_slot
+    store = action.get(ORIGINALS_PROP)
+    entry = store.get(str(slot.handle)) if store is not None else None
+    if entry is not None and entry.get("action") is None and entry.get("owner", action.name) == action.name:
+        name = entry.get("name") or f"{action.name} [original]"
+        return (f"The kept original of '{action.name}' ('{name}') is missing: it was deleted, so nothing can be "
+                "restored")
+    if LEGACY_PROP in action and action.get(LEGACY_PROP) is None:
+        return (f"The kept original of '{action.name}' is missing (deleted): nothing can be restored")
+    inherited = store is not None or LEGACY_PROP in action
+    where = f" (slot '{slot.name_display}')" if len(action.slots) > 1 else ""
+    if inherited:
+        return (f"Action '{action.name}'{where} has not been edited since it was copied: nothing to restore (a copy "
+                "takes its own original at its first edit)")
+    return f"Action '{action.name}'{where} has not been edited: nothing to restore"
+
+
 def original_of(obj):
     """The kept original action of the assigned slot, or None."""
     if not has_original(obj):
@@ -92,6 +130,10 @@ def _plain_copy(action, name: str):
     return copy
 
 
+def _suffixed(action, slot, what: str) -> str:
+    return f"{action.name} [{what}]" if len(action.slots) <= 1 else f"{action.name} [{what} {slot.name_display}]"
+
+
 def _claim(action, slot, original, fingerprint: str = "", hand_edited: int = 0):
     """Make `original` this slot's own kept original (dropping entries inherited from another action)."""
     original[OWNER_PROP] = action
@@ -99,27 +141,35 @@ def _claim(action, slot, original, fingerprint: str = "", hand_edited: int = 0):
     store = store.to_dict() if store is not None else {}
     own = {k: v for k, v in store.items()
            if isinstance(v.get("action"), bpy.types.Action) and v["action"].get(OWNER_PROP) == action}
-    own[str(slot.handle)] = {"action": original, "fingerprint": fingerprint, "hand_edited": hand_edited}
+    own[str(slot.handle)] = {"action": original, "name": original.name, "owner": action.name,
+                             "fingerprint": fingerprint, "hand_edited": hand_edited, "nla": "[]"}
     action[ORIGINALS_PROP] = own
     if LEGACY_PROP in action:
         del action[LEGACY_PROP]
     return action[ORIGINALS_PROP][str(slot.handle)]
 
 
-def keep(mapping) -> bpy.types.Action:
-    """Before an edit writes: keep the slot's original if it has none yet, and note keys changed by hand since the
-    last edit. Returns the kept original."""
+def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
+    """Before an edit writes: keep the slot's original if it has none yet; keys changed by hand since the last edit
+    are kept as `<action> [hand edits]` (said in `notes`). Returns the kept original."""
+    notes = [] if notes is None else notes
     action, slot = mapping.action, mapping.slot
     original, entry = _original_and_entry(action, slot)
     if entry is not None:
+        try:  # bones renamed since: the original follows (an unclear rename is refused at restore instead)
+            notes += _follow_renames(mapping.obj, slot, mapping.channelbag, original)
+        except fa.MappingError:
+            pass
         if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag):
             entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
+            kept = _plain_copy(action, _suffixed(action, slot, "hand edits"))
+            notes.append(f"the keys were changed by hand since the last aesthetic edit: they are kept as they were "
+                         f"in '{kept.name}'")
         return original
     if original is not None:  # the older format, really this action's
         _claim(action, slot, original, hand_edited=_UNKNOWN)
         return original
-    suffix = " [original]" if len(action.slots) <= 1 else f" [original {slot.name_display}]"
-    original = _plain_copy(action, action.name + suffix)
+    original = _plain_copy(action, _suffixed(action, slot, "original"))
     _claim(action, slot, original)
     return original
 
@@ -131,39 +181,203 @@ def record(mapping) -> None:
         entry["fingerprint"] = fa.fingerprint(mapping.channelbag)
 
 
-def restore(obj) -> tuple[bpy.types.Action, list[str]]:
-    """Put the keys (and tension) of the assigned slot's kept original back into the slot, exactly.
+# -- NLA strips an edit changed in tweak mode -------------------------------------------------------------------
+def remember_strips(obj, track, strip, before: dict, moved: dict) -> None:
+    """Record how the tweaked strip (its action range and scene range) and the later strips Blender pushed were
+    before an edit changed them, unless an earlier edit since the original was kept already recorded them."""
+    ad = obj.animation_data
+    entry = _own_entry(ad.action, ad.action_slot)
+    if entry is None:
+        return
+    records = json.loads(entry.get("nla", "[]"))
+    mine = next((r for r in records if (r["object"], r["track"], r["strip"]) == (obj.name, track.name, strip.name)),
+                None)
+    if mine is None:
+        mine = dict(object=obj.name, track=track.name, strip=strip.name, later={}, **before)
+        records.append(mine)
+    for name, span in moved.items():
+        mine["later"].setdefault(name, span)
+    entry["nla"] = json.dumps(records)
 
-    Returns the action and notes for the user. Keys changed by hand after the last edit are kept first in a
-    fake-user copy `<action> [before restore]`."""
+
+def _put_strips_back(obj, action, entry) -> list[str]:
+    notes = []
+    ad = obj.animation_data
+    for r in json.loads(entry.get("nla", "[]")) if entry is not None else []:
+        track = ad.nla_tracks.get(r["track"]) if r["object"] == obj.name else None
+        strip = track.strips.get(r["strip"]) if track is not None else None
+        if strip is None or strip.action != action:
+            continue
+        strip.action_frame_start, strip.action_frame_end = r["action_frame_start"], r["action_frame_end"]
+        notes.append(f"the NLA strip '{strip.name}' plays action frames {strip.action_frame_start:g}-"
+                     f"{strip.action_frame_end:g} again, to scene frame {strip.frame_end:g}")
+        back = []
+        for name, (start, end) in sorted(r["later"].items(), key=lambda item: item[1][0]):
+            later = track.strips.get(name)
+            if later is not None and later.frame_start != start:
+                later.frame_start_ui = start  # moves the strip, keeping its length
+                back.append(f"{name} ({later.frame_start:g}-{later.frame_end:g})")
+        if back:
+            notes.append(f"the strips after it on track '{track.name}' are back where they were: {', '.join(back)}")
+    return notes
+
+
+# -- bones renamed since the original was kept --------------------------------------------------------------------
+def _bone_and_rest(data_path: str):
+    match = _BONE_PREFIX.match(data_path)
+    return (bpy.utils.unescape_identifier(match.group(1)), match.group(2)) if match else (None, None)
+
+
+def _curves_by_bone(cb) -> dict[str, list[tuple[int, str, int]]]:
+    out: dict[str, list] = {}
+    for position, fc in enumerate(cb.fcurves):
+        bone, rest = _bone_and_rest(fc.data_path)
+        if bone is not None:
+            out.setdefault(bone, []).append((position, rest, fc.array_index))
+    return out
+
+
+def renamed_bones(obj, current_cb, original_cb) -> dict[str, str]:
+    """{old name: new name} for the bones of the original that no longer exist and were renamed: the curves of such
+    a bone line up one-to-one (same properties and indices, in order) with the curves of exactly one current bone
+    that the original lacks (Blender's rename keeps the curves' order, so their places break a tie). Raises
+    fa.MappingError when a rename cannot be told for sure."""
+    bones = {b.name for b in obj.data.bones}
+    old, now = _curves_by_bone(original_cb), _curves_by_bone(current_cb)
+    fresh = [b for b in now if b in bones and b not in old]
+    found: dict[str, str] = {}
+    for gone in (b for b in old if b not in bones):
+        shape = [(rest, i) for _, rest, i in old[gone]]
+        same = [b for b in fresh if [(rest, i) for _, rest, i in now[b]] == shape]
+        if len(same) > 1:
+            placed = [b for b in same if [p for p, *_ in now[b]] == [p for p, *_ in old[gone]]]
+            same = placed if len(placed) == 1 else same
+        if len(same) > 1:
+            raise fa.MappingError(f"The kept original has keys for bone '{gone}', which no longer exists; it may have "
+                                  f"been renamed to any of {', '.join(repr(b) for b in same)}: cannot tell which, so "
+                                  "nothing was restored (rename the bone back, restore, then rename it again)")
+        if same:
+            found[gone] = same[0]
+    targets = list(found.values())
+    twice = sorted({b for b in targets if targets.count(b) > 1})
+    if twice:
+        olds = [o for o, n in found.items() if n in twice]
+        raise fa.MappingError(f"The kept original's bones {', '.join(repr(o) for o in olds)} all line up with bone "
+                              f"'{twice[0]}': cannot tell which was renamed, so nothing was restored")
+    return found
+
+
+def _renamed_keys(entries, renames: dict[str, str]):
+    def path(p):
+        bone, rest = _bone_and_rest(p)
+        return fa.bone_path(renames[bone], "")[:-1] + rest if bone in renames else p
+
+    return {path(k): v for k, v in entries.items()}
+
+
+def _apply_renames(original, slot, original_cb, renames: dict[str, str]) -> list[str]:
+    if not renames:
+        return []
+    for fc in original_cb.fcurves:
+        bone, rest = _bone_and_rest(fc.data_path)
+        if bone in renames:
+            fc.data_path = fa.bone_path(renames[bone], "")[:-1] + rest
+    for group in original_cb.groups:
+        if group.name in renames and renames[group.name] not in original_cb.groups:
+            group.name = renames[group.name]
+    tension = fa.tension_entries(original, slot)
+    if tension:
+        fa.set_tension_entries(original, slot, _renamed_keys(tension, renames))
+    structure = fa.read_structure(original, slot)
+    if structure and isinstance(structure.get("tracks"), dict):
+        structure["tracks"] = _renamed_keys(structure["tracks"], renames)
+        fa.write_structure(original, structure, slot)
+    return [f"bone '{o}' was renamed '{n}' since the original was kept: its original keys follow the new name"
+            for o, n in renames.items()]
+
+
+def _follow_renames(obj, slot, current_cb, original) -> list[str]:
+    source = fa.channelbag_for_slot(original, slot)
+    if source is None:
+        return []
+    return _apply_renames(original, slot, source, renamed_bones(obj, current_cb, source))
+
+
+# -- restore ------------------------------------------------------------------------------------------------------
+class Restore:
+    """A restore checked and ready (see `plan_restore`); `commit` writes it and returns the notes for the user."""
+
+    def __init__(self, obj, action, cb, slot, original, entry, source, renames):
+        self.obj, self.action, self.cb, self.slot = obj, action, cb, slot
+        self.original, self.entry, self.source, self.renames = original, entry, source, renames
+
+    def commit(self) -> list[str]:
+        action, cb, slot, original, entry = self.action, self.cb, self.slot, self.original, self.entry
+        notes = _apply_renames(original, slot, self.source, self.renames)
+        now = fa.fingerprint(cb)
+        if now != fa.fingerprint(self.source):
+            if entry is None or entry.get("hand_edited") or entry.get("fingerprint") != now:
+                kept = _plain_copy(action, _suffixed(action, slot, "before restore"))
+                why = ("keys were changed by hand after an aesthetic edit" if entry is not None and
+                       entry.get("hand_edited") != _UNKNOWN else
+                       "the original was kept by an older version, which cannot tell hand edits from edits")
+                notes.append(f"{why}: the keys before this restore are kept in '{kept.name}'")
+        fa.copy_channelbag(self.source, cb)
+        fa.set_tension_entries(action, slot, fa.tension_entries(original, slot))
+        fa.write_structure(action, fa.read_structure(original, slot), slot)  # only this slot's record changes
+        notes += _put_strips_back(self.obj, action, entry)
+        _release(action, slot, original)
+        self.obj.update_tag(refresh={'OBJECT'})
+        return notes
+
+
+def plan_restore(obj) -> Restore:
+    """Check that the object's assigned slot can be restored, changing nothing. Raises NothingToRestore (no kept
+    original) or fa.MappingError."""
     action, cb = fa.channelbag_of(obj)
     slot = obj.animation_data.action_slot
     original, entry = _original_and_entry(action, slot)
     if original is None:
-        inherited = action.get(ORIGINALS_PROP) is not None or action.get(LEGACY_PROP) is not None
-        raise fa.MappingError(f"Action '{action.name}' has no kept original for slot '{slot.name_display}': it "
-                              "has not been edited" + (" since it was copied (a copy takes its own original at "
-                                                       "its first edit)" if inherited else ""))
+        raise NothingToRestore(nothing_to_restore(obj))
     source = fa.channelbag_for_slot(original, slot)
     if source is None and entry is None and len(original.slots):  # the older format kept one slot
         source = fa.channelbag_for_slot(original, original.slots[0])
     if source is None:
         raise fa.MappingError(f"The kept original '{original.name}' has no keys for slot '{slot.name_display}'")
-    notes = []
-    now = fa.fingerprint(cb)
-    if now != fa.fingerprint(source):
-        if entry is None or entry.get("hand_edited") or entry.get("fingerprint") != now:
-            kept = _plain_copy(action, f"{action.name} [before restore]")
-            why = ("keys were changed by hand after an aesthetic edit" if entry is not None and
-                   entry.get("hand_edited") != _UNKNOWN else
-                   "the original was kept by an older version, which cannot tell hand edits from edits")
-            notes.append(f"{why}: the keys before this restore are kept in '{kept.name}'")
-    fa.copy_channelbag(source, cb)
-    fa.set_tension_entries(action, slot, fa.tension_entries(original, slot))
-    fa.write_structure(action, fa.read_structure(original, slot), slot)  # only this slot's record changes
-    entry = _claim(action, slot, original, fingerprint=fa.fingerprint(cb))
-    obj.update_tag(refresh={'OBJECT'})
-    return action, notes
+    return Restore(obj, action, cb, slot, original, entry, source, renamed_bones(obj, cb, source))
+
+
+def restore(obj) -> tuple[bpy.types.Action, list[str]]:
+    """Put the keys (and tension, and NLA strips) of the assigned slot's kept original back, exactly, and release
+    the original. Returns the action and notes for the user."""
+    plan = plan_restore(obj)
+    return plan.action, plan.commit()
+
+
+def _release(action, slot, original) -> None:
+    """After a restore the slot is its original again: forget the original, and remove its fake-user copy unless
+    something other than copies of the action (holding entries that are not theirs) uses it."""
+    store = action.get(ORIGINALS_PROP)
+    if store is not None and str(slot.handle) in store:
+        del store[str(slot.handle)]
+        if not len(store):
+            del action[ORIGINALS_PROP]
+    if LEGACY_PROP in action:
+        del action[LEGACY_PROP]
+    if any(e is not None and e.get("action") == original for e in (action.get(ORIGINALS_PROP) or {}).values()):
+        return  # the older format's one copy also serves another slot
+    users = bpy.data.user_map(subset=[original]).get(original, set())
+    if all(isinstance(u, bpy.types.Action) and _points_to(u, original) for u in users):
+        bpy.data.actions.remove(original)
+    elif OWNER_PROP in original:
+        del original[OWNER_PROP]
+
+
+def _points_to(action, original) -> bool:
+    store = action.get(ORIGINALS_PROP)
+    if store is not None and any(e.get("action") == original for e in store.values()):
+        return True
+    return action.get(LEGACY_PROP) == original
 
 
 def original_of_action(action, slot):

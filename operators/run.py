@@ -105,14 +105,14 @@ class PendingEdit:
         poses = len(action.poses)
         if not self.changed and not self.tension_set:
             return EditResult(0, [], self.notes, poses, rig=obj.name)
-        originals.keep(mapping)
+        notes = list(self.notes)
+        originals.keep(mapping, notes)
         written = fa.write(mapping)
         fa.write_structure(mapping.action, recorded_structure(action, self.options.key_poses, self.tolerance,
                                                               self.options.pose_window, mapping.markers),
                            mapping.slot)
         originals.record(mapping)
         obj.update_tag(refresh={'OBJECT'})
-        notes = list(self.notes)
         end = max((float(t.times[-1]) for t in mapping.representation.tracks), default=self.old_end)
         if end > self.old_end + 1e-6:
             notes += _end_notes(obj, self.old_end, end)
@@ -132,11 +132,17 @@ def _end_notes(obj, old_end: float, end: float) -> list[str]:
             return notes
         if end > strip.action_frame_end:
             track = next((t for t in obj.animation_data.nla_tracks if strip in t.strips.values()), None)
-            later = [(s, s.frame_start) for s in (track.strips if track else []) if s.frame_start >= strip.frame_end]
+            later = [(s, s.frame_start, s.frame_end) for s in (track.strips if track else [])
+                     if s.frame_start >= strip.frame_end]
+            before = dict(action_frame_start=strip.action_frame_start, action_frame_end=strip.action_frame_end,
+                          frame_start=strip.frame_start, frame_end=strip.frame_end)
             strip.action_frame_end = end  # Blender moves the strip's end too, with its scale and repeats
+            if track is not None:  # kept with the original, so Restore Original puts the strips back
+                originals.remember_strips(obj, track, strip, before, {
+                    s.name: (start, stop) for s, start, stop in later if s.frame_start != start})
             notes.append(f"the NLA strip '{strip.name}' now plays action frames {strip.action_frame_start:g}-"
                          f"{strip.action_frame_end:.1f}, to scene frame {strip.frame_end:.1f}")
-            moved = [s.name for s, start in later if s.frame_start != start]
+            moved = [s.name for s, start, _ in later if s.frame_start != start]
             if moved:  # Blender makes room on the track rather than overlapping strips
                 notes.append(f"the strips after it on track '{track.name}' moved later to make room: "
                              f"{', '.join(moved)}")

@@ -3,8 +3,6 @@
 
 import bpy
 
-from ..operators.originals import has_original
-
 
 class VIEW3D_PT_aesthetic_edits(bpy.types.Panel):
     bl_label = "Aesthetic Edits"
@@ -30,8 +28,7 @@ class VIEW3D_PT_aesthetic_edits(bpy.types.Panel):
         column.operator("aesthetic.amplitude", icon='FULLSCREEN_ENTER')
         column.operator("aesthetic.extent", icon='ARROW_LEFTRIGHT')
         column.operator("aesthetic.tension", icon='FORCE_HARMONIC')
-        row = layout.row()
-        row.enabled = has_original(obj)
+        row = layout.row()  # greyed out by the operator's poll, which says why (nothing to restore, original deleted)
         row.operator("aesthetic.restore_original", icon='LOOP_BACK')
 
 

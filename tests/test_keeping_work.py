@@ -102,7 +102,9 @@ def test_a_copied_action_restores_its_own_original_with_hand_edits(ext, bu, blen
     n_actions = len(blender.data.actions)
     assert call(blender, "restore_original", obj) == {"FINISHED"}
     assert bu.differences(b_before_edit, bu.snapshot(b), ignore_props=True) == [], "B is back as before its edit"
-    assert len(blender.data.actions) == n_actions, "no hand edits since the edit: nothing extra to keep"
+    assert len(blender.data.actions) == n_actions - 1, "no hand edits since the edit: nothing extra to keep, and " \
+        "B's original is released (B is its original again)"
+    assert not any("[before restore]" in x.name for x in blender.data.actions)
     assert bu.differences(a_edited, bu.snapshot(a)) == [], "A is untouched by B's edit and restore"
     obj.animation_data.action = a
     obj.animation_data.action_slot = a.slots[0]
@@ -173,9 +175,11 @@ def test_hand_edits_after_an_edit_are_kept_and_reported_at_restore(ext, bu, blen
     kept = blender.data.actions[f"{act.name} [before restore]"]
     assert kept.use_fake_user
     assert bu.differences(by_hand, bu.snapshot(kept), ignore_props=True) == [], "the hand edits stay restorable"
-    # Restoring again changes nothing and keeps nothing more.
+    # The slot is its original again: the original is released, and a second restore has nothing to do.
     n = len(blender.data.actions)
-    assert ext.operators.originals.restore(obj)[1] == []
+    assert not ext.operators.originals.has_original(obj) and f"{act.name} [original]" not in blender.data.actions
+    with pytest.raises(ext.operators.fcurve_adapter.MappingError, match="has not been edited: nothing to restore"):
+        ext.operators.originals.restore(obj)
     assert len(blender.data.actions) == n
 
 
@@ -194,7 +198,8 @@ def test_restore_from_the_older_single_pointer_format(ext, bu, blender):
     action, notes = originals.restore(obj)
     assert bu.differences(before, bu.snapshot(act), ignore_props=True) == []
     assert len(notes) == 1 and "older version" in notes[0]
-    assert "aesthetic_original" not in act and originals.has_original(obj), "converted to the per-slot format"
+    assert "aesthetic_original" not in act and not originals.has_original(obj), "restored: the original released"
+    assert "Wave [original]" not in blender.data.actions, "no one else uses it (the copy's pointer is not its own)"
     obj.animation_data.action = copy
     obj.animation_data.action_slot = copy.slots[0]
     assert not originals.has_original(obj)
