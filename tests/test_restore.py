@@ -48,13 +48,17 @@ def test_multi_object_restore_with_no_original_anywhere_is_refused(ext, bu, blen
 
 
 # -- item 2 of the restore: bones renamed after the edit --------------------------------------------------------------
-def test_restore_follows_a_bone_renamed_after_the_edit(ext, bu, blender, capfd):
+@pytest.mark.parametrize("then", ["restore", "edit again, then restore"])
+def test_restore_follows_a_bone_renamed_after_the_edit(ext, bu, blender, capfd, then):
+    """The original follows the rename at restore, or already at the next edit (which keeps it)."""
     obj = keyed(bu)
     before = bu.snapshot(obj.animation_data.action)
     assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
     obj.data.bones["forearm.L"].name = "lower_arm.L"
     assert 'pose.bones["lower_arm.L"].rotation_euler' in paths(bu, obj)  # Blender renamed the action's paths
     capfd.readouterr()
+    if then != "restore":
+        assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
     assert call(blender, "restore_original", obj) == {"FINISHED"}
     assert "bone 'forearm.L' was renamed 'lower_arm.L'" in capfd.readouterr().out
     assert 'pose.bones["forearm.L"].rotation_euler' not in paths(bu, obj)
