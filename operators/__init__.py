@@ -3,9 +3,9 @@
 
 import bpy
 
-from . import edit_ops
+from . import contacts, edit_ops
 
-_modules = (edit_ops,)
+_modules = (edit_ops, contacts)
 
 
 def _classes():

@@ -55,6 +55,9 @@ class _AestheticEdit:
     skip_unusable: BoolProperty(name="Skip Unusable Channels", default=False,
                                 description="Leave F-curves of missing bones or inactive rotation modes alone "
                                             "instead of stopping")
+    contacts: BoolProperty(name="Keep Contacts", default=True,
+                           description="Keep planted feet (and contacts set on the action) where they were: moves "
+                                       "the limbs an edit disturbed, and the hips where a leg cannot reach")
 
     @classmethod
     def poll(cls, context):
@@ -84,7 +87,7 @@ class _AestheticEdit:
             if not bones:
                 self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")
                 return {'CANCELLED'}
-        options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable)
+        options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable, self.contacts)
         wm = context.window_manager
         wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
         try:

@@ -18,6 +18,7 @@ from ..aesthetic_edits.properties import MovementProperty, apply_edits
 from ..aesthetic_edits.representation import Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
 from . import originals
+from .contacts import with_contacts
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,7 @@ class EditOptions:
     key_poses: str = "AUTO"
     tolerance_deg: float = 4.0
     skip_unusable: bool = False
+    contacts: bool = True  # keep planted feet and the action's user-set contacts (edits/contacts.py)
 
 
 @dataclass
@@ -69,6 +71,7 @@ def apply_to_object(obj, edits: list[MovementProperty], options: EditOptions,
     if options.label and not target.pose_mask(action).any():
         raise ValueError(f"'{options.label}' matches no pose of '{action.name}' "
                          f"({len(action.poses)} poses, labels like {action.poses[0].label if action.poses else '-'})")
+    edits = with_contacts(edits, mapping.action, options.contacts)
     reports = apply_edits(Script([action]), [(edit, target) for edit in edits])
     step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]

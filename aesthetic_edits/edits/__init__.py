@@ -3,6 +3,7 @@
 
 from ..properties import register_edit
 from .amplitude import Amplitude
+from .contacts import Contacts
 from .extent import Extent
 from .succession import Succession
 from .tension import Tension
@@ -11,5 +12,6 @@ register_edit(Succession)
 register_edit(Amplitude)
 register_edit(Extent)
 register_edit(Tension)
+register_edit(Contacts)
 
-__all__ = ["Amplitude", "Extent", "Succession", "Tension"]
+__all__ = ["Amplitude", "Contacts", "Extent", "Succession", "Tension"]

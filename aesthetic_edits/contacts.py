@@ -1,0 +1,261 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Contacts: when an end effector (a foot, or a hand on a table) is planted, found from the unedited motion.
+
+Leg chains are found by name and hierarchy like the arm chains in `limbs` (Rigify FK and IK controls, metarig,
+BVH/CMU, Mixamo, Bandai-Namco and generic names). A foot is in contact where it is low (near the lowest height its
+take reaches, relative to the leg's length) and slow (relative to how fast that foot moves over the take), with
+hysteresis and a minimum duration so contacts do not flicker. "Up" is read from the motion itself, from the feet
+towards the hips, so any rig scale and up axis works. Contacts the user sets per bone and frame range are plain data
+(`{bone: [[start, end], ...]}`) handled here too.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import pose_matrices
+from .representation import UnderlyingRepresentation
+from .skeleton import Skeleton, is_mechanism, side_of
+
+_LEG_ROLES = {
+    "thigh": ("thigh", "upleg", "upperleg", "femur", "hip", "upthigh"),
+    "shin": ("shin", "leg", "lowerleg", "knee", "calf", "tibia", "lowleg"),
+    "foot": ("foot", "ankle"),
+    "toe": ("toe", "toes", "toebase", "ball"),
+}
+_AVOID = ("_tweak", "_parent", "_target", "_pole", "twist", "_master", "heel", "_spin", "roll", "joint", "vis")
+
+# Detection thresholds, relative to the leg's length and to the foot's own speeds over the take.
+LOW = 0.10  # within this fraction of the leg's length above the lowest height the feet reach
+SLOW = 0.7  # below this fraction of the geometric mean of the foot's slow and fast speeds (10th, 90th percentile)
+SLOW_FLOOR = 0.02  # ... or below this many leg lengths per second, whichever is more
+HYSTERESIS = 1.5  # once planted, a contact holds while within these thresholds times this
+MIN_SECONDS = 0.1  # shorter contacts are dropped, and shorter gaps bridged
+
+
+@dataclass(frozen=True)
+class LimbChain:
+    """Two bones and an end effector: thigh, shin, foot (and toe), or upper arm, forearm, hand."""
+
+    side: str
+    upper: str
+    lower: str
+    end: str
+    toe: str | None = None
+    kind: str = "leg"  # "leg" or "arm"
+
+    @property
+    def bones(self) -> tuple[str, ...]:
+        return tuple(b for b in (self.upper, self.lower, self.end, self.toe) if b)
+
+
+@dataclass(frozen=True)
+class IkControl:
+    """An IK control that places an end effector directly (Rigify's `foot_ik.L`): contacts move it, not FK bones."""
+
+    side: str
+    bone: str
+    kind: str = "leg"
+
+
+def _core(name: str) -> str:
+    name = name.split(":")[-1]
+    name = re.sub(r"([._\-\s])([LlRr])$", "", name)
+    name = re.sub(r"^([LlRr])([._\-\s])", "", name)
+    name = re.sub(r"(Left|Right|left|right|LEFT|RIGHT)", "", name)
+    name = re.sub(r"^[LR](?=[A-Z])", "", name)  # CMU's LHipJoint
+    return name.lower()
+
+
+def _plain(name: str) -> str:
+    core = _core(name).replace("_fk", "").replace("_ik", "")
+    return re.sub(r"\d+$", "", core.replace("_", "").replace(".", "").replace("-", "").replace(" ", ""))
+
+
+def _fits(name: str, role: str) -> int:
+    """0 no fit; 3 a Rigify FK control; 2 a plain name."""
+    low = name.lower()
+    if is_mechanism(name) or any(tag in low for tag in _AVOID) or "_ik" in low or "ik_" in low:
+        return 0
+    if _plain(name) in _LEG_ROLES[role]:
+        return 3 if "_fk" in low else 2
+    return 0
+
+
+def find_leg_chains(skeleton: Skeleton) -> list[LimbChain]:
+    """Left and right legs, thigh > shin > foot (> toe), found by name and checked against the hierarchy."""
+    chains = []
+    for side in ("L", "R"):
+        on_side = [n for n in skeleton.names if side_of(n) == side]
+        feet = sorted((n for n in on_side if _fits(n, "foot")), key=lambda n: (-_fits(n, "foot"), skeleton.depth(n)))
+        for foot in feet:
+            above = [a for a in skeleton.ancestors(foot) if not is_mechanism(a)]
+            shin = next((a for a in above if _fits(a, "shin")), None)
+            if shin is None:
+                continue
+            thigh = next((a for a in skeleton.ancestors(shin) if _fits(a, "thigh") and not is_mechanism(a)), None)
+            if thigh is None:
+                continue
+            toes = [n for n in on_side if _fits(n, "toe") and foot in skeleton.ancestors(n)]
+            toes.sort(key=lambda n: (-_fits(n, "toe"), skeleton.depth(n)))
+            chains.append(LimbChain(side, thigh, shin, foot, toes[0] if toes else None))
+            break
+    return chains
+
+
+def find_ik_controls(skeleton: Skeleton, animated: set[str]) -> list[IkControl]:
+    """Animated Rigify-style foot IK controls (`foot_ik.L`), which place the foot themselves."""
+    out = []
+    for name in skeleton.names:
+        if name in animated and not is_mechanism(name) and re.match(r"^foot_ik[._\-]", name) and side_of(name):
+            out.append(IkControl(side_of(name), name))
+    return out
+
+
+@dataclass(frozen=True)
+class Contact:
+    bone: str
+    start: float  # first frame of the contact (inclusive)
+    end: float  # last frame (inclusive)
+    source: str = "found"  # "found" or "set" (by the user)
+
+
+def sample_frames(rep: UnderlyingRepresentation, bones) -> np.ndarray:
+    """Every whole frame from the first key to the last over the tracks that move these bones (or any track)."""
+    tracks = [t for t in rep.tracks if t.dof.bone is not None and len(t.times)]
+    if not tracks:
+        return np.zeros(0)
+    lo = min(float(t.times[0]) for t in tracks)
+    hi = max(float(t.times[-1]) for t in tracks)
+    return np.arange(np.ceil(lo - 1e-6), np.floor(hi + 1e-6) + 1.0)
+
+
+def up_axis(positions_hip: np.ndarray, positions_feet: list[np.ndarray], leg_length: float) -> np.ndarray:
+    """The motion's up direction: from the feet towards the hips, on average over the take, made square to the
+    direction the body travels (a walker leans into the walk, but walks on the floor)."""
+    feet = np.mean(positions_feet, axis=0)
+    v = (positions_hip - feet).mean(axis=0)
+    n = np.linalg.norm(v)
+    v = v / n if n > 1e-12 else np.array([0.0, 0.0, 1.0])
+    travel = positions_hip[-1] - positions_hip[0]
+    if np.linalg.norm(travel) > 0.5 * leg_length:
+        d = travel / np.linalg.norm(travel)
+        v = v - d * (v @ d)
+        v /= np.linalg.norm(v)
+    return v
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+
+
+def planted(height: np.ndarray, speed: np.ndarray, low: float, slow: float, min_frames: int) -> np.ndarray:
+    """Contact frames with hysteresis: enter where low and slow, stay while within the looser thresholds; short
+    gaps are bridged and short contacts dropped."""
+    strict = (height <= low) & (speed <= slow)
+    loose = (height <= low * HYSTERESIS) & (speed <= slow * HYSTERESIS)
+    out = np.zeros(len(height), dtype=bool)
+    for a, b in _runs(loose):
+        if strict[a:b + 1].any():
+            out[a:b + 1] = True
+    for a, b in _runs(~out):
+        if 0 < a and b < len(out) - 1 and b - a + 1 < min_frames:
+            out[a:b + 1] = True
+    for a, b in _runs(out):
+        if b - a + 1 < min_frames:
+            out[a:b + 1] = False
+    return out
+
+
+@dataclass
+class FootSignals:
+    frames: np.ndarray
+    height: dict[str, np.ndarray]  # per foot bone, above the lowest height the feet reach
+    speed: dict[str, np.ndarray]  # per foot bone, in leg lengths per second
+    up: np.ndarray
+    leg_length: dict[str, float]
+
+
+def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: np.ndarray | None = None
+                 ) -> FootSignals:
+    """Height and speed of each foot over the take, from numpy FK over the tracks."""
+    sk = rep.skeleton
+    frames = sample_frames(rep, None) if frames is None else np.asarray(frames, dtype=np.float64)
+    bones = [b for leg in legs for b in (leg.upper, leg.end) + ((leg.toe,) if leg.toe else ())]
+    mats = pose_matrices(rep, bones, frames)
+    hips = np.mean([mats[leg.upper][:, :3, 3] for leg in legs], axis=0)
+    rough = float(np.mean([sk.lengths[sk.index(leg.upper)] + sk.lengths[sk.index(leg.lower)] for leg in legs]))
+    up = up_axis(hips, [mats[leg.end][:, :3, 3] for leg in legs], rough)
+    heights, speeds, lengths = {}, {}, {}
+    low_points = {}
+    for leg in legs:
+        length = float(sk.lengths[sk.index(leg.upper)] + sk.lengths[sk.index(leg.lower)])
+        if length <= 1e-9:
+            length = float(np.linalg.norm(sk.head(leg.end) - sk.head(leg.upper))) or 1.0
+        p = mats[leg.end][:, :3, 3]
+        h = p @ up
+        if leg.toe:  # a foot on its toes is down too: the lower of heel-end and toe counts
+            h = np.minimum(h, mats[leg.toe][:, :3, 3] @ up)
+        low_points[leg.end] = h
+        v = np.gradient(p, axis=0) * rep.fps if len(frames) > 2 else np.zeros_like(p)
+        if len(v) > 4:  # a 3-frame average: capture noise is not movement
+            v = np.vstack([v[:1], (v[:-2] + v[1:-1] + v[2:]) / 3.0, v[-1:]])
+        speeds[leg.end] = np.linalg.norm(v, axis=1) / length
+        lengths[leg.end] = length
+    floor = min(np.percentile(h, 2) for h in low_points.values()) if low_points else 0.0
+    for leg in legs:
+        heights[leg.end] = (low_points[leg.end] - floor) / lengths[leg.end]
+    return FootSignals(frames, heights, speeds, up, lengths)
+
+
+def detect_foot_contacts(rep: UnderlyingRepresentation, legs: list[LimbChain] | None = None,
+                         frames: np.ndarray | None = None) -> list[Contact]:
+    """The contacts of each foot over the take (frames inclusive)."""
+    legs = find_leg_chains(rep.skeleton) if legs is None else legs
+    if not legs:
+        return []
+    s = foot_signals(rep, legs, frames)
+    min_frames = max(2, int(round(MIN_SECONDS * rep.fps)))
+    out = []
+    for leg in legs:
+        speed = s.speed[leg.end]
+        slow = max(SLOW * float(np.sqrt(np.percentile(speed, 10) * np.percentile(speed, 90))), SLOW_FLOOR)
+        mask = planted(s.height[leg.end], speed, LOW, slow, min_frames)
+        out += [Contact(leg.end, float(s.frames[a]), float(s.frames[b])) for a, b in _runs(mask)]
+    return out
+
+
+def parse_user_contacts(data: dict | None) -> list[Contact]:
+    """User-set contacts, `{bone: [[start, end], ...]}` (frames inclusive), as Contacts; bad entries raise."""
+    out = []
+    for bone, ranges in (data or {}).items():
+        for pair in ranges:
+            start, end = float(pair[0]), float(pair[1])
+            if not (np.isfinite(start) and np.isfinite(end)) or end < start:
+                raise ValueError(f"contact of '{bone}' has a bad frame range {pair!r}")
+            out.append(Contact(str(bone), start, end, "set"))
+    return out
+
+
+def weights(frames: np.ndarray, contacts: list[Contact], blend: float,
+            blends: list[tuple[float, float]] | None = None) -> np.ndarray:
+    """How much a contact holds at each frame: 1 during it, easing to 0 over `blend` frames outside it (or over
+    each contact's own (in, out) frames in `blends`)."""
+    w = np.zeros(len(frames))
+    for k, c in enumerate(contacts):
+        inside = (frames >= c.start - 1e-6) & (frames <= c.end + 1e-6)
+        w[inside] = 1.0
+        ease_in, ease_out = blends[k] if blends is not None else (blend, blend)
+        for x, length in (((c.start - frames), ease_in), ((frames - c.end), ease_out)):
+            if length <= 0:
+                continue
+            x = x / length
+            ramp = (x > 0) & (x < 1)
+            s = 1.0 - x[ramp]
+            w[ramp] = np.maximum(w[ramp], s * s * (3 - 2 * s))  # smoothstep: no kink where it joins
+    return w

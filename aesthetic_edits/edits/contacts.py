@@ -1,0 +1,488 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Contacts: planted feet (and hands the user pins) keep where the unedited motion had them, through every edit.
+
+The paper leaves end-effector constraints to future work; this movement property runs after every other edit
+(stage 90). It compares the edited tracks with the tracks as they were read (`Track.original()`): during each
+contact the end effector follows its original world position and orientation, frame by frame. The limb's two bones
+are solved with two-bone IK in the limb's own swivel plane, then the end bone's local rotation restores its world
+orientation (and a toe its original local rotation). Outside a contact the solve eases out over `blend` frames, so
+the edit itself takes over without a pop. When a leg cannot reach, the hips (the root's location) come down just
+enough, eased in and out the same way. Rigify IK controls (`foot_ik.L`) are moved instead of FK bones.
+
+Only limbs whose contacts the edits disturbed are touched, so a neutral edit, or one on the arms only, leaves the
+legs bit-identical. Keys are moved where they are: on keyed motion the contact holds at the keys inside it, and
+Blender's interpolation between keys follows (not guaranteed between keys).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import rotations as rot
+from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains,
+                        foot_signals, parse_user_contacts, sample_frames, weights)
+from ..hierarchy import Target
+from ..kinematics import pose_matrices
+from ..limbs import find_arm_chains
+from ..properties import EditReport, MovementProperty, Parameter
+from ..representation import Script, UnderlyingRepresentation
+from ..tracks import Track
+from ._common import rotations_into
+
+MAX_BLEND_SECONDS = 0.5  # the longest ease in or out of a contact
+EASE_RATE = np.radians(3.0)  # the most an ease adds to a joint's turn per frame, where there is room for it
+REACH = 1.0 - 1e-3  # a leg is solved to at most this fraction of full stretch (a locked knee cannot turn)
+_SAME = 1e-7  # relative to the limb's length, and radians: below this an edit did not disturb a contact
+
+
+class Contacts(MovementProperty):
+    name = "contacts"
+    stage = 90  # after every other edit
+    description = "Keep planted feet (and user-set contacts) where the unedited motion had them"
+    parameters = (
+        Parameter("feet", True, description="Find foot contacts automatically (low and slow)"),
+        Parameter("user", None, description="Contacts set by the user: {bone: [[first, last frame], ...]}"),
+        Parameter("blend", 4.0, minimum=0.0, maximum=100.0, description="Frames to ease in and out of a contact"),
+        Parameter("lower_hips", True, description="Lower the hips where a leg cannot reach its contact"),
+    )
+
+    def apply(self, script: Script, target: Target) -> EditReport:
+        report = EditReport(self.name)
+        for action in script.actions:
+            rep = action.representation
+            if not any(t.keys_changed() for t in rep.tracks):
+                continue  # nothing was edited, so nothing can have been disturbed
+            original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps,
+                                                rep.limits)
+            moved = _keep(rep, original, self, report)
+            report.tracks_changed += len(moved)
+            if target.bones is not None:
+                outside = sorted({b for b in moved if b not in target.bones})
+                if outside:
+                    report.notes.append("contacts moved bones outside the selection: " + ", ".join(outside))
+        return report
+
+
+def chains_and_contacts(rep: UnderlyingRepresentation, original: UnderlyingRepresentation, feet: bool,
+                        user: dict | None, report: EditReport | None = None):
+    """The limbs to hold and their contacts: [(LimbChain or IkControl, [Contact, ...])]."""
+    sk = rep.skeleton
+    animated = set(rep.animated_bones())
+    legs = [c for c in find_leg_chains(sk) if rep.rotation_track(c.upper) and rep.rotation_track(c.lower)]
+    controls = [c for c in find_ik_controls(sk, animated) if _ik_tracks(rep, c.bone)]
+    arms = [LimbChain(a.side, a.upper, a.fore, a.hand, kind="arm") for a in find_arm_chains(sk)
+            if a.hand and rep.rotation_track(a.upper) and rep.rotation_track(a.fore)]
+    out: list = []
+    found: list[Contact] = []
+    if feet:
+        ik_sides = {c.side for c in controls}
+        fk_legs = [c for c in legs if c.side not in ik_sides]
+        if fk_legs:
+            found += detect_foot_contacts(original, fk_legs)
+        if controls:
+            found += _ik_contacts(original, controls, legs)
+    set_by_user = parse_user_contacts(user)
+    limbs = [c for c in controls] + [c for c in legs if c.side not in {k.side for k in controls}] + arms
+    for contact in set_by_user:
+        if not any(_effector(limb) == contact.bone or getattr(limb, "toe", None) == contact.bone for limb in limbs):
+            if report is not None:
+                report.notes.append(f"no limb ends at '{contact.bone}': its contact was left out")
+    for limb in limbs:
+        mine = [c for c in found + set_by_user if c.bone in (_effector(limb), getattr(limb, "toe", None))]
+        if mine:
+            out.append((limb, mine))
+    return out
+
+
+def _effector(limb) -> str:
+    return limb.bone if isinstance(limb, IkControl) else limb.end
+
+
+def _ik_tracks(rep: UnderlyingRepresentation, bone: str):
+    loc = rep.track_for(bone, "location")
+    r = rep.rotation_track(bone)
+    if loc is None or loc.dof.components != (0, 1, 2):
+        return None
+    return loc, r
+
+
+def _ik_contacts(original: UnderlyingRepresentation, controls: list[IkControl], legs: list[LimbChain]):
+    """Contacts of IK-keyed feet, found on the controls themselves (the FK bones do not move)."""
+    by_side = {leg.side: leg for leg in legs}
+    stand_ins = []
+    for c in controls:
+        leg = by_side.get(c.side)
+        sk = original.skeleton
+        upper = leg.upper if leg else (sk.ancestors(c.bone)[-1] if sk.ancestors(c.bone) else c.bone)
+        stand_ins.append(LimbChain(c.side, upper, leg.lower if leg else upper, c.bone))
+    return detect_foot_contacts(original, stand_ins)
+
+
+# -- holding the limbs ---------------------------------------------------------------------------------------
+def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
+    limbs = chains_and_contacts(rep, original, bool(edit["feet"]), edit["user"], report)
+    blend = float(edit["blend"])
+    moved: set[str] = set()
+    disturbed = [(limb, cs) for limb, cs in limbs if _disturbed(rep, original, limb, cs)]
+    if not disturbed:
+        return moved
+    legs = [(limb, cs) for limb, cs in disturbed if isinstance(limb, LimbChain) and limb.kind == "leg"]
+    if legs and edit["lower_hips"]:
+        moved |= _lower_hips(rep, original, legs, blend, report)
+    for limb, cs in disturbed:
+        if isinstance(limb, IkControl):
+            moved |= _hold_control(rep, original, limb, cs, blend)
+        else:
+            moved |= _hold_chain(rep, original, limb, cs, blend, report)
+    return moved
+
+
+def _contact_frames(rep, contacts: list[Contact]) -> np.ndarray:
+    frames = [np.arange(np.ceil(c.start), np.floor(c.end) + 1) for c in contacts]
+    return np.unique(np.concatenate(frames)) if frames else np.zeros(0)
+
+
+def _disturbed(rep, original, limb, contacts) -> bool:
+    """Did the edits move the end effector anywhere during its contacts?"""
+    bone = _effector(limb)
+    frames = _contact_frames(rep, contacts)
+    if len(frames) == 0:
+        return False
+    a = pose_matrices(rep, [bone], frames)[bone]
+    b = pose_matrices(original, [bone], frames)[bone]
+    size = max(float(np.ptp(rep.skeleton.rest[:, :3, 3], axis=0).max()), 1e-9)
+    return bool(np.abs(a[:, :3, 3] - b[:, :3, 3]).max() > _SAME * size or np.abs(a[:, :3, :3] - b[:, :3, :3]).max()
+                > _SAME)
+
+
+def _goal(rep, original, bone: str, times: np.ndarray, w: np.ndarray):
+    """Where the end effector should be: its edited pose eased towards its original one by the weights."""
+    now = pose_matrices(rep, [bone], times)[bone]
+    was = pose_matrices(original, [bone], times)[bone]
+    pos = now[:, :3, 3] + w[:, None] * (was[:, :3, 3] - now[:, :3, 3])
+    q_now = rot.matrix_to_quat(_orthonormal(now[:, :3, :3]))
+    q_was = rot.quat_match_sign(rot.matrix_to_quat(_orthonormal(was[:, :3, :3])), q_now)
+    return pos, rot.quat_to_matrix(rot.quat_slerp(q_now, q_was, w))
+
+
+def _orthonormal(m: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(m)
+    return u @ vt
+
+
+def _lower_hips(rep, original, legs, blend: float, report: EditReport) -> set[str]:
+    """Bring the root down along "up" where a leg cannot reach its contact, eased like the contacts."""
+    sk = rep.skeleton
+    chains = [limb for limb, _ in legs]
+    root = _root_mover(rep, chains)
+    frames = sample_frames(rep, None)
+    if len(frames) == 0:
+        return set()
+    up = foot_signals(original, chains, frames).up
+    drop = np.zeros(len(frames))
+    for limb, cs in legs:
+        sel = weights(frames, cs, 0.0) >= 1.0
+        if not sel.any():
+            continue
+        goal, _ = _goal(rep, original, limb.end, frames[sel], np.ones(int(sel.sum())))
+        m = pose_matrices(rep, [limb.upper, limb.lower, limb.end], frames[sel])
+        hip, knee, ankle = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
+        reach = (np.linalg.norm(knee - hip, axis=1) + np.linalg.norm(ankle - knee, axis=1)) * REACH
+        r = hip - goal
+        r_up = r @ up
+        r_side = np.linalg.norm(r - r_up[:, None] * up, axis=1)
+        need = np.where(np.linalg.norm(r, axis=1) > reach,
+                        r_up - np.sqrt(np.maximum(reach ** 2 - r_side ** 2, 0.0)), 0.0)
+        drop[sel] = np.maximum(drop[sel], need)
+    if not np.any(drop > 1e-4 * _leg_length(sk, chains[0])):
+        return set()
+    if root is None:
+        report.notes.append("a leg cannot reach its contact, and no animated root location can lower the hips")
+        return set()
+    drop = _ease(frames, drop, blend)
+    track = rep.track_for(root, "location")
+    t = track.times
+    x = np.interp(t, frames, drop)
+    parent = sk.parent(root)
+    if parent is None:
+        basis_rot = np.broadcast_to(sk.rest[sk.index(root), :3, :3], (len(t), 3, 3))
+    else:
+        pm = pose_matrices(rep, [parent], t)[parent]
+        basis_rot = (pm @ (np.linalg.inv(sk.rest[sk.index(parent)]) @ sk.rest[sk.index(root)]))[:, :3, :3]
+    delta = np.einsum("nji,nj->ni", basis_rot, -x[:, None] * up)  # world offset into the location's frame
+    changed = np.abs(delta).max(axis=1) > 0
+    if not changed.any():
+        return set()
+    track.values[changed] += delta[changed]
+    track.handle_left[changed, :, 1] += delta[changed]
+    track.handle_right[changed, :, 1] += delta[changed]
+    report.notes.append(f"hips lowered by up to {drop.max() / max(_leg_length(sk, chains[0]), 1e-9):.1%} of a "
+                        "leg's length where a leg could not reach its contact")
+    return {root}
+
+
+def _ease(frames: np.ndarray, x: np.ndarray, blend: float) -> np.ndarray:
+    """A running maximum spread over `blend` frames each side with a smooth falloff, so corrections never pop."""
+    if blend <= 0:
+        return x
+    out = x.copy()
+    for k in range(1, int(np.ceil(blend)) + 1):
+        s = 1.0 - k / (blend + 1.0)
+        f = s * s * (3 - 2 * s)
+        out[k:] = np.maximum(out[k:], f * x[:-k])
+        out[:-k] = np.maximum(out[:-k], f * x[k:])
+    return out
+
+
+def _leg_length(sk, chain: LimbChain) -> float:
+    return float(sk.lengths[sk.index(chain.upper)] + sk.lengths[sk.index(chain.lower)])
+
+
+def _root_mover(rep, chains) -> str | None:
+    """The topmost ancestor of the legs with an animated location: what lowers the hips."""
+    sk = rep.skeleton
+    ancestors = sk.ancestors(chains[0].upper)
+    for bone in reversed(ancestors):
+        track = rep.track_for(bone, "location")
+        if track is not None and track.dof.components == (0, 1, 2) and all(bone in sk.ancestors(c.upper)
+                                                                            for c in chains):
+            return bone
+    return None
+
+
+def _write_rotations(track: Track, rows: np.ndarray, q: np.ndarray) -> bool:
+    if len(rows) == 0:
+        return False
+    before = track.values[rows]
+    new = rotations_into(track, rows, q)
+    if np.array_equal(new, before):
+        return False
+    delta = new - before
+    track.values[rows] = new
+    track.handle_left[rows, :, 1] += delta
+    track.handle_right[rows, :, 1] += delta
+    return True
+
+
+def _fill_gaps(track: Track, contacts) -> None:
+    """On dense motion (a key on every frame) an earlier edit may have moved the keys off the frames (a succession
+    delays each joint by its own fraction of a frame) or opened gaps (its delayed start): whole frames inside
+    contacts without a key of their own get one (a copy of the key before, then set by the solve), so the whole leg
+    is solved on the same frames and the contact holds on every frame. They are not pose keys."""
+    if not track.dense or len(track.times) < 2:
+        return
+    frames = np.unique(np.concatenate([np.arange(np.ceil(c.start), np.floor(c.end) + 1) for c in contacts]))
+    if len(frames) and frames[0] < track.times[0] - 0.5:
+        # Before the first key (held by constant extrapolation): the first key moves to the contact's first frame
+        # and a copy of it stays where it was.
+        shift = frames[0] - track.times[0]
+        first = float(track.times[0])
+        track.times[0] = frames[0]
+        track.handle_left[0, :, 0] += shift
+        track.handle_right[0, :, 0] += shift
+        pose_keys, segments = track.pose_keys.copy(), track.segment_pose
+        track.insert_keys(np.array([0]), np.array([first]))
+        track.pose_keys, track.segment_pose = np.where(pose_keys > 0, pose_keys + 1, 0), segments
+        track.interpolation[0] = track.interpolation[1]
+    for _ in range(64):
+        near = np.searchsorted(track.times, frames)
+        gap = np.minimum(np.abs(track.times[np.clip(near, 0, len(track.times) - 1)] - frames),
+                         np.abs(track.times[np.clip(near - 1, 0, None)] - frames))
+        want = frames[gap > 0.05]
+        if len(want) == 0:
+            return
+        after = np.searchsorted(track.times, want) - 1
+        after, first = np.unique(after, return_index=True)  # one new key per key each round
+        pose_keys, segments = track.pose_keys.copy(), track.segment_pose
+        positions = track.insert_keys(after, want[first])
+        old = np.flatnonzero(~np.isin(np.arange(len(track.times)), positions))
+        track.pose_keys, track.segment_pose = old[pose_keys], segments
+        track.interpolation[positions] = track.interpolation[positions - 1]
+
+
+def _hold_chain(rep, original, limb: LimbChain, contacts, blend: float, report: EditReport) -> set[str]:
+    """Two-bone IK in the swivel plane onto the original end effector, then the end bone's orientation, at every
+    key the contacts weigh on; in the blend frames the local rotations ease from the edit's to the solved ones
+    (joint space: a nearly straight knee does not snap, as it would if the target were eased instead)."""
+    tracks = {b: rep.rotation_track(b) for b in limb.bones}
+    for track in tracks.values():
+        if track is not None:
+            _fill_gaps(track, contacts)
+    times = np.unique(np.concatenate([tracks[b].times for b in limb.bones if tracks[b] is not None]))
+    longest = MAX_BLEND_SECONDS * rep.fps
+    sel = weights(times, contacts, max(blend, longest)) > 0
+    if not sel.any():
+        return set()
+    T = times[sel]
+    solved, missed = _solve_chain(rep, original, limb, T)
+    # How far the edit is from the solve at each key: each ease is long enough to spread that gap at EASE_RATE per
+    # frame (at least `blend` frames, at most MAX_BLEND_SECONDS, and never more than half the way to the limb's
+    # next contact).
+    gap = np.zeros(len(T))
+    for bone, q in solved.items():
+        track = tracks.get(bone)
+        if track is None:
+            continue
+        now = rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(T), track.dof.rotation_mode))
+        gap = np.maximum(gap, 2 * np.arccos(np.clip(np.abs(np.sum(now * q, axis=1)), 0, 1)))
+    W = weights(T, contacts, 0.0, _ease_lengths(T, gap, contacts, blend, longest))
+    missed &= W >= 1.0
+    moved = set()
+    for bone, q in solved.items():
+        track = tracks.get(bone)
+        if track is None:
+            if bone == limb.end:
+                report.notes.append(f"'{bone}' has no rotation keys: its orientation was not kept")
+            continue
+        rows = np.flatnonzero(np.isin(track.times, T))
+        at = np.searchsorted(T, track.times[rows])
+        keep = W[at] > 0
+        rows, at = rows[keep], at[keep]
+        now = rot.quat_normalize(rot.quat_from_rotation_mode(track.values[rows], track.dof.rotation_mode))
+        q = rot.quat_slerp(now, rot.quat_match_sign(q[at], now), W[at])
+        if _write_rotations(track, rows, q):
+            moved.add(bone)
+    if missed.any():
+        report.notes.append(f"{limb.end}: contact not kept at {int(missed.sum())} key(s): the limb cannot reach")
+    return moved
+
+
+def _ease_lengths(T, gap, contacts, blend: float, longest: float) -> list[tuple[float, float]]:
+    spans = sorted((c.start, c.end) for c in contacts)
+    out = []
+    for c in contacts:
+        before = [e for s, e in spans if e < c.start]
+        after = [s for s, e in spans if s > c.end]
+        room_in = (c.start - max(before)) / 2 if before else longest
+        room_out = (min(after) - c.end) / 2 if after else longest
+        lengths = []
+        for edge, room, side in ((c.start, room_in, -1.0), (c.end, room_out, 1.0)):
+            reach = max(min(room, longest), blend)
+            near = (side * (T - edge) >= -1.0) & (side * (T - edge) <= reach)
+            spread = float(gap[near].max()) / EASE_RATE * 1.5 if near.any() else 0.0  # smoothstep's peak slope
+            lengths.append(float(np.clip(max(blend, spread), 0.0, max(min(room, longest), min(blend, room)))))
+        out.append(tuple(lengths))
+    return out
+
+
+def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray):
+    """Local rotations putting the end effector at its original world position and orientation at times T, and
+    where the limb cannot reach."""
+    goal_pos, goal_rot = _goal(rep, original, limb.end, T, np.ones(len(T)))
+    m = pose_matrices(rep, list(limb.bones), T)
+    H, K, A = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
+    R_u, R_l = _orthonormal(m[limb.upper][:, :3, :3]), _orthonormal(m[limb.lower][:, :3, :3])
+    a, b = np.linalg.norm(K - H, axis=1), np.linalg.norm(A - K, axis=1)
+    d = np.linalg.norm(goal_pos - H, axis=1)
+    lo, hi = np.abs(a - b) * (1 + 1e-3) + 1e-9, (a + b) * REACH
+    missed = d > hi * (1 + 1e-3)
+    d = np.clip(d, lo, hi)
+    to_u, to_e = H - K, A - K
+    normal = _bend_axes(R_u, np.cross(to_u, to_e), a * b, to_e, usual_bend_axis(original, limb))
+    # The bend now, signed about that axis (negative: bent backwards), and the bend that reaches the goal.
+    now = np.arctan2(np.einsum("ij,ij->i", np.cross(to_u, to_e), normal), np.einsum("ij,ij->i", to_u, to_e))
+    cos_new = np.clip((a * a + b * b - d * d) / np.maximum(2 * a * b, 1e-12), -1, 1)
+    bend = rot.quat_to_matrix(rot.quat_exp(normal * (np.arccos(cos_new) - now)[:, None]))
+    A_bent = K + np.einsum("nij,nj->ni", bend, A - K)
+    align = rot.quat_to_matrix(rot.quat_between(A_bent - H, goal_pos - H))
+    new_world = {limb.upper: align @ R_u, limb.lower: align @ bend @ R_l, limb.end: goal_rot}
+    return _locals(rep, original, limb, T, new_world), missed
+
+
+def _locals(rep, original, limb: LimbChain, T, new_world: dict) -> dict[str, np.ndarray]:
+    """Local rotations (quaternions) that give the chain bones their new world rotations, walking the parent chain
+    (helper bones in between, like Rigify's MCH bones, keep their own rotations). A toe takes its original local
+    rotation, so it has its original orientation too."""
+    sk = rep.skeleton
+    order = [limb.end]
+    while order[-1] != limb.upper:
+        order.append(sk.parent(order[-1]))
+    order.reverse()
+    parent_of_upper = sk.parent(limb.upper)
+    world = {}
+    if parent_of_upper is not None:
+        world[parent_of_upper] = _orthonormal(pose_matrices(rep, [parent_of_upper], T)[parent_of_upper][:, :3, :3])
+    out = {}
+    for bone in order:
+        p = sk.parent(bone)
+        rel = (np.linalg.inv(sk.rest[sk.index(p)]) @ sk.rest[sk.index(bone)]) if p is not None else sk.rest[
+            sk.index(bone)]
+        base = (world[p] if p is not None else np.eye(3)) @ _orthonormal(rel[:3, :3])
+        if bone in new_world:
+            world[bone] = new_world[bone]
+            out[bone] = rot.matrix_to_quat(np.einsum("nji,njk->nik", base, new_world[bone]))
+        else:
+            track = rep.rotation_track(bone)
+            own = np.eye(3) if track is None else rot.quat_to_matrix(rot.quat_normalize(
+                rot.quat_from_rotation_mode(track.value_at(T), track.dof.rotation_mode)))
+            world[bone] = base @ own
+    was = original.rotation_track(limb.toe) if limb.toe else None
+    if was is not None:
+        out[limb.toe] = rot.quat_normalize(rot.quat_from_rotation_mode(was.value_at(T), was.dof.rotation_mode))
+    return out
+
+
+def usual_bend_axis(rep: UnderlyingRepresentation, limb: LimbChain) -> np.ndarray:
+    """The way the knee (or elbow) bends in this motion, in the upper bone's own frame: the mean normal of the
+    limb's plane over the frames where it is clearly bent (the bone's X axis if it never is)."""
+    frames = sample_frames(rep, None)
+    m = pose_matrices(rep, [limb.upper, limb.lower, limb.end], frames)
+    H, K, A = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
+    cross = np.cross(H - K, A - K)
+    scale = np.linalg.norm(H - K, axis=1) * np.linalg.norm(A - K, axis=1)
+    bent = np.linalg.norm(cross, axis=1) > 0.17 * np.maximum(scale, 1e-12)  # bent by more than 10 degrees
+    if not bent.any():
+        return np.array([1.0, 0.0, 0.0])
+    normal = cross[bent] / np.linalg.norm(cross[bent], axis=1)[:, None]
+    local = np.einsum("nji,nj->ni", _orthonormal(m[limb.upper][bent][:, :3, :3]), normal).mean(axis=0)
+    n = np.linalg.norm(local)
+    return local / n if n > 1e-6 else np.array([1.0, 0.0, 0.0])
+
+
+def _bend_axes(R_u: np.ndarray, cross: np.ndarray, scale: np.ndarray, lower: np.ndarray,
+               usual: np.ndarray) -> np.ndarray:
+    """The knee's (or elbow's) bend axis at each key: the limb plane's normal where the limb is clearly bent the
+    usual way; where it is nearly straight, or bent backwards (an edit can push a straight knee past straight),
+    the motion's usual axis, in the upper bone's frame, square to the lower bone."""
+    strength = np.linalg.norm(cross, axis=1) / np.maximum(scale, 1e-12)
+    normal = cross / np.maximum(np.linalg.norm(cross, axis=1), 1e-12)[:, None]
+    world = np.einsum("nij,j->ni", R_u, usual)
+    along = lower / np.maximum(np.linalg.norm(lower, axis=1), 1e-12)[:, None]
+    world = world - along * np.einsum("ij,ij->i", world, along)[:, None]
+    world /= np.maximum(np.linalg.norm(world, axis=1), 1e-12)[:, None]
+    plane = (strength > 0.05) & (np.einsum("ij,ij->i", normal, world) > 0)
+    return np.where(plane[:, None], normal, world)
+
+
+def _hold_control(rep, original, control: IkControl, contacts, blend: float) -> set[str]:
+    """An IK control takes its eased original armature-space matrix: new local = (parent frame)^-1 @ goal."""
+    sk = rep.skeleton
+    loc, r = _ik_tracks(rep, control.bone)
+    moved = set()
+    parent = sk.parent(control.bone)
+    rest = sk.rest[sk.index(control.bone)]
+    rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ rest if parent is not None else rest
+    for track in (loc, r):
+        if track is None:
+            continue
+        w = weights(track.times, contacts, blend)
+        rows = np.flatnonzero(w > 0)
+        if len(rows) == 0:
+            continue
+        T = track.times[rows]
+        pos, R = _goal(rep, original, control.bone, T, w[rows])
+        base = (pose_matrices(rep, [parent], T)[parent] if parent is not None else np.eye(4)) @ rel
+        goal = np.tile(np.eye(4), (len(T), 1, 1))
+        goal[:, :3, :3], goal[:, :3, 3] = R, pos
+        basis = np.linalg.inv(base) @ goal
+        if track is loc:
+            # The basis is translation(location) @ rotation: the location is the basis's own translation.
+            delta = basis[:, :3, 3] - track.values[rows]
+            if np.abs(delta).max() > 0:
+                track.values[rows] += delta
+                track.handle_left[rows, :, 1] += delta
+                track.handle_right[rows, :, 1] += delta
+                moved.add(control.bone)
+        elif _write_rotations(track, rows, rot.matrix_to_quat(_orthonormal(basis[:, :3, :3]))):
+            moved.add(control.bone)
+    return moved
