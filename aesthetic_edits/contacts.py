@@ -259,3 +259,19 @@ def weights(frames: np.ndarray, contacts: list[Contact], blend: float,
             s = 1.0 - x[ramp]
             w[ramp] = np.maximum(w[ramp], s * s * (3 - 2 * s))  # smoothstep: no kink where it joins
     return w
+
+
+def slide(positions: np.ndarray, frames: np.ndarray, contacts: list[Contact], up: np.ndarray) -> float:
+    """How far the end effectors travel sideways (along the floor) during the contacts: the sum over contacts of
+    the horizontal path length of `positions[bone]` ((n, 3) at `frames`) between the contact's first and last
+    frame. What a planted foot should not do more than the original did."""
+    total = 0.0
+    for c in contacts:
+        sel = (frames >= c.start - 1e-6) & (frames <= c.end + 1e-6)
+        p = positions[c.bone][sel]
+        if len(p) < 2:
+            continue
+        d = np.diff(p, axis=0)
+        d -= np.outer(d @ up, up)
+        total += float(np.linalg.norm(d, axis=1).sum())
+    return total

@@ -64,6 +64,9 @@ def head_distance(matrices: np.ndarray, a: int, b: int) -> np.ndarray:
 
 
 def call(bpy, op, obj, **props):
+    """Run an edit operator on every bone. These tests measure each edit's own definition, so contacts are off
+    unless a test asks for them (tests/test_contacts.py measures them)."""
+    props.setdefault("contacts", False)
     bpy.context.view_layer.objects.active = obj
     with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
         result = getattr(bpy.ops.aesthetic, op)(only_selected=False, **props)

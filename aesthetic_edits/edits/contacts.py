@@ -264,15 +264,12 @@ def _write_rotations(track: Track, rows: np.ndarray, q: np.ndarray) -> bool:
     return True
 
 
-def _fill_gaps(track: Track, contacts) -> None:
-    """On dense motion (a key on every frame) an earlier edit may have moved the keys off the frames (a succession
-    delays each joint by its own fraction of a frame) or opened gaps (its delayed start): whole frames inside
-    contacts without a key of their own get one (a copy of the key before, then set by the solve), so the whole leg
-    is solved on the same frames and the contact holds on every frame. They are not pose keys."""
-    if not track.dense or len(track.times) < 2:
+def _fill_gaps(track: Track, frames: np.ndarray, tolerance: float) -> None:
+    """Keys at `frames` (inside contacts) where the track has none within `tolerance`: copies of the key before,
+    then set by the solve. They are not pose keys (the edit structure stays as it was)."""
+    if len(track.times) < 1 or len(frames) == 0:
         return
-    frames = np.unique(np.concatenate([np.arange(np.ceil(c.start), np.floor(c.end) + 1) for c in contacts]))
-    if len(frames) and frames[0] < track.times[0] - 0.5:
+    if frames[0] < track.times[0] - tolerance:
         # Before the first key (held by constant extrapolation): the first key moves to the contact's first frame
         # and a copy of it stays where it was.
         shift = frames[0] - track.times[0]
@@ -288,7 +285,7 @@ def _fill_gaps(track: Track, contacts) -> None:
         near = np.searchsorted(track.times, frames)
         gap = np.minimum(np.abs(track.times[np.clip(near, 0, len(track.times) - 1)] - frames),
                          np.abs(track.times[np.clip(near - 1, 0, None)] - frames))
-        want = frames[gap > 0.05]
+        want = frames[gap > tolerance]
         if len(want) == 0:
             return
         after = np.searchsorted(track.times, want) - 1
@@ -300,14 +297,29 @@ def _fill_gaps(track: Track, contacts) -> None:
         track.interpolation[positions] = track.interpolation[positions - 1]
 
 
+def _align_keys(tracks: list[Track], contacts) -> None:
+    """Key the whole limb on the same frames inside its contacts, so it is solved as one. An earlier edit may have
+    moved the joints' keys apart (a succession delays each joint by its own fraction of a frame) or opened gaps
+    (its delayed start). Dense motion (a key on every frame) gets a key on every whole frame of its contacts;
+    keyed motion gets each joint's keys on the other joints' key frames there (no more)."""
+    spans = [(np.ceil(c.start - 1e-6), np.floor(c.end + 1e-6)) for c in contacts]
+    whole = np.unique(np.concatenate([np.arange(a, b + 1) for a, b in spans])) if spans else np.zeros(0)
+    inside = [t.times[np.any([(t.times >= a - 1e-6) & (t.times <= b + 1e-6) for a, b in spans], axis=0)]
+              for t in tracks] if spans else []
+    shared = np.unique(np.concatenate(inside)) if inside else np.zeros(0)
+    for track in tracks:
+        if track.dense:
+            _fill_gaps(track, whole, 0.05)
+        else:
+            _fill_gaps(track, shared, 1e-3)
+
+
 def _hold_chain(rep, original, limb: LimbChain, contacts, blend: float, report: EditReport) -> set[str]:
     """Two-bone IK in the swivel plane onto the original end effector, then the end bone's orientation, at every
     key the contacts weigh on; in the blend frames the local rotations ease from the edit's to the solved ones
     (joint space: a nearly straight knee does not snap, as it would if the target were eased instead)."""
     tracks = {b: rep.rotation_track(b) for b in limb.bones}
-    for track in tracks.values():
-        if track is not None:
-            _fill_gaps(track, contacts)
+    _align_keys([t for t in tracks.values() if t is not None], contacts)
     times = np.unique(np.concatenate([tracks[b].times for b in limb.bones if tracks[b] is not None]))
     longest = MAX_BLEND_SECONDS * rep.fps
     sel = weights(times, contacts, max(blend, longest)) > 0

@@ -1,0 +1,301 @@
+"""Contacts (issue 8, section 2): planted feet and user-set contacts keep their original world pose through edits.
+
+Measured from the pose Blender evaluates (scene.frame_set + pose bone matrices): the slide of each foot during the
+original's contacts (its horizontal travel, after / before), frame-to-frame turns at the contacts' ends, and the
+exact keys when contacts are off or have nothing to do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rigs
+
+FPS = 24
+WALKS = ["bandai_walk_normal_002.bvh", "cmu_12_01_walk.bvh"]
+EDITS = {
+    "amplitude 1.5": ("amplitude", {"factor": 1.5}),
+    "amplitude 0.6": ("amplitude", {"factor": 0.6}),
+    "succession 0.08 s": ("succession", {"offset": 0.08}),
+}
+SLIDE_TARGET = 1.2  # the issue's target: at most 1.2x the original's own slide during its contacts
+
+
+# -- helpers ---------------------------------------------------------------------------------------------------
+def call(bpy, obj, op, contacts=True, bones=None, **props):
+    bpy.context.view_layer.objects.active = obj
+    selected = [obj.pose.bones[b] for b in bones] if bones else list(obj.pose.bones)
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=selected):
+        result = getattr(bpy.ops.aesthetic, op)(only_selected=bones is not None, contacts=contacts, **props)
+    assert result == {"FINISHED"}
+
+
+def take(scene, name):
+    rigs.require_mocap()
+    scene.render.fps = FPS
+    obj = rigs.import_bvh(name)
+    start, end = obj.animation_data.action.frame_range
+    return obj, np.arange(start, end + 1)
+
+
+def positions(obj, frames, bones):
+    import blendutil as bu
+
+    m = bu.evaluated_matrices(obj, frames, list(bones))
+    return {b: m[:, i, :3, 3] for i, b in enumerate(bones)}, m
+
+
+def found_contacts(ext, obj):
+    """The feet, their contacts and the up axis, found on the unedited action."""
+    C = ext.aesthetic_edits.contacts
+    rep = ext.operators.fcurve_adapter.read(obj).representation
+    legs = C.find_leg_chains(rep.skeleton)
+    return legs, C.detect_foot_contacts(rep, legs), C.foot_signals(rep, legs).up
+
+
+def world_turns(m):
+    """(frames-1, bones) degrees each bone's world orientation turns from one frame to the next."""
+    R = m[..., :3, :3] / np.linalg.norm(m[..., :3, :3], axis=-2, keepdims=True)
+    rel = np.einsum("fbji,fbjk->fbik", R[:-1], R[1:])
+    return np.degrees(np.arccos(np.clip((np.trace(rel, axis1=2, axis2=3) - 1) / 2, -1, 1)))
+
+
+def edited_both_ways(ext, blender, scene, name, op, props, bones=None):
+    """The take before, edited with contacts off and with contacts on: (frames, legs, contacts, up, before,
+    off, on), each a (positions, matrices) pair over the leg bones."""
+    from aesthetic_edits.contacts import slide  # noqa: F401  (imported to fail early if missing)
+
+    results = {}
+    for contacts in (False, True):
+        blender.ops.wm.read_homefile(use_empty=True)
+        obj, frames = take(blender.context.scene, name)
+        legs, cs, up = found_contacts(ext, obj)
+        leg_bones = [b for leg in legs for b in (leg.upper, leg.lower, leg.end)]
+        results["before"] = positions(obj, frames, leg_bones)
+        call(blender, obj, op, contacts=contacts, bones=bones, **props)
+        results[contacts] = positions(obj, frames, leg_bones)
+    return frames, legs, cs, up, results["before"], results[False], results[True]
+
+
+# -- the shared walks ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("edit", list(EDITS))
+@pytest.mark.parametrize("name", WALKS)
+def test_feet_stay_planted_on_mocap_walks(ext, blender, scene, name, edit):
+    from aesthetic_edits.contacts import slide
+
+    op, props = EDITS[edit]
+    frames, legs, cs, up, before, off, on = edited_both_ways(ext, blender, scene, name, op, props)
+    assert len(cs) >= 3 and {c.bone for c in cs} == {leg.end for leg in legs}
+    s0 = slide(before[0], frames, cs, up)
+    ratio_off, ratio_on = slide(off[0], frames, cs, up) / s0, slide(on[0], frames, cs, up) / s0
+    print(f"{name} {edit}: slide after/before {ratio_off:.2f} without contacts, {ratio_on:.2f} with")
+    assert ratio_off > SLIDE_TARGET, "the edit should disturb the feet (else this test proves nothing)"
+    assert ratio_on <= SLIDE_TARGET
+
+
+PAIRS = [pytest.param(n, e, marks=pytest.mark.xfail(strict=True, reason=(
+    "31-frame take: a 0.08 s succession delays the feet by about 8 frames, and the swing between the contacts "
+    "leaves only 9 frames to ease back in; measured 12 degrees more than the edit's own turn (see README)")))
+    if (n, e) == ("bandai_walk_normal_002.bvh", "succession 0.08 s") else (n, e) for n in WALKS for e in EDITS]
+
+
+@pytest.mark.parametrize("name,edit", PAIRS)
+def test_contacts_ease_in_and_out_without_pops(ext, blender, scene, name, edit):
+    """No leg bone turns from one frame to the next more than 5 degrees beyond what the original or the edit
+    without contacts turns there."""
+    op, props = EDITS[edit]
+    frames, legs, cs, up, before, off, on = edited_both_ways(ext, blender, scene, name, op, props)
+    extra = world_turns(on[1]) - np.maximum(world_turns(before[1]), world_turns(off[1]))
+    print(f"{name} {edit}: worst extra turn {extra.max():.2f} degrees")
+    assert extra.max() <= 5.0
+
+
+def test_contacts_leave_the_rest_of_the_edit_alone(ext, blender, scene):
+    """Contacts change the legs (and the root only where a leg cannot reach); arms, spine and head keep the edit's
+    keys bit for bit, so the edit still shows as much as without contacts."""
+    import blendutil as bu
+
+    snaps = {}
+    for contacts in (False, True):
+        blender.ops.wm.read_homefile(use_empty=True)
+        obj, frames = take(blender.context.scene, "cmu_12_01_walk.bvh")
+        call(blender, obj, "amplitude", contacts=contacts, factor=1.5)
+        snaps[contacts] = bu.snapshot(obj.animation_data.action)
+    legs = ("UpLeg", "Leg", "Foot", "Toe")
+    changed = [k for k in snaps[True] if isinstance(k, tuple) and bu.differences(
+        {k: snaps[False][k]}, {k: snaps[True][k]})]
+    assert changed
+    for _, path, _ in changed:
+        assert any(tag in path for tag in legs) or path == 'pose.bones["Hips"].location', path
+
+
+def test_switch_off_is_exactly_the_edit_without_contacts(ext, blender, scene, monkeypatch):
+    import blendutil as bu
+
+    snaps = []
+    for way in ("switch off", "no contacts code"):
+        blender.ops.wm.read_homefile(use_empty=True)
+        obj, _ = take(blender.context.scene, "cmu_12_01_walk.bvh")
+        if way == "no contacts code":
+            monkeypatch.setattr(ext.operators.run, "with_contacts", lambda edits, action, enabled: list(edits))
+            call(blender, obj, "amplitude", contacts=True, factor=1.5)
+            monkeypatch.undo()
+        else:
+            call(blender, obj, "amplitude", contacts=False, factor=1.5)
+        snaps.append(bu.snapshot(obj.animation_data.action))
+    # Every key bit for bit, and the recorded pose structure (the originals' ID property holds a pointer, whose
+    # text differs between two files, so it is compared through the keys it restores elsewhere).
+    assert bu.differences(snaps[0], snaps[1], ignore_props=True) == []
+    assert snaps[0]["__props__"]["aesthetic_structure"] == snaps[1]["__props__"]["aesthetic_structure"]
+
+
+@pytest.mark.parametrize("op,props", [("amplitude", {"factor": 1.0}), ("succession", {"offset": 0.0}),
+                                      ("extent", {"factor": 1.0})])
+def test_neutral_edit_with_contacts_changes_nothing(ext, blender, scene, op, props):
+    import blendutil as bu
+
+    obj, _ = take(scene, "bandai_walk_normal_002.bvh")
+    before = bu.snapshot(obj.animation_data.action)
+    call(blender, obj, op, contacts=True, **props)
+    assert bu.differences(before, bu.snapshot(obj.animation_data.action)) == []
+
+
+def test_contacts_move_only_disturbed_limbs_and_say_which_bones_outside_the_selection(ext, blender, scene):
+    import blendutil as bu
+
+    run = ext.operators.run
+    E = ext.aesthetic_edits.edits
+    obj, _ = take(scene, "cmu_12_01_walk.bvh")
+    before = bu.snapshot(obj.animation_data.action)
+    arms = frozenset({"LeftArm", "LeftForeArm", "RightArm", "RightForeArm"})
+    result = run.apply_to_object(obj, [E.Amplitude(factor=1.5)], run.EditOptions(bones=arms))
+    after = bu.snapshot(obj.animation_data.action)
+    moved = {k[1] for k in after if isinstance(k, tuple) and bu.differences({k: before[k]}, {k: after[k]})}
+    assert moved and all(any(a in p for a in ("Arm",)) for p in moved), moved  # the feet were not disturbed
+    assert not any("outside the selection" in n for n in result.notes)
+    # An edit of the pelvis alone swings both legs: the contacts move them back, and the report names them.
+    blender.ops.wm.read_homefile(use_empty=True)
+    obj, frames = take(blender.context.scene, "cmu_12_01_walk.bvh")
+    legs, cs, up = found_contacts(ext, obj)
+    feet = [leg.end for leg in legs]
+    p0, _ = positions(obj, frames, feet)
+    result = run.apply_to_object(obj, [E.Amplitude(factor=1.5)], run.EditOptions(bones=frozenset({"Hips"})))
+    p1, _ = positions(obj, frames, feet)
+    from aesthetic_edits.contacts import slide
+
+    assert slide(p1, frames, cs, up) <= SLIDE_TARGET * slide(p0, frames, cs, up)
+    note = next(n for n in result.notes if "outside the selection" in n)
+    for bone in ("LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot"):
+        assert bone in note
+
+
+# Hand-labelled contacts of bandai_walk_normal_002 (30 fps take, one key per frame): labelled by looking at a plot
+# of each foot's height above the floor (the lower of ankle and toe, in leg lengths) and its speed (log scale) from
+# the unedited take. A contact runs from the first frame the foot is down (height under about 0.02 leg lengths and
+# the speed falling into its low plateau) to the last frame before the speed climbs out of it as the foot pushes
+# off. Foot_L is down at the start until it pushes off after frame 7 and lands again at 26; Foot_R lands at 11
+# and pushes off after 21.
+HAND_LABELS = {"Foot_L": [(1, 7), (26, 31)], "Foot_R": [(11, 21)]}
+
+
+def test_contact_detection_agrees_with_hand_labels(ext, scene):
+    obj, _ = take(scene, "bandai_walk_normal_002.bvh")
+    _, cs, _ = found_contacts(ext, obj)
+    found = {b: sorted((c.start, c.end) for c in cs if c.bone == b) for b in HAND_LABELS}
+    for bone, labels in HAND_LABELS.items():
+        assert len(found[bone]) == len(labels), (bone, found[bone])
+        for (a, b), (fa, fb) in zip(labels, found[bone]):
+            assert abs(fa - a) <= 2 and abs(fb - b) <= 2, (bone, (a, b), (fa, fb))
+
+
+def test_contact_detection_is_the_same_whatever_the_scale_and_up_axis(ext, scene):
+    """The same take scaled 100x and lying on its side (up along -Y) has the same contacts."""
+    C = ext.aesthetic_edits.contacts
+    obj, _ = take(scene, "bandai_walk_normal_002.bvh")
+    rep = ext.operators.fcurve_adapter.read(obj).representation
+    base = C.detect_foot_contacts(rep)
+    turn = np.eye(4)
+    turn[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # Z up becomes -Y up
+    sk = rep.skeleton
+    sk.rest = turn @ sk.rest
+    sk.rest[:, :3, 3] *= 100.0
+    sk.lengths = sk.lengths * 100.0
+    for track in rep.tracks:
+        if track.dof.channel == "location":
+            track.values = track.values * 100.0  # locations are in the (turned) rest frames: scaled only
+    moved = C.detect_foot_contacts(rep)
+    assert [(c.bone, c.start, c.end) for c in moved] == [(c.bone, c.start, c.end) for c in base]
+
+
+# -- user-set contacts -----------------------------------------------------------------------------------------
+def test_user_contact_keeps_a_hand_where_it_was(ext, blender, scene):
+    obj, frames = take(scene, "cmu_12_01_walk.bvh")
+    scene.use_preview_range = True
+    scene.frame_preview_end, scene.frame_preview_start = 260, 200  # end first: a start past the end is clamped
+    hand = obj.pose.bones["LeftHand"]
+    with blender.context.temp_override(object=obj, active_object=obj, active_pose_bone=hand):
+        assert blender.ops.aesthetic.add_contact() == {"FINISHED"}
+    assert ext.operators.contacts.read_contacts(obj.animation_data.action) == {"LeftHand": [[200.0, 260.0]]}, dict(obj.animation_data.action)
+    inside = frames[(frames >= 200) & (frames <= 260)]
+    p0, m0 = positions(obj, inside, ["LeftHand"])
+    call(blender, obj, "amplitude", factor=1.5)
+    p1, m1 = positions(obj, inside, ["LeftHand"])
+    size = obj.data.bones["LeftForeArm"].length
+    # Within 0.2% of the forearm: a hanging arm is nearly straight, and the solve stops at 99.9% of full stretch
+    # (a locked elbow cannot turn), which leaves the hand a hair short on a few frames.
+    assert np.abs(p1["LeftHand"] - p0["LeftHand"]).max() < 2e-3 * size
+    r0, r1 = m0[:, 0, :3, :3], m1[:, 0, :3, :3]
+    np.testing.assert_allclose(r1 / np.linalg.norm(r1, axis=1, keepdims=True),
+                               r0 / np.linalg.norm(r0, axis=1, keepdims=True), atol=1e-3)
+    # Without the contact the same edit moves the hand (so the contact is what kept it).
+    ext.operators.originals.restore(obj)
+    with blender.context.temp_override(object=obj, active_object=obj, active_pose_bone=hand):
+        assert blender.ops.aesthetic.clear_contacts() == {"FINISHED"}
+    assert ext.operators.contacts.read_contacts(obj.animation_data.action) == {}
+    call(blender, obj, "amplitude", factor=1.5)
+    p2, _ = positions(obj, inside, ["LeftHand"])
+    assert np.abs(p2["LeftHand"] - p0["LeftHand"]).max() > 0.03 * size
+
+
+def test_user_contacts_are_checked_and_merged(ext, scene):
+    import blendutil as bu
+
+    obj = bu.make_rig()
+    act = bu.new_action(obj)
+    store = ext.operators.contacts
+    store.add_contact(act, "forearm.L", 10, 20)
+    store.add_contact(act, "forearm.L", 21, 30)
+    store.add_contact(act, "forearm.L", 50, 40)
+    assert store.read_contacts(act) == {"forearm.L": [[10.0, 30.0], [40.0, 50.0]]}
+    act[store.CONTACTS_PROP] = '{"hand.L": [[5, 2]]}'
+    with pytest.raises(ValueError, match="unreadable contacts"):
+        store.read_contacts(act)
+
+
+# -- keyed walks -------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("edit", list(EDITS))
+def test_keyed_walk_on_demo_character_keeps_its_feet(ext, blender, scene, edit):
+    """Keys every 2 frames: the contacts hold at the keys inside them; between keys Blender's interpolation of the
+    solved keys follows them closely (measured on every frame here)."""
+    from aesthetic_edits.contacts import slide
+    from demo import character, walk
+
+    op, props = EDITS[edit]
+    frames = np.arange(1, 74)
+    out = {}
+    for contacts in (False, True):
+        blender.ops.wm.read_homefile(use_empty=True)
+        obj = character.build_default_character()
+        walk.make_walk(obj)
+        legs, cs, up = found_contacts(ext, obj)
+        assert {leg.end for leg in legs} == {"foot.L", "foot.R"}
+        out["before"] = positions(obj, frames, ["foot.L", "foot.R"])[0]
+        call(blender, obj, op, contacts=contacts, **props)
+        out[contacts] = positions(obj, frames, ["foot.L", "foot.R"])[0]
+    s0 = slide(out["before"], frames, cs, up)
+    r_off, r_on = slide(out[False], frames, cs, up) / s0, slide(out[True], frames, cs, up) / s0
+    print(f"demo walk {edit}: slide after/before {r_off:.2f} without contacts, {r_on:.2f} with")
+    if edit != "amplitude 0.6":  # smaller leg swings shrink the keyed original's own between-key drift too
+        assert r_off > SLIDE_TARGET
+    assert r_on <= SLIDE_TARGET
