@@ -181,14 +181,16 @@ class FootSignals:
     leg_length: dict[str, float]
 
 
-def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: np.ndarray | None = None
-                 ) -> FootSignals:
-    """Height and speed of each foot over the take, from numpy FK over the tracks."""
+def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: np.ndarray | None = None,
+                 hips: dict[str, str] | None = None) -> FootSignals:
+    """Height and speed of each foot over the take, from numpy FK over the tracks. `hips` names, per foot, the
+    bone that carries the body (the thigh by default; Rigify's `torso` for IK-keyed feet)."""
     sk = rep.skeleton
     frames = sample_frames(rep, None) if frames is None else np.asarray(frames, dtype=np.float64)
-    bones = [b for leg in legs for b in (leg.upper, leg.end) + ((leg.toe,) if leg.toe else ())]
+    hip_of = {leg.end: (hips or {}).get(leg.end, leg.upper) for leg in legs}
+    bones = [b for leg in legs for b in (hip_of[leg.end], leg.end) + ((leg.toe,) if leg.toe else ())]
     mats = pose_matrices(rep, bones, frames)
-    hips = np.mean([mats[leg.upper][:, :3, 3] for leg in legs], axis=0)
+    hips = np.mean([mats[hip_of[leg.end]][:, :3, 3] for leg in legs], axis=0)
     rough = float(np.mean([sk.lengths[sk.index(leg.upper)] + sk.lengths[sk.index(leg.lower)] for leg in legs]))
     up = up_axis(hips, [mats[leg.end][:, :3, 3] for leg in legs], rough)
     heights, speeds, lengths = {}, {}, {}
@@ -214,12 +216,12 @@ def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: n
 
 
 def detect_foot_contacts(rep: UnderlyingRepresentation, legs: list[LimbChain] | None = None,
-                         frames: np.ndarray | None = None) -> list[Contact]:
+                         frames: np.ndarray | None = None, hips: dict[str, str] | None = None) -> list[Contact]:
     """The contacts of each foot over the take (frames inclusive)."""
     legs = find_leg_chains(rep.skeleton) if legs is None else legs
     if not legs:
         return []
-    s = foot_signals(rep, legs, frames)
+    s = foot_signals(rep, legs, frames, hips)
     min_frames = max(2, int(round(MIN_SECONDS * rep.fps)))
     out = []
     for leg in legs:

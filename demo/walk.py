@@ -35,36 +35,46 @@ def _leg(hip: np.ndarray, ankle: np.ndarray) -> tuple[float, float]:
     return phi - gamma, math.pi - interior
 
 
-def walk_poses(cycles: int = 3, frames_per_cycle: int = 24, step: float = 0.5, key_every: int = 2):
-    """[(frame, rotations)], [(frame, hips location)] and the frames each foot is planted: {bone: [(a, b), ...]}."""
+def schedule(cycles: int = 3, frames_per_cycle: int = 24, step: float = 0.5):
+    """The walk's plan: `at(frame)` gives the hips (y, z) and each foot's ankle (y, z) in world space, and the
+    frames each foot is planted, {"L": [(first, last), ...], "R": [...]} (clipped to the walk)."""
     speed = 2 * step / frames_per_cycle  # metres per frame
     stance = 0.6 * frames_per_cycle
-    keys, locs = [], []
     end = cycles * frames_per_cycle + 1
-    planted = {"foot.L": [], "foot.R": []}
-    for side, phase in (("foot.L", 0.0), ("foot.R", 0.5)):
-        for k in range(-1, cycles + 1):
-            a = 1 + (k + phase) * frames_per_cycle
-            planted[side].append((a, a + stance))
+    spans = {side: [(1 + (k + phase) * frames_per_cycle, 1 + (k + phase) * frames_per_cycle + stance)
+                    for k in range(-1, cycles + 1)] for side, phase in (("L", 0.0), ("R", 0.5))}
+
+    def at(frame: float):
+        hips = np.array([-speed * (frame - 1),
+                         HIPS_REST[1] - 0.11 + 0.012 * math.cos(4 * math.pi * (frame - 1) / frames_per_cycle)])
+        ankles = {}
+        for side, own in spans.items():
+            for i, (a, b) in enumerate(own):
+                y_at = -speed * ((a + b) / 2 - 1)  # the foot stands where the hips pass its stance's middle
+                if a <= frame <= b:
+                    ankles[side] = np.array([y_at, ANKLE_HEIGHT])
+                elif i + 1 < len(own) and b < frame < own[i + 1][0]:
+                    y_next = -speed * ((own[i + 1][0] + own[i + 1][1]) / 2 - 1)
+                    s = (frame - b) / (own[i + 1][0] - b)
+                    e = s * s * (3 - 2 * s)
+                    ankles[side] = np.array([y_at + (y_next - y_at) * e,
+                                             ANKLE_HEIGHT + 0.10 * math.sin(math.pi * s)])
+        return hips, ankles
+
+    planted = {side: [(max(a, 1.0), min(b, float(end))) for a, b in own if b >= 1 and a <= end]
+               for side, own in spans.items()}
+    return at, planted, end
+
+
+def walk_poses(cycles: int = 3, frames_per_cycle: int = 24, step: float = 0.5, key_every: int = 2):
+    """[(frame, rotations)], [(frame, hips location)] and the frames each foot is planted: {bone: [(a, b), ...]}."""
+    at, planted, end = schedule(cycles, frames_per_cycle, step)
+    keys, locs = [], []
     for frame in range(1, end + 1, key_every):
-        hips_y = -speed * (frame - 1)
-        bob = 0.012 * math.cos(4 * math.pi * (frame - 1) / frames_per_cycle)
-        hips = np.array([hips_y, HIPS_REST[1] - 0.11 + bob])
+        hips, ankles = at(frame)
         pose = ch.neutral_pose()
         for side, sign in (("L", 1.0), ("R", -1.0)):
-            spans = planted[f"foot.{side}"]
-            ankle = None
-            for i, (a, b) in enumerate(spans):
-                # The foot stands where the hips pass the middle of its stance.
-                y_at = -speed * ((a + b) / 2 - 1)
-                if a <= frame <= b:
-                    ankle = np.array([y_at, ANKLE_HEIGHT])
-                elif i + 1 < len(spans) and b < frame < spans[i + 1][0]:
-                    y_next = -speed * ((spans[i + 1][0] + spans[i + 1][1]) / 2 - 1)
-                    s = (frame - b) / (spans[i + 1][0] - b)
-                    e = s * s * (3 - 2 * s)
-                    ankle = np.array([y_at + (y_next - y_at) * e, ANKLE_HEIGHT + 0.10 * math.sin(math.pi * s)])
-            thigh, shin = _leg(hips + HIP_OFFSET, ankle)
+            thigh, shin = _leg(hips + HIP_OFFSET, ankles[side])
             pose[f"thigh.{side}"] = _axis_x(thigh)
             pose[f"shin.{side}"] = _axis_x(shin)
             pose[f"foot.{side}"] = _axis_x(-(thigh + shin))  # flat on the floor
@@ -72,10 +82,8 @@ def walk_poses(cycles: int = 3, frames_per_cycle: int = 24, step: float = 0.5, k
             pose[f"upper_arm.{side}"] = ch.arm_rotation(78, swing, f".{side}")
         keys.append((frame, pose))
         # The hips bone's local axes: X world +X, Y world up, Z world forward (-Y).
-        locs.append((frame, {"hips": (0.0, hips[1] - HIPS_REST[1], -hips_y)}))
-    clipped = {b: [(max(a, 1.0), min(b_, float(end))) for a, b_ in s if b_ >= 1 and a <= end]
-               for b, s in planted.items()}
-    return keys, locs, clipped
+        locs.append((frame, {"hips": (0.0, hips[1] - HIPS_REST[1], -hips[0])}))
+    return keys, locs, {f"foot.{side}": spans for side, spans in planted.items()}
 
 
 def make_walk(obj, cycles: int = 3, key_every: int = 2):

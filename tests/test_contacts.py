@@ -299,3 +299,85 @@ def test_keyed_walk_on_demo_character_keeps_its_feet(ext, blender, scene, edit):
     if edit != "amplitude 0.6":  # smaller leg swings shrink the keyed original's own between-key drift too
         assert r_off > SLIDE_TARGET
     assert r_on <= SLIDE_TARGET
+
+
+# -- Rigify: a keyed walk on the IK feet -----------------------------------------------------------------------
+def key_rigify_walk(bu, rig):
+    """The demo walk's plan keyed on Rigify's controls: `torso` location carries the body, `foot_ik.L/.R` location
+    and rotation place the feet (toes up in the swing); keys every 2 frames. The FK leg controls are not keyed."""
+    from aesthetic_edits import rotations as rot
+    from demo import walk
+
+    at, _, end = walk.schedule()
+    frames = np.arange(1, end + 1, 2, dtype=float)
+    bu.new_action(rig, "Walk")
+
+    def rest(bone):
+        return np.array(rig.data.bones[bone].matrix_local)[:3, :3]
+
+    torso, feet, turns = [], {"L": [], "R": []}, {"L": [], "R": []}
+    for f in frames:
+        hips, ankles = at(f)
+        torso.append(np.array([0.0, hips[0], hips[1] - (walk.HIPS_REST[1] - 0.11)]) @ rest("torso"))
+        for side in "LR":
+            bone = f"foot_ik.{side}"
+            feet[side].append(np.array([0.0, ankles[side][0], ankles[side][1] - walk.ANKLE_HEIGHT]) @ rest(bone))
+            lift = (ankles[side][1] - walk.ANKLE_HEIGHT) / 0.10
+            world = rot.quat_to_matrix(rot.quat_exp(np.array([np.radians(-25) * lift, 0, 0])))
+            turns[side].append(rot.matrix_to_quat(rest(bone).T @ world @ rest(bone)))
+    bu.key_bone(rig, "torso", frames, np.array(torso), channel="location")
+    for side in "LR":
+        pb = rig.pose.bones[f"foot_ik.{side}"]
+        bu.key_bone(rig, pb.name, frames, np.array(feet[side]), channel="location")
+        bu.key_bone(rig, pb.name, frames, rot.quat_to_rotation_mode(np.array(turns[side]), pb.rotation_mode))
+
+
+@pytest.fixture(scope="module")
+def rigify_file(tmp_path_factory, ext):
+    import bpy
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    rig = rigs.make_rigify_rig()
+    rig.name = "rig"
+    path = tmp_path_factory.mktemp("rigify") / "rig.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.mark.slow
+def test_rigify_walk_on_ik_feet_moves_the_ik_controls(ext, blender, scene, rigify_file):
+    """A succession from the torso delays the feet (their landings fall inside the original's contacts, and they
+    slide); with contacts the IK controls are keyed back onto the original's feet, and the FK legs stay unkeyed."""
+    import blendutil as bu
+    from aesthetic_edits.contacts import slide
+
+    feet = ["foot_ik.L", "foot_ik.R", "DEF-foot.L", "DEF-foot.R"]
+    frames = np.arange(1, 74, dtype=float)
+    out = {}
+    for contacts in (False, True):
+        blender.ops.wm.open_mainfile(filepath=str(rigify_file))
+        blender.context.scene.render.fps = FPS
+        rig = blender.data.objects["rig"]
+        key_rigify_walk(bu, rig)
+        rep = ext.operators.fcurve_adapter.read(rig).representation
+        found = ext.aesthetic_edits.edits.contacts.chains_and_contacts(rep, rep, True, None)
+        assert sorted(limb.bone for limb, _ in found) == ["foot_ik.L", "foot_ik.R"]
+        cs = [c for _, own in found for c in own]
+        assert len(cs) >= 5
+        out["before"] = positions(rig, frames, feet)[0]
+        run = ext.operators.run
+        result = run.apply_to_object(rig, [ext.aesthetic_edits.edits.Succession(offset=0.25, root="torso")],
+                                     run.EditOptions(contacts=contacts))
+        out[contacts] = positions(rig, frames, feet)[0]
+        paths = {fc.data_path for fc in bu.channelbag(rig).fcurves}
+        assert not any("_fk" in p or "thigh" in p or "shin" in p for p in paths), paths
+        if contacts:
+            assert {p for p in result.written} >= {'pose.bones["foot_ik.L"].location',
+                                                   'pose.bones["foot_ik.R"].location'}
+    for bone in feet:  # the controls, and the deforming feet that Blender's IK puts there
+        side = bone[-1]
+        own = [type(c)(bone, c.start, c.end) for c in cs if c.bone.endswith(side)]
+        s0, s_off, s_on = (slide(out[k], frames, own, np.array([0.0, 0.0, 1.0])) for k in ("before", False, True))
+        print(f"rigify walk {bone}: slide {s0:.4f} m before, {s_off:.4f} m without contacts, {s_on:.4f} m with")
+        assert s_off > 0.2  # the edit slides the feet by tens of centimetres
+        assert s_on <= SLIDE_TARGET * s0 + 1e-3  # the original's own slide (about zero) plus a millimetre

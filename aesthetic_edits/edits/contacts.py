@@ -68,7 +68,8 @@ def chains_and_contacts(rep: UnderlyingRepresentation, original: UnderlyingRepre
     """The limbs to hold and their contacts: [(LimbChain or IkControl, [Contact, ...])]."""
     sk = rep.skeleton
     animated = set(rep.animated_bones())
-    legs = [c for c in find_leg_chains(sk) if rep.rotation_track(c.upper) and rep.rotation_track(c.lower)]
+    all_legs = find_leg_chains(sk)
+    legs = [c for c in all_legs if rep.rotation_track(c.upper) and rep.rotation_track(c.lower)]
     controls = [c for c in find_ik_controls(sk, animated) if _ik_tracks(rep, c.bone)]
     arms = [LimbChain(a.side, a.upper, a.fore, a.hand, kind="arm") for a in find_arm_chains(sk)
             if a.hand and rep.rotation_track(a.upper) and rep.rotation_track(a.fore)]
@@ -80,7 +81,7 @@ def chains_and_contacts(rep: UnderlyingRepresentation, original: UnderlyingRepre
         if fk_legs:
             found += detect_foot_contacts(original, fk_legs)
         if controls:
-            found += _ik_contacts(original, controls, legs)
+            found += _ik_contacts(original, controls, all_legs)
     set_by_user = parse_user_contacts(user)
     limbs = [c for c in controls] + [c for c in legs if c.side not in {k.side for k in controls}] + arms
     for contact in set_by_user:
@@ -107,15 +108,20 @@ def _ik_tracks(rep: UnderlyingRepresentation, bone: str):
 
 
 def _ik_contacts(original: UnderlyingRepresentation, controls: list[IkControl], legs: list[LimbChain]):
-    """Contacts of IK-keyed feet, found on the controls themselves (the FK bones do not move)."""
+    """Contacts of IK-keyed feet, found on the controls themselves (the FK bones do not move); the body is carried
+    by Rigify's `torso` control where there is one."""
+    sk = original.skeleton
     by_side = {leg.side: leg for leg in legs}
-    stand_ins = []
+    stand_ins, hips = [], {}
+    animated = set(original.animated_bones())
     for c in controls:
         leg = by_side.get(c.side)
-        sk = original.skeleton
-        upper = leg.upper if leg else (sk.ancestors(c.bone)[-1] if sk.ancestors(c.bone) else c.bone)
-        stand_ins.append(LimbChain(c.side, upper, leg.lower if leg else upper, c.bone))
-    return detect_foot_contacts(original, stand_ins)
+        if leg is None:
+            continue
+        stand_ins.append(LimbChain(c.side, leg.upper, leg.lower, c.bone))
+        if "torso" in sk and "torso" in animated:
+            hips[c.bone] = "torso"
+    return detect_foot_contacts(original, stand_ins, hips=hips) if stand_ins else []
 
 
 # -- holding the limbs ---------------------------------------------------------------------------------------
