@@ -11,6 +11,7 @@ exactly as a batch script would, and writes pictures and a .blend into ``demo_ou
 1. Bow: a forward succession with 0.2 s for the first transition and 0.3 s for the second (the paper's Figure 3);
 2. Twist: two poses cycled, built up to a wild crescendo and reduced to a shy bob by ramped amplitude and extent;
 3. Twitch: a broad tilting dance reduced by amplitude, extent and succession to a subtle twitch;
+   then a keyed walk at amplitude 1.5 with and without contacts (feet seen from above, contact sheet);
 4. one .blend with every original and edited action, and a measured one-line summary of each edit.
 """
 
@@ -284,6 +285,44 @@ def main(argv: list[str] | None = None) -> int:
           f"hip sway {100 * s0:.1f} -> {100 * s1:.1f} cm")
     summary.append(f"Twitch: chest tilt range {t0:.0f} -> {t1:.0f} deg, left hand height range {100 * h0:.0f} -> "
                    f"{100 * h1:.0f} cm, hip sway {100 * s0:.0f} -> {100 * s1:.1f} cm")
+
+    # -- 3b: Walk and contacts ------------------------------------------------------------------------------------
+    header("3b. Walk: amplitude 1.5 with and without contacts (feet stay planted)")
+    from . import walk
+
+    walk_src, planted = walk.make_walk(obj)
+    walk_src.use_fake_user = True
+    contacts_found = ext.aesthetic_edits.contacts
+    rep = ext.operators.fcurve_adapter.read(obj).representation
+    legs = contacts_found.find_leg_chains(rep.skeleton)
+    found = contacts_found.detect_foot_contacts(rep, legs)
+    up = contacts_found.foot_signals(rep, legs).up
+    sliding = edited_copy(obj, walk_src, "Walk amplitude 1.5, no contacts")
+    run(obj, "amplitude", factor=1.5, contacts=False)
+    planted_walk = edited_copy(obj, walk_src, "Walk amplitude 1.5, contacts")
+    run(obj, "amplitude", factor=1.5)
+    frames = np.arange(1.0, action_end(walk_src) + 1e-9)
+    path = out / "walk_feet_from_above.png"
+    walk.feet_paths(obj, [walk_src, sliding, planted_walk], frames, str(path),
+                    ["original", "amplitude 1.5, contacts off", "amplitude 1.5, contacts on"],
+                    planted=planted)  # the frames the walk was built with its feet down
+    picture(path)
+    path = out / "walk_contact_sheet.png"
+    pictures.contact_sheet(obj, [walk_src, sliding, planted_walk], list(range(25, 50, 3)), str(path),
+                           titles=["original", "no contacts", "contacts"], view="front")
+    picture(path)
+    slides = {}
+    for act in (walk_src, sliding, planted_walk):
+        pos = world_positions(obj, act, frames)
+        slides[act.name] = contacts_found.slide({b: pos[b][:, 0] for b in ("foot.L", "foot.R")}, frames, found, up)
+    r_off = slides[sliding.name] / slides[walk_src.name]
+    r_on = slides[planted_walk.name] / slides[walk_src.name]
+    print(f"  feet slide during the original's contacts: {100 * slides[walk_src.name]:.1f} cm in the original, "
+          f"{100 * slides[sliding.name]:.1f} cm without contacts ({r_off:.2f}x), "
+          f"{100 * slides[planted_walk.name]:.1f} cm with ({r_on:.2f}x)")
+    summary.append(f"Walk amplitude 1.5: feet slide {r_off:.1f}x the original's without contacts, {r_on:.2f}x with")
+    if r_on > 1.2:
+        problems.append(f"walk: feet slide {r_on:.2f}x the original's with contacts (target 1.2x)")
 
     # -- 4: save -------------------------------------------------------------------------------------------------
     header("4. Saving")

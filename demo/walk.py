@@ -97,3 +97,46 @@ def make_walk(obj, cycles: int = 3, key_every: int = 2):
     ch.key_pose_sequence(obj, act, keys, locations=locs)
     scene.frame_start, scene.frame_end = 1, int(keys[-1][0])
     return act, planted
+
+
+def feet_paths(obj, actions, frames, path: str, titles, planted=None) -> str:
+    """Both feet's paths seen from above, one column per action (top row: the ankles' world x/y over the walk;
+    dots: the frames in `planted`, {bone: [(first, last), ...]}), and below it how far each foot drifts along the floor during each of
+    the original's contacts, in cm from where it was at the contact's first frame (flat at 0: planted)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import pictures
+
+    frames = np.asarray(frames, dtype=np.float64)
+    fig, axes = plt.subplots(2, len(actions), figsize=(4.6 * len(actions), 9.0), sharey="row",
+                             gridspec_kw={"height_ratios": [3, 1.3]})
+    for col, (act, title) in enumerate(zip(actions, titles)):
+        with pictures._assigned(obj, act):
+            pos = pictures.pose_positions(obj, frames)
+        top, low = axes[0, col], axes[1, col]
+        for bone, color in (("foot.L", "#2f6db5"), ("foot.R", "#e07b24")):
+            p = pos[bone][:, 0]
+            top.plot(p[:, 0], p[:, 1], color=color, lw=1.2, label=bone)
+            for a, b in (planted or {}).get(bone, []):
+                down = (frames >= a) & (frames <= b)
+                top.scatter(p[down, 0], p[down, 1], s=14, color=color, zorder=3)
+                drift = np.linalg.norm(p[down, :2] - p[down][0, :2], axis=1) * 100.0
+                low.plot(frames[down], drift, color=color, lw=2)
+        top.set_title(title, fontsize=11)
+        top.set_xlim(-0.5, 0.5)
+        top.set_aspect("equal")
+        top.grid(alpha=0.3)
+        top.set_xlabel("x (m)")
+        low.grid(alpha=0.3)
+        low.set_xlabel("frame")
+    axes[0, 0].set_ylabel("y (m): the walk goes towards -y")
+    axes[1, 0].set_ylabel("drift in a contact (cm)")
+    axes[0, 0].legend(loc="upper right")
+    fig.suptitle("Feet seen from above (dots: frames where the walk was built with the foot planted)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
