@@ -309,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
     picture(path)
     path = out / "walk_contact_sheet.png"
     pictures.contact_sheet(obj, [walk_src, sliding, planted_walk], list(range(25, 50, 3)), str(path),
-                           titles=["original", "no contacts", "contacts"], view="front")
+                           titles=["original", "no contacts", "contacts"], view="side")
     picture(path)
     slides = {}
     for act in (walk_src, sliding, planted_walk):
