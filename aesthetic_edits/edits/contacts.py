@@ -135,12 +135,25 @@ def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
     legs = [(limb, cs) for limb, cs in disturbed if isinstance(limb, LimbChain) and limb.kind == "leg"]
     if legs and edit["lower_hips"]:
         moved |= _lower_hips(rep, original, legs, blend, report)
+    disturbed = [(limb, _bridged(cs, 2 * blend)) for limb, cs in disturbed]
     for limb, cs in disturbed:
         if isinstance(limb, IkControl):
             moved |= _hold_control(rep, original, limb, cs, blend)
         else:
             moved |= _hold_chain(rep, original, limb, cs, blend, report)
     return moved
+
+
+def _bridged(contacts: list[Contact], gap: float) -> list[Contact]:
+    """A limb's contacts with the short lifts between them held through: easing out and back in within a few
+    frames would snap the limb twice, so there it follows its original pose throughout."""
+    out: list[Contact] = []
+    for c in sorted(contacts, key=lambda c: (c.start, c.end)):
+        if out and c.start - out[-1].end <= gap:
+            out[-1] = Contact(out[-1].bone, out[-1].start, max(out[-1].end, c.end), out[-1].source)
+        else:
+            out.append(c)
+    return out
 
 
 def _contact_frames(rep, contacts: list[Contact]) -> np.ndarray:
