@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """`make bench`: how fast the mapping and the edits are, side by side with bulk F-curve access and Blender's own
 Graph Editor operators, on a 100-bone action with 2 M keys and on the shared dance take; and whether the edits add
-frame-to-frame jitter to the shared mocap takes (section 3, bench/jitter.py).
+frame-to-frame jitter to the shared mocap takes (section 3, bench/jitter.py); and whether the feet stay planted
+on the shared walks with contacts (section 4, bench/slide.py).
 
 Blender is started with the extension installed as a user installs it (demo.session). Every case is repeated and
 the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows all cases alike; medians are
@@ -9,7 +10,7 @@ reported. The table goes to stdout and bench_output/bench.txt, a bar chart of th
 one of the jitter ratios (section 3, the shared mocap takes) to bench_output/jitter.png.
 
 Options: --reps-mapping N (5), --reps-edits N (5), --keys N (2000 keys per F-curve), --profile (cProfile the
-adapter's read and write and print where the time goes), --no-chart, --no-jitter, --jitter-dance EDIT.
+adapter's read and write and print where the time goes), --no-chart, --no-jitter, --no-contacts, --jitter-dance EDIT.
 """
 
 from __future__ import annotations
@@ -430,6 +431,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
     parser.add_argument("--no-chart", action="store_true")
     parser.add_argument("--no-jitter", action="store_true", help="skip section 3 (jitter on the mocap takes)")
+    parser.add_argument("--no-contacts", action="store_true", help="skip section 4 (foot slide on the walks)")
     parser.add_argument("--jitter-dance", default="amplitude_1.5",
                         choices=[e.key for e in JITTER_EDITS] + ["none"],
                         help="the one edit also measured on the long dance take (default amplitude_1.5)")
@@ -487,6 +489,12 @@ def main(argv: list[str] | None = None) -> int:
     lines.append("")
     if not args.no_jitter:
         lines += bench_jitter(ext, dance, d_source if dance is not None else None, args, chart_too=not args.no_chart)
+        lines.append("")
+    if not args.no_contacts:
+        from .slide import bench_slide
+
+        progress("contacts: foot slide on the shared walks, contacts off and on")
+        lines += bench_slide(bpy, ext)
         lines.append("")
     ratio_text, ratios = ratio_lines(mapping, edits)
     lines += ratio_text

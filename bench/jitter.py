@@ -190,7 +190,8 @@ def measure_edit(ext: ModuleType, obj: Object, source: Action, take: str, spec: 
     before = {(fc.data_path, fc.array_index): _samples(fc, frames) for fc in curves}
     t0 = time.perf_counter()
     try:
-        report = run.apply_to_object(obj, [spec.make(edits)], run.EditOptions())
+        # Each edit's own jitter: contacts off (section 4, bench/slide.py, measures the edits with contacts).
+        report = run.apply_to_object(obj, [spec.make(edits)], run.EditOptions(contacts=False))
     except (ValueError, ext.operators.fcurve_adapter.MappingError) as error:
         result.notes.append(f"{take}: {type(error).__name__}: {error}")
         return

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The sidebar panel (3D View > Sidebar > Aesthetic): the four edits and the way back to the original."""
+"""The sidebar panel (3D View > Sidebar > Aesthetic): the four edits, contacts and the way back to the original."""
 
 import bpy
 
@@ -30,6 +30,9 @@ class VIEW3D_PT_aesthetic_edits(bpy.types.Panel):
         column.operator("aesthetic.amplitude", icon='FULLSCREEN_ENTER')
         column.operator("aesthetic.extent", icon='ARROW_LEFTRIGHT')
         column.operator("aesthetic.tension", icon='FORCE_HARMONIC')
+        row = layout.row(align=True)  # pin the active bone (a hand on a table) over the preview range
+        row.operator("aesthetic.add_contact", icon='PINNED')
+        row.operator("aesthetic.clear_contacts", text="", icon='UNPINNED')
         row = layout.row()
         row.enabled = has_original(obj)
         row.operator("aesthetic.restore_original", icon='LOOP_BACK')
