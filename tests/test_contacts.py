@@ -381,3 +381,35 @@ def test_rigify_walk_on_ik_feet_moves_the_ik_controls(ext, blender, scene, rigif
         print(f"rigify walk {bone}: slide {s0:.4f} m before, {s_off:.4f} m without contacts, {s_on:.4f} m with")
         assert s_off > 0.2  # the edit slides the feet by tens of centimetres
         assert s_on <= SLIDE_TARGET * s0 + 1e-3  # the original's own slide (about zero) plus a millimetre
+
+
+def test_short_lifts_between_contacts_are_held_through_without_pops(ext, blender, scene):
+    """The gesture take lifts its left foot for 3 frames between two contacts: easing out and back in there
+    snapped the leg by 12 degrees more than the edit's own turn (found by `make bench`); now it is held through."""
+    frames, legs, cs, up, before, off, on = edited_both_ways(ext, blender, scene, "mixamo_like_gesture.bvh",
+                                                             "succession", {"offset": 0.1})
+    left = sorted((c.start, c.end) for c in cs if c.bone == "LeftFoot")
+    assert any(0 < b[0] - a[1] <= 4 for a, b in zip(left, left[1:])), left  # the short lift is there
+    extra = world_turns(on[1]) - np.maximum(world_turns(before[1]), world_turns(off[1]))
+    assert extra.max() <= 5.0
+
+
+def test_hips_come_down_where_a_leg_cannot_reach_and_the_report_says_so(ext, scene):
+    """A 0.08 s succession on the short Bandai walk pulls the delayed feet out of reach: the hips come down a
+    little; with hip lowering off, the report says which contacts could not be kept."""
+    run = ext.operators.run
+    E = ext.aesthetic_edits.edits
+    notes = {}
+    for lower in (True, False):
+        import bpy
+
+        bpy.ops.wm.read_homefile(use_empty=True)
+        obj, _ = take(bpy.context.scene, "bandai_walk_normal_002.bvh")
+        edits = [E.Succession(offset=0.08), E.Contacts(lower_hips=lower)]
+        result = run.apply_to_object(obj, edits, run.EditOptions())  # given explicitly: not added a second time
+        notes[lower] = result.notes
+        written = set(result.written)
+        assert ('pose.bones["joint_Root"].location' in written) == lower
+    assert any("hips lowered" in n for n in notes[True])
+    assert not any("cannot reach" in n for n in notes[True])
+    assert any("contact not kept" in n and "cannot reach" in n for n in notes[False])
