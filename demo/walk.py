@@ -101,8 +101,8 @@ def make_walk(obj, cycles: int = 3, key_every: int = 2):
 
 def feet_paths(obj, actions, frames, path: str, titles, planted=None) -> str:
     """Both feet's paths seen from above, one column per action (top row: the ankles' world x/y over the walk;
-    dots: the frames in `planted`, {bone: [(first, last), ...]}), and below it how far each foot drifts along the floor during each of
-    the original's contacts, in cm from where it was at the contact's first frame (flat at 0: planted)."""
+    dots: the frames in `planted`, {bone: [(first, last), ...]}), and below it how far each foot drifts along the
+    floor during each of those spans, in cm from where it was at the span's first frame (flat at 0: planted)."""
     import matplotlib
 
     matplotlib.use("Agg")

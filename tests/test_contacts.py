@@ -236,7 +236,7 @@ def test_user_contact_keeps_a_hand_where_it_was(ext, blender, scene):
     hand = obj.pose.bones["LeftHand"]
     with blender.context.temp_override(object=obj, active_object=obj, active_pose_bone=hand):
         assert blender.ops.aesthetic.add_contact() == {"FINISHED"}
-    assert ext.operators.contacts.read_contacts(obj.animation_data.action) == {"LeftHand": [[200.0, 260.0]]}, dict(obj.animation_data.action)
+    assert ext.operators.contacts.read_contacts(obj.animation_data.action) == {"LeftHand": [[200.0, 260.0]]}
     inside = frames[(frames >= 200) & (frames <= 260)]
     p0, m0 = positions(obj, inside, ["LeftHand"])
     call(blender, obj, "amplitude", factor=1.5)
