@@ -413,3 +413,26 @@ def test_hips_come_down_where_a_leg_cannot_reach_and_the_report_says_so(ext, sce
     assert any("hips lowered" in n for n in notes[True])
     assert not any("cannot reach" in n for n in notes[True])
     assert any("contact not kept" in n and "cannot reach" in n for n in notes[False])
+
+
+def test_feet_stay_planted_on_euler_mocap(ext, blender, scene):
+    """The same walk imported with its native Euler rotations (ZYX): the solve writes continuous Euler keys."""
+    from aesthetic_edits.contacts import slide
+
+    out = {}
+    for contacts in (False, True):
+        blender.ops.wm.read_homefile(use_empty=True)
+        rigs.require_mocap()
+        blender.context.scene.render.fps = FPS
+        obj = rigs.import_bvh("cmu_12_01_walk.bvh", rotate_mode="NATIVE")
+        assert obj.pose.bones["LeftUpLeg"].rotation_mode == "ZYX"
+        start, end = obj.animation_data.action.frame_range
+        frames = np.arange(start, end + 1)
+        legs, cs, up = found_contacts(ext, obj)
+        feet = [leg.end for leg in legs]
+        out["before"] = positions(obj, frames, feet)[0]
+        call(blender, obj, "amplitude", contacts=contacts, factor=1.5)
+        out[contacts] = positions(obj, frames, feet)[0]
+    s0 = slide(out["before"], frames, cs, up)
+    assert slide(out[False], frames, cs, up) / s0 > SLIDE_TARGET
+    assert slide(out[True], frames, cs, up) / s0 <= SLIDE_TARGET
