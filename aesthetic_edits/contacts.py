@@ -115,6 +115,20 @@ def find_ik_controls(skeleton: Skeleton, animated: set[str]) -> list[IkControl]:
     return out
 
 
+def fk(rep: UnderlyingRepresentation, bones, times: np.ndarray) -> dict[str, np.ndarray]:
+    """`pose_matrices`, remembered per bone and frames on a representation that is never edited (one with a
+    `_fk_cache` dict, such as the unedited motion the Contacts property compares with)."""
+    cache = getattr(rep, "_fk_cache", None)
+    if cache is None:
+        return pose_matrices(rep, list(bones), times)
+    times = np.asarray(times, dtype=np.float64)
+    known = cache.setdefault(times.tobytes(), {})
+    missing = [b for b in bones if b not in known]
+    if missing:
+        known.update(pose_matrices(rep, missing, times))
+    return {b: known[b] for b in bones}
+
+
 @dataclass(frozen=True)
 class Contact:
     bone: str
@@ -189,7 +203,7 @@ def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: n
     frames = sample_frames(rep, None) if frames is None else np.asarray(frames, dtype=np.float64)
     hip_of = {leg.end: (hips or {}).get(leg.end, leg.upper) for leg in legs}
     bones = [b for leg in legs for b in (hip_of[leg.end], leg.end) + ((leg.toe,) if leg.toe else ())]
-    mats = pose_matrices(rep, bones, frames)
+    mats = fk(rep, bones, frames)
     hips = np.mean([mats[hip_of[leg.end]][:, :3, 3] for leg in legs], axis=0)
     rough = float(np.mean([sk.lengths[sk.index(leg.upper)] + sk.lengths[sk.index(leg.lower)] for leg in legs]))
     up = up_axis(hips, [mats[leg.end][:, :3, 3] for leg in legs], rough)

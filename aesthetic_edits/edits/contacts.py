@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rotations as rot
-from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains,
+from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains, fk,
                         foot_signals, parse_user_contacts, sample_frames, weights)
 from ..hierarchy import Target
 from ..kinematics import pose_matrices
@@ -54,6 +54,7 @@ class Contacts(MovementProperty):
                 continue  # nothing was edited, so nothing can have been disturbed
             original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps,
                                                 rep.limits)
+            original._fk_cache = {}  # never edited: its forward kinematics are computed once per bone and frames
             moved = _keep(rep, original, self, report)
             report.tracks_changed += len(moved)
             if target.bones is not None:
@@ -168,7 +169,7 @@ def _disturbed(rep, original, limb, contacts) -> bool:
     if len(frames) == 0:
         return False
     a = pose_matrices(rep, [bone], frames)[bone]
-    b = pose_matrices(original, [bone], frames)[bone]
+    b = fk(original, [bone], frames)[bone]
     size = max(float(np.ptp(rep.skeleton.rest[:, :3, 3], axis=0).max()), 1e-9)
     return bool(np.abs(a[:, :3, 3] - b[:, :3, 3]).max() > _SAME * size or np.abs(a[:, :3, :3] - b[:, :3, :3]).max()
                 > _SAME)
@@ -177,7 +178,7 @@ def _disturbed(rep, original, limb, contacts) -> bool:
 def _goal(rep, original, bone: str, times: np.ndarray, w: np.ndarray):
     """Where the end effector should be: its edited pose eased towards its original one by the weights."""
     now = pose_matrices(rep, [bone], times)[bone]
-    was = pose_matrices(original, [bone], times)[bone]
+    was = fk(original, [bone], times)[bone]
     pos = now[:, :3, 3] + w[:, None] * (was[:, :3, 3] - now[:, :3, 3])
     q_now = rot.matrix_to_quat(_orthonormal(now[:, :3, :3]))
     q_was = rot.quat_match_sign(rot.matrix_to_quat(_orthonormal(was[:, :3, :3])), q_now)
@@ -457,7 +458,7 @@ def usual_bend_axis(rep: UnderlyingRepresentation, limb: LimbChain) -> np.ndarra
     """The way the knee (or elbow) bends in this motion, in the upper bone's own frame: the mean normal of the
     limb's plane over the frames where it is clearly bent (the bone's X axis if it never is)."""
     frames = sample_frames(rep, None)
-    m = pose_matrices(rep, [limb.upper, limb.lower, limb.end], frames)
+    m = fk(rep, [limb.upper, limb.lower, limb.end], frames)
     H, K, A = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
     cross = np.cross(H - K, A - K)
     scale = np.linalg.norm(H - K, axis=1) * np.linalg.norm(A - K, axis=1)
