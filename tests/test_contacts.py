@@ -94,10 +94,7 @@ def test_feet_stay_planted_on_mocap_walks(ext, blender, scene, name, edit):
     assert ratio_on <= SLIDE_TARGET
 
 
-PAIRS = [pytest.param(n, e, marks=pytest.mark.xfail(strict=True, reason=(
-    "31-frame take: a 0.08 s succession delays the feet by about 8 frames, and the swing between the contacts "
-    "leaves only 9 frames to ease back in; measured 12 degrees more than the edit's own turn (see README)")))
-    if (n, e) == ("bandai_walk_normal_002.bvh", "succession 0.08 s") else (n, e) for n in WALKS for e in EDITS]
+PAIRS = [(n, e) for n in WALKS for e in EDITS]
 
 
 @pytest.mark.parametrize("name,edit", PAIRS)

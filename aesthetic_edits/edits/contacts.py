@@ -29,7 +29,7 @@ from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
 from ._common import rotations_into
 
-MAX_BLEND_SECONDS = 0.5  # the longest ease in or out of a contact
+MAX_BLEND_SECONDS = 1.0  # the longest ease in or out of a contact
 EASE_RATE = np.radians(3.0)  # the most an ease adds to a joint's turn per frame, where there is room for it
 REACH = 1.0 - 1e-3  # a leg is solved to at most this fraction of full stretch (a locked knee cannot turn)
 _SAME = 1e-7  # relative to the limb's length, and radians: below this an edit did not disturb a contact
@@ -385,8 +385,8 @@ def _ease_lengths(T, gap, contacts, blend: float, longest: float) -> list[tuple[
     for c in contacts:
         before = [e for s, e in spans if e < c.start]
         after = [s for s, e in spans if s > c.end]
-        room_in = (c.start - max(before)) / 2 if before else longest
-        room_out = (min(after) - c.end) / 2 if after else longest
+        room_in = (c.start - max(before)) if before else longest
+        room_out = (min(after) - c.end) if after else longest
         lengths = []
         for edge, room, side in ((c.start, room_in, -1.0), (c.end, room_out, 1.0)):
             reach = max(min(room, longest), blend)
