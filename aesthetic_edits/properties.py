@@ -38,12 +38,13 @@ class Parameter:
             if value not in self.choices and not (self.name == "reference" and isinstance(value, str)):
                 raise ValueError(f"{self.name} must be one of {', '.join(self.choices)}, not {value!r}")
             return value
-        if isinstance(value, dict):
+        numeric = isinstance(self.default, (int, float)) and not isinstance(self.default, bool)
+        if isinstance(value, dict) and numeric:  # a numeric parameter per pose; other dicts are the edit's own data
             bad = [k for k in value if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0]
             if bad:
                 raise ValueError(f"{self.name} per pose takes {{pose number: value}}; {bad[0]!r} is not a pose number")
             return {int(k): self.check(v) for k, v in value.items()}
-        if isinstance(self.default, (int, float)) and not isinstance(self.default, bool):
+        if numeric:
             value = float(value)
             if not np.isfinite(value):
                 raise ValueError(f"{self.name} must be a finite number")

@@ -90,6 +90,9 @@ class _AestheticEdit:
     skip_unusable: BoolProperty(name="Skip Unusable Channels", default=False,
                                 description="Leave F-curves of missing bones or inactive rotation modes alone "
                                             "instead of stopping")
+    contacts: BoolProperty(name="Keep Contacts", default=True,
+                           description="Keep planted feet (and contacts set on the action) where they were: moves "
+                                       "the limbs an edit disturbed, and the hips where a leg cannot reach")
 
     @classmethod
     def poll(cls, context):
@@ -136,7 +139,7 @@ class _AestheticEdit:
             edit = self.make_edit()
             for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
                 options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable,
-                                      loop=self.loop, pose_window=self.pose_window)
+                                      loop=self.loop, pose_window=self.pose_window, contacts=self.contacts)
                 try:
                     pending.append(prepare(rig, [edit], options,
                                            progress=lambda f: wm.progress_update(100 * (n + f) / len(rigs))))

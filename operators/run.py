@@ -18,6 +18,7 @@ from ..aesthetic_edits.properties import MovementProperty, Ramp, apply_edits
 from ..aesthetic_edits.representation import LOOP_MODES, Script, build_action, recorded_structure
 from . import fcurve_adapter as fa
 from . import ik_arms, originals
+from .contacts import with_contacts
 
 
 KEY_POSE_MODES = ("AUTO", "KEYS", "DETECT")
@@ -32,6 +33,7 @@ class EditOptions:
     skip_unusable: bool = False
     loop: str = "AUTO"  # AUTO (a Cycles modifier, a cyclic action, or first and last poses equal), ON or OFF
     pose_window: float = 2.0  # frames: on keyed motion, key columns this close are one pose
+    contacts: bool = True  # keep planted feet and the action's user-set contacts (edits/contacts.py)
 
     def __post_init__(self) -> None:
         """Scripts build these directly: check every field as the operators' properties are checked, so bad input
@@ -218,6 +220,7 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     old_end = max(float(t.times[-1]) for t in rep.tracks)
     tension_before = [t.tension.copy() for t in rep.tracks]
     edits = [ik_arms.with_ik_arms(edit, obj, rep) for edit in edits]  # extent on IK arms measures Blender's pose
+    edits = with_contacts(edits, mapping.action, options.contacts)
     reports = apply_edits(Script([action]), [(edit, target) for edit in edits])
     step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]
