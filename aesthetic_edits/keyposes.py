@@ -217,3 +217,73 @@ def match_keys(times: np.ndarray, pose_times: np.ndarray, reach: float = 0.5) ->
         idx = np.where(nearer_left, left, idx)
     close = np.abs(times[idx] - pose_times) <= reach
     return np.unique(np.concatenate([[0, len(times) - 1], idx[close]]))
+
+
+# -- a joint's own turning points (amplitude's averages on dense motion) ------------------------------------------
+TURN_FRACTION = 0.75  # a joint turns where it comes back by more than this part of its own range ...
+TURN_CAP = np.radians(60.0)  # ... or by more than this: a joint that sweeps far turns at each of its big swings
+SWING_TURN = np.radians(150.0)  # no joint turns farther than this between two of its turning points
+
+
+def joint_distances(path: np.ndarray, rows: np.ndarray, to: int, sphere: bool) -> np.ndarray:
+    """(len(rows),) how far the joint at each of `rows` is from where it is at `to`: the rotation angle (radians) for
+    unit quaternions, the straight-line distance for other values."""
+    if sphere:
+        dot = np.abs(path[rows] @ path[to])
+        return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    return np.linalg.norm(path[rows] - path[to], axis=1)
+
+
+def _turn_back(path: np.ndarray, a: int, b: int, sphere: bool) -> tuple[float, int]:
+    """How far the joint comes back on its way from sample a to sample b: the most it ever loses of the distance it
+    had gained from a (or, seen from b, of the distance it had still to go); and the sample it turned at (where that
+    distance peaked)."""
+    rows = np.arange(a + 1, b)
+    best, at = 0.0, -1
+    for end, order in ((a, rows), (b, rows[::-1])):
+        d = joint_distances(path, order, end, sphere)
+        peak = np.maximum.accumulate(d)
+        back = peak - d
+        k = int(np.argmax(back))
+        if back[k] > best:
+            best, at = float(back[k]), int(order[int(np.argmax(d[:k + 1]))])
+    return best, at
+
+
+def turning_points(path: np.ndarray, sphere: bool, floor: float = 0.0, fraction: float = TURN_FRACTION,
+                   cap: float = TURN_CAP, max_turn: float = SWING_TURN) -> np.ndarray:
+    """Indices of the samples where one joint turns back: its own key poses, for inter-pose averages that follow
+    the joint's swing and not the whole body's rhythm. The first and last samples are always among them.
+
+    `path` is (n, 4) unit quaternions made continuous (`sphere`) or (n, c) other values. Between two turning points
+    the joint moves away from the first and towards the second without coming back by more than `fraction` of its
+    own range (the distance between its two samples farthest apart) or by more than `cap`, whichever is less (but
+    by `floor` at least). So the far ends of a walk's swings, a bow's dip or an arm's raise are turning points,
+    however their path curves on the way, while the smaller returns on the way (a wave of the raised hand, mocap
+    noise) are detail that amplitude scales with them. No joint turns more than `max_turn` between two turning
+    points (a spin is split where it is half way, so averages never take the short way round the wrong way).
+    """
+    n = len(path)
+    if n <= 2:
+        return np.arange(n)
+    far = joint_distances(path, np.arange(n), 0, sphere)  # its range: from the first sample to the farthest one,
+    spread = max(float(far.max()), float(joint_distances(path, np.arange(n), int(np.argmax(far)), sphere).max()))  # and on
+    threshold = max(min(fraction * spread, cap), floor)
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, n - 1]] = True
+    stack = [(0, n - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        back, k = _turn_back(path, a, b, sphere)
+        if back <= threshold:
+            if not sphere or joint_distances(path, np.array([b]), a, sphere)[0] <= max_turn:
+                continue
+            rows = np.arange(a + 1, b)  # a spin: split where it is half way
+            d = joint_distances(path, rows, a, sphere)
+            k = int(rows[int(np.argmin(np.abs(d - 0.5 * d.max())))])
+        keep[k] = True
+        stack.append((a, k))
+        stack.append((k, b))
+    return np.flatnonzero(keep)

@@ -154,7 +154,7 @@ def _seam_period(track: Track) -> float | None:
 
 
 def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, targeted: np.ndarray,
-                sphere: bool, rotate=None, *, initial: bool = True) -> bool:
+                sphere: bool, rotate=None, *, initial: bool = True, turns: tuple | None = None) -> bool:
     """Scale the track about per-pose-key `reference` values (in the track's units, or quaternions if `sphere`)
     by per-pose-key factors, within the targeted segments. Returns True if any key changed.
 
@@ -164,7 +164,14 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
     closed.
 
     `rotate(keys, reference, values, factors, scaled)`, on the sphere only, may replace the scaled rotations of the
-    keys in the region (`scaled`) with its own, e.g. to bound them (far shoulder extent)."""
+    keys in the region (`scaled`) with its own, e.g. to bound them (far shoulder extent).
+
+    `turns` = (key indices, references there) draws the reference curve through those keys instead of the pose keys
+    (amplitude on dense motion: each joint's own turning points); the factors still follow the pose keys.
+
+    On dense quaternion tracks the scaled keys are kept in one hemisphere, key to key: a sign flip of the source (q
+    to -q between two frames, common in motion capture) would otherwise stay as a jump in the curves, which Blender
+    interpolates component by component (a whip between the frames)."""
     p = track.pose_keys
     if len(p) < 2 or not targeted.any():
         return False
@@ -205,6 +212,13 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
     values = as_quaternions(track) if sphere else old
     new = values.copy()
     sigma = DENSE_SMOOTHING if track.dense else 0.0
+    if turns is not None:
+        cx, cy = times[turns[0]], np.asarray(turns[1], dtype=np.float64)
+        wrap = period is not None and len(cx) > 2
+        if wrap:
+            k = min(5, len(cx) - 1)
+            cx = np.concatenate([cx[-1 - k:-1] - period, cx, cx[1:k + 1] + period])
+            cy = np.concatenate([cy[-1 - k:-1], cy, cy[1:k + 1]])
     if sphere:
         r = sphere_curve(cx, rot.quat_normalize(cy), times, sigma)[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
@@ -247,12 +261,30 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         out[touched] = rot.quat_normalize(new[touched])
     else:
         out[touched] = new[touched]
+    sign = np.ones(len(times))
+    if sphere and track.dense and track.dof.channel == "rotation_quaternion":
+        sign = hemisphere_signs(out, touched)
+        out *= sign[:, None]
     if closed:  # one pose: the loop's last key is its first, bit for bit
         out[p[-1]] = out[p[0]]
+        sign[p[-1]] = sign[p[0]]
     # Handles keep their offsets, scaled inside the region; untouched keys keep every bit.
     factor = np.ones(len(times))
     factor[idx] = a
     for h in (track.handle_left, track.handle_right):
-        h[touched, :, 1] = out[touched] + factor[touched, None] * (h[touched, :, 1] - old[touched])
+        h[touched, :, 1] = out[touched] + (factor * sign)[touched, None] * (h[touched, :, 1] - old[touched])
     track.values = out
     return True
+
+
+def hemisphere_signs(q: np.ndarray, touched: np.ndarray) -> np.ndarray:
+    """(n,) +1 or -1 per key: flipping the touched keys by these keeps each run of touched keys in the hemisphere of
+    the key before it (the run's first key: of the untouched key before it, if any). Untouched keys keep their sign."""
+    flip = np.zeros(len(q), dtype=bool)
+    flip[1:] = np.sum(q[1:] * q[:-1], axis=1) < 0
+    flip &= touched
+    starts = touched & ~np.concatenate([[False], touched[:-1]])
+    parity = np.cumsum(flip)
+    run_base = np.maximum.accumulate(np.where(starts, parity - flip, 0))  # flips before each run's first key
+    sign = np.where(touched & ((parity - run_base) % 2 == 1), -1.0, 1.0)
+    return sign

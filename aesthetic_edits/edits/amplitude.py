@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from types import SimpleNamespace
+
+from .. import keyposes
 from .. import rotations as rot
 from ..hierarchy import Target
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
@@ -68,10 +71,11 @@ class Amplitude(MovementProperty):
                 a = np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0)
                 seg_factor = np.where(mask, a, 1.0)
                 sphere = track.dof.is_whole_rotation and track.dof.channel != "rotation_euler"
+                turns = None
                 if reference == "AVERAGE":
-                    # On dense motion a held stretch can last seconds: its reference moves from the average of the
-                    # transition before it to that of the one after, instead of one average for the whole hold.
-                    ref = inter_pose_averages(track, mask, sphere, spread_holds=track.dense)
+                    ref = inter_pose_averages(track, mask, sphere)
+                    if track.dense:  # the averages of the joint's own swing (see `joint_turn_averages`)
+                        turns = joint_turn_averages(track, sphere)
                 else:
                     value = track.value_at(named[0].time)[0] if named is not None else \
                         np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]
@@ -81,7 +85,8 @@ class Amplitude(MovementProperty):
                 run, _ = runs(track)
                 _, run_factor = run_endpoints(track, mask, seg_factor)
                 before = track.values.copy()
-                if scale_about(track, ref, run_factor[run], mask, sphere, initial=first_key_moves(action, target)):
+                if scale_about(track, ref, run_factor[run], mask, sphere, initial=first_key_moves(action, target),
+                               turns=turns):
                     clamped += clamp_to_limits(track, action.representation.limits.get(track.dof.bone), before)
                     report.tracks_changed += 1
         if clamped:
@@ -89,7 +94,7 @@ class Amplitude(MovementProperty):
         return report
 
 
-def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool, spread_holds: bool = False) -> np.ndarray:
+def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool) -> np.ndarray:
     """Per pose key, the paper's reference: the average of the start and end values of each targeted transition it
     starts or ends; a pose between two such transitions gets the mean of both averages (so its two suggestions
     are averaged). Quaternion averages are slerps."""
@@ -116,20 +121,25 @@ def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool, spread_hol
     ref[both] = rot.quat_slerp(mid_l[both], mid_r[both], 0.5) if sphere else 0.5 * (mid_l[both] + mid_r[both])
     ref[left & ~both] = mid_l[left & ~both]
     ref[right & ~both] = mid_r[right & ~both]
-    out = ref[run]
-    if spread_holds:
-        # Across a held run the reference goes from the incoming transition's average to the outgoing one's.
-        times = track.times[p]
-        first = np.full(len(u), np.inf)
-        last = np.full(len(u), -np.inf)
-        np.minimum.at(first, run, times)
-        np.maximum.at(last, run, times)
-        span = last - first
-        long = (span[run] > 0) & both[run]
-        if seam:  # the seam's pose is one pose: one reference
-            long &= (run != 0) & (run != run[-1])
-        w = np.where(long, (times - first[run]) / np.where(span[run] > 0, span[run], 1.0), 0.0)
-        if long.any():
-            a, b = mid_l[run][long], mid_r[run][long]
-            out[long] = rot.quat_slerp(a, b, w[long]) if sphere else a + (b - a) * w[long][:, None]
-    return out
+    return ref[run]
+
+
+TURN_FLOOR = np.radians(1.0)  # radians: a rotation turns back only where it comes back by more than this
+
+
+def joint_turn_averages(track: Track, sphere: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(key indices, references): a dense track's own turning points (`keyposes.turning_points`) and the paper's
+    inter-pose averages at them, as if they were the joint's key poses.
+
+    Found over the whole body, the key poses of dense motion fall mid-swing for limbs that move in antiphase (the
+    arms and legs of a walk, a waving hand against the body's rhythm): averages there follow the swing itself and
+    the range barely grows. At the joint's own turning points the averages are the centre of its swing."""
+    rotation = track.dof.is_rotation and track.dof.is_whole_rotation
+    if rotation:
+        path = rot.quat_make_continuous(rot.quat_normalize(as_quaternions(track)))
+    else:
+        path = np.asarray(track.values, dtype=np.float64)
+    turns = keyposes.turning_points(path, rotation, floor=TURN_FLOOR if rotation else 0.0)
+    view = SimpleNamespace(pose_keys=turns, segment_pose=np.zeros(len(turns) - 1, dtype=np.int64), seam=track.seam,
+                           values=track.values, dof=track.dof, times=track.times)
+    return turns, inter_pose_averages(view, np.ones(len(turns) - 1, dtype=bool), sphere)
