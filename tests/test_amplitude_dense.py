@@ -52,3 +52,52 @@ def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor
     print(f"\nRANGE {take} {factor} median {median:.3f} "
           + " ".join(f"{b}={r:.2f}" for b, r in sorted(ratios.items())))
     assert median == pytest.approx(factor, rel=0.15), {b: round(r, 2) for b, r in ratios.items()}
+
+
+def swing_angles(obj, frames, bone) -> np.ndarray:
+    """Degrees, signed: the bone's evaluated rotation about its X axis at each frame."""
+    q = local_rotations(obj, np.asarray(frames, float), [bone])[bone]
+    q = q * np.sign(q[:, :1])
+    return np.degrees(2.0 * np.arctan2(q[:, 1], q[:, 0]))
+
+
+@pytest.mark.parametrize("bone", ["upper_arm.L", "spine"])  # a quaternion bone and an Euler one
+def test_amplitude_on_keyed_poses_keeps_the_papers_exact_rule(ext, scene, blender, bone):
+    """Keyed poses at 0, 30, 0, -30, 0 degrees: each pose moves about the mean of its two transitions' averages,
+    (v[k-1] + 2 v[k] + v[k+1]) / 4. At a = 1.5 the swing reaches +-37.5 degrees, the paper's rule, not the +-45 of
+    scaling about the swing's centre. (Its first and last poses are equal, so it is a loop: they are one pose,
+    between the last transition and the first, whose averages -15 and 15 meet at 0.)"""
+    import blendutil as bu
+    from aesthetic_edits import rotations as rot
+
+    obj = bu.make_rig("Keyed")
+    bu.new_action(obj, "Swing")
+    frames = np.array([1.0, 11.0, 21.0, 31.0, 41.0])
+    degrees = np.array([0.0, 30.0, 0.0, -30.0, 0.0])
+    q = rot.quat_exp(np.radians(degrees)[:, None] * np.array([1.0, 0.0, 0.0]))
+    bu.key_bone(obj, bone, frames, rot.quat_to_rotation_mode(q, obj.pose.bones[bone].rotation_mode, compat=None))
+    np.testing.assert_allclose(swing_angles(obj, frames, bone), degrees, atol=1e-4)
+    call(blender, "amplitude", obj, factor=1.5)
+    np.testing.assert_allclose(swing_angles(obj, frames, bone), [0.0, 37.5, 0.0, -37.5, 0.0], atol=1e-3)
+
+
+def test_amplitude_on_the_same_swing_captured_densely_scales_its_range_by_the_factor(ext, scene, blender):
+    """The same kind of swing with a key on every frame (mocap, a bake): the joint's own turning points are its
+    key poses, so the far ends of its swing (away from the take's ends) go from +-30 to +-45 degrees at a = 1.5."""
+    import blendutil as bu
+    from aesthetic_edits import rotations as rot
+
+    obj = bu.make_rig("Dense")
+    bu.new_action(obj, "Swing")
+    frames = np.arange(1.0, 122.0)
+    degrees = 30.0 * np.sin(2 * np.pi * (frames - 1) / 40.0)
+    for bone in ("upper_arm.L", "upper_arm.R"):  # in antiphase, as a walk's arms
+        sign = 1.0 if bone.endswith("L") else -1.0
+        q = rot.quat_exp(np.radians(sign * degrees)[:, None] * np.array([1.0, 0.0, 0.0]))
+        bu.key_bone(obj, bone, frames, q)
+    call(blender, "amplitude", obj, factor=1.5)
+    inner = [21.0, 31.0, 41.0, 51.0, 61.0, 71.0, 81.0, 91.0]  # the far ends of the swing, and where it passes 0
+    for bone in ("upper_arm.L", "upper_arm.R"):
+        sign = 1.0 if bone.endswith("L") else -1.0
+        expected = 1.5 * sign * 30.0 * np.sin(2 * np.pi * (np.array(inner) - 1) / 40.0)
+        np.testing.assert_allclose(swing_angles(obj, inner, bone), expected, atol=1.0, err_msg=bone)

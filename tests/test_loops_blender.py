@@ -134,7 +134,9 @@ def test_an_overlap_of_two_frames_is_one_pose_and_a_pose_target_edits_only_it(ex
 @pytest.mark.parametrize("factor", [0.5, 1.5])
 def test_a_mocap_walk_loop_stays_closed(ext, bu, blender, factor):
     """The shared walk take is a loop (frames 1-31, its first pose equals its last): amplitude keeps it closed,
-    and a succession on it as a loop keeps its length. With Loop Off the seam opens, as it did before loops were known."""
+    and a succession on it as a loop keeps its length. With Loop Off it stays closed too, though its seam is then no
+    pose: each leg's first and last keys are turning points of the leg's own swing, both next to the same far end,
+    so they get the same average (this walk is one stride)."""
     import rigs
 
     obj = rigs.import_bvh("bandai_walk_normal_002.bvh")
@@ -151,4 +153,4 @@ def test_a_mocap_walk_loop_stays_closed(ext, bu, blender, factor):
         assert co[0, 0] == 1.0 and co[-1, 0] == 31.0, f"{key}: the loop changed length"
     torn = rigs.import_bvh("bandai_walk_normal_002.bvh")
     assert call(blender, "amplitude", torn, only_selected=False, factor=factor, loop='OFF') == {"FINISHED"}
-    assert max(seam_degrees(bu, torn, b, (1, 31)) for b in legs) > 1.0
+    assert max(seam_degrees(bu, torn, b, (1, 31)) for b in legs) < 1e-3
