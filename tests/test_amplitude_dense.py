@@ -36,7 +36,7 @@ def range_ratios(before: dict, after: dict) -> dict[str, float]:
 
 @pytest.mark.parametrize("factor", [1.5, 0.6])
 @pytest.mark.parametrize("take", [p.name for p in rigs.mocap_takes()] or ["(no shared takes)"])
-def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor(ext, scene, blender, take, factor):
+def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor_without_jitter(ext, scene, blender, take, factor):
     rigs.require_mocap()
     scene.render.fps = FPS
     obj = rigs.import_bvh(take)
@@ -52,6 +52,35 @@ def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor
     print(f"\nRANGE {take} {factor} median {median:.3f} "
           + " ".join(f"{b}={r:.2f}" for b, r in sorted(ratios.items())))
     assert median == pytest.approx(factor, rel=0.15), {b: round(r, 2) for b, r in ratios.items()}
+    # Jitter in angle about the mean rotation means something for joints that stay within a half turn of it (not for a
+    # dancer's hips spinning round and round).
+    from aesthetic_edits import measure
+    from aesthetic_edits import rotations as rot
+
+    near = [b for b in ratios if measure.angle_from(before[b], rot.quat_normalize(before[b].mean(axis=0))).max()
+            < np.radians(150)]
+    jitter = angular_jitter(before, after, factor, near)
+    assert max(jitter.values()) < 1.5, f"{take}: high-frequency turning beyond what the factor explains: {jitter}"
+
+
+def angular_jitter(before: dict, after: dict, factor: float, bones: list[str]) -> dict[str, float]:
+    """Per bone, the high-frequency energy (periods under 4 frames) of its rotation's log map about its mean rotation,
+    after over before times factor squared, plus a floor of 0.05 degrees RMS (as test_edits_blender measures it):
+    the jitter an eye sees, in angle, whichever quaternion component carries it."""
+    from aesthetic_edits import measure
+    from aesthetic_edits import rotations as rot
+
+    out = {}
+    for bone in bones:
+        mean = rot.quat_normalize(before[bone].mean(axis=0))
+        energy = []
+        for q in (before[bone], after[bone]):
+            # Continuous through a half turn from the mean (a dancer's arm overhead), where the log map wraps.
+            v = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(np.broadcast_to(mean, q.shape)),
+                                                                  q)))
+            energy.append(sum(measure.high_frequency_energy(c) for c in v.T))
+        out[bone] = energy[1] / (energy[0] * factor ** 2 + np.radians(0.05) ** 2)
+    return out
 
 
 def swing_angles(obj, frames, bone) -> np.ndarray:
