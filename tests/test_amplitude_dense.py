@@ -130,3 +130,33 @@ def test_amplitude_on_the_same_swing_captured_densely_scales_its_range_by_the_fa
         sign = 1.0 if bone.endswith("L") else -1.0
         expected = 1.5 * sign * 30.0 * np.sin(2 * np.pi * (np.array(inner) - 1) / 40.0)
         np.testing.assert_allclose(swing_angles(obj, inner, bone), expected, atol=1.0, err_msg=bone)
+
+
+def test_amplitude_on_dense_motion_keeps_scaled_quaternions_in_one_hemisphere(ext, scene, blender):
+    """A capture that flips a joint from q to -q between two frames (the same rotation) comes out of amplitude with
+    no flip, and posed exactly as the same take without it: Blender interpolates quaternion curves component by
+    component, so a flip left in the curves whips the bone round between those frames."""
+    import blendutil as bu
+    from aesthetic_edits import rotations as rot
+
+    frames = np.arange(1.0, 82.0)
+    degrees = 40.0 * np.sin(2 * np.pi * (frames - 1) / 40.0)
+    q = rot.quat_exp(np.radians(degrees)[:, None] * np.array([0.0, 0.6, 0.8]))
+    flipped = q * np.where(frames >= 37, -1.0, 1.0)[:, None]
+    posed = {}
+    for name, keys in (("Clean", q), ("Flipped", flipped)):
+        obj = bu.make_rig(name)
+        bu.new_action(obj, name)
+        bu.key_bone(obj, "upper_arm.L", frames, keys)
+        call(blender, "amplitude", obj, factor=0.5)
+        fc = [c for c in bu.channelbag(obj).fcurves if c.data_path.endswith("rotation_quaternion")]
+        values = np.stack([np.array([k.co[1] for k in c.keyframe_points]) for c in sorted(fc, key=lambda c: c.array_index)],
+                          axis=1)
+        dots = np.sum(values[1:] * values[:-1], axis=1)
+        assert np.all(dots > 0), f"{name}: a hemisphere flip is left in the keys at {np.flatnonzero(dots <= 0)}"
+        posed[name] = local_rotations(obj, np.arange(1.0, 81.0, 0.25), ["upper_arm.L"])["upper_arm.L"]
+    from aesthetic_edits import measure
+
+    assert measure.angle_from(posed["Flipped"], None).max() > 0  # it moves
+    turn = [measure.angle_from(posed["Flipped"][i:i + 1], posed["Clean"][i]) for i in range(len(posed["Clean"]))]
+    assert np.degrees(np.max(turn)) < 1e-3

@@ -263,8 +263,11 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         out[touched] = new[touched]
     sign = np.ones(len(times))
     if sphere and track.dense and track.dof.channel == "rotation_quaternion":
-        sign = hemisphere_signs(out, touched)
+        edited = touched.copy()
+        edited[idx] = True  # keys the scaling left as they were (a pose at its own reference) still follow the run
+        sign = hemisphere_signs(out, edited)
         out *= sign[:, None]
+        touched |= sign < 0
     if closed:  # one pose: the loop's last key is its first, bit for bit
         out[p[-1]] = out[p[0]]
         sign[p[-1]] = sign[p[0]]
