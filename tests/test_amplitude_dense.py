@@ -160,3 +160,26 @@ def test_amplitude_on_dense_motion_keeps_scaled_quaternions_in_one_hemisphere(ex
     assert measure.angle_from(posed["Flipped"], None).max() > 0  # it moves
     turn = [measure.angle_from(posed["Flipped"][i:i + 1], posed["Clean"][i]) for i in range(len(posed["Clean"]))]
     assert np.degrees(np.max(turn)) < 1e-3
+
+
+@pytest.mark.parametrize("factor", [1.5, 0.6])
+def test_amplitude_on_dense_motion_does_not_amplify_capture_noise(ext, scene, blender, factor):
+    """A captured swing with frame-to-frame noise: the swing scales by the factor, the noise (periods of a few
+    frames) only shrinks. Amplified, it would grow by the factor squared in energy."""
+    import blendutil as bu
+    from aesthetic_edits import measure
+    from aesthetic_edits import rotations as rot
+
+    obj = bu.make_rig("Noisy")
+    bu.new_action(obj, "Swing")
+    frames = np.arange(1.0, 122.0)
+    noise = np.random.default_rng(8).normal(0.0, 0.3, len(frames))
+    degrees = 30.0 * np.sin(2 * np.pi * (frames - 1) / 40.0) + noise
+    bu.key_bone(obj, "upper_arm.L", frames, rot.quat_exp(np.radians(degrees)[:, None] * np.array([1.0, 0.0, 0.0])))
+    before = swing_angles(obj, frames, "upper_arm.L")
+    call(blender, "amplitude", obj, factor=factor)
+    after = swing_angles(obj, frames, "upper_arm.L")
+    inner = slice(20, 100)  # away from the take's ends
+    assert np.ptp(after[inner]) == pytest.approx(factor * np.ptp(before[inner]), rel=0.05)
+    energy = measure.high_frequency_energy(after) / measure.high_frequency_energy(before)
+    assert energy < min(factor, 1.0) ** 2 * 1.2, f"high-frequency energy x{energy:.2f}"

@@ -268,13 +268,20 @@ def test_amplitude_scales_alternating_poses_exactly_on_the_sphere(a, swing, n, s
 @given(motion=motions, a1=st.floats(1.0, 2.0), a2=st.floats(1.0, 2.0), c=st.floats(0.0, 1.0))
 @counted
 def test_amplitude_range_grows_with_the_factor(motion, a1, a2, c):
+    """Dense motion is made smooth here, as captured motion is: random angles on every frame would be all
+    frame-to-frame flicker, which amplitude above 1 leaves as it is (README, Dense motion)."""
     rep, _ = make_motion(motion)
     lo, hi = sorted((a1, a2))
+    kernel = np.exp(-0.5 * (np.arange(-9, 10) / 3.0) ** 2)
+    kernel /= kernel.sum()
 
     def ranges(a):
         fresh = [t.original() for t in rep.tracks]
         for t in fresh:
             t.values = rot.euler_from_quat(t.values, "XYZ")  # as Euler channels: scaled component by component
+            if motion[2]:
+                padded = np.pad(t.values, ((9, 9), (0, 0)), mode="edge")
+                t.values = np.stack([np.convolve(col, kernel, mode="valid") for col in padded.T], axis=1)
             t.handle_left[:, :3, 1] = t.values
             t.handle_right[:, :3, 1] = t.values
         tracks = [make_track(i, t.dof.bone, "rotation_euler", t.times, t.values) for i, t in enumerate(fresh)]

@@ -36,6 +36,23 @@ def hermite(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 DENSE_SMOOTHING = 3.0  # frames (Gaussian sigma) of smoothing of the reference on dense motion
+FLICKER = 1.0  # frames (Gaussian sigma): on dense motion, what is left after this much smoothing is capture noise
+
+
+def scaled_detail(track: Track, idx: np.ndarray, detail: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The detail (offsets from the reference) of keys `idx` scaled by their factors `a`. On dense motion its
+    frame-to-frame flicker (what FLICKER frames of smoothing removes: capture noise, periods of a few frames) is
+    scaled by at most 1: a larger motion does not shake more, a smaller one shakes less."""
+    out = a[:, None] * detail
+    if track.dense and len(idx) > 2 and np.any(a > 1.0):
+        half = int(np.ceil(3 * FLICKER))
+        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / FLICKER) ** 2)
+        kernel /= kernel.sum()
+        # Padded by odd reflection, so a curve running steadily at the ends has no flicker there.
+        padded = np.pad(detail, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
+        smooth = np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(detail.shape[1])], axis=1)
+        out += (np.minimum(a, 1.0) - a)[:, None] * (detail - smooth)
+    return out
 
 
 def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float, periodic: bool = False) -> np.ndarray:
@@ -223,12 +240,13 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         r = sphere_curve(cx, rot.quat_normalize(cy), times, sigma)[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
-        new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(a[:, None] * detail)), values[idx])
+        new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(scaled_detail(track, idx, detail, a))),
+                                       values[idx])
         if rotate is not None:
             new[idx] = rot.quat_match_sign(rotate(idx, r, values[idx], a, new[idx]), values[idx])
     else:
         r = _smoothed(times, hermite(cx, cy, times), sigma, periodic=wrap)[idx]
-        new[idx] = r + a[:, None] * (values[idx] - r)
+        new[idx] = r + scaled_detail(track, idx, values[idx] - r, a)
     new[p[fixed]] = values[p[fixed]]
     closed = period is not None and moves[0] and bool(np.all(old[p[0]] == old[p[-1]]))
     # Untargeted segments between a moved pose key and an unmoved one follow with an eased displacement.
