@@ -35,11 +35,13 @@ def range_ratios(before: dict, after: dict) -> dict[str, float]:
 
 
 @pytest.mark.parametrize("factor", [1.5, 0.6])
-@pytest.mark.parametrize("take", [p.name for p in rigs.mocap_takes()] or ["(no shared takes)"])
-def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor_without_jitter(ext, scene, blender, take, factor):
+@pytest.mark.parametrize("take,mode", [(p.name, "QUATERNION") for p in rigs.mocap_takes()] + [
+    ("cmu_12_01_walk.bvh", "NATIVE"), ("bandai_bye_normal_001.bvh", "NATIVE")])  # NATIVE: Euler, the file's order
+def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor_without_jitter(ext, scene, blender,
+                                                                                                take, mode, factor):
     rigs.require_mocap()
     scene.render.fps = FPS
-    obj = rigs.import_bvh(take)
+    obj = rigs.import_bvh(take, rotate_mode=mode)
     bones = [pb.name for pb in obj.pose.bones]
     start, end = obj.animation_data.action.frame_range
     frames = np.arange(start, end + 1)
@@ -49,7 +51,7 @@ def test_amplitude_on_dense_motion_scales_each_moving_joints_range_by_the_factor
     ratios = range_ratios(before, after)
     assert len(ratios) >= 2, f"{take}: only {sorted(ratios)} move more than {MOVING_DEG} degrees"
     median = float(np.median(list(ratios.values())))
-    print(f"\nRANGE {take} {factor} median {median:.3f} "
+    print(f"\nRANGE {take} {mode} {factor} median {median:.3f} "
           + " ".join(f"{b}={r:.2f}" for b, r in sorted(ratios.items())))
     assert median == pytest.approx(factor, rel=0.15), {b: round(r, 2) for b, r in ratios.items()}
     # Jitter in angle about the mean rotation means something for joints that stay within a half turn of it (not for a

@@ -5,8 +5,10 @@ Every pose key gets a reference value (the inter-pose average, the rest pose, th
 Keys inside the targeted transitions (and the holds that follow them) are scaled about a smooth reference curve
 through those references: `v' = r(t) + a(t) (v - r(t))`, on the sphere `q' = r exp(a log(r^-1 q))`. At a pose key
 that is exactly the paper's rule; between pose keys (dense motion, handles) the detail scales with the factor and,
-because r(t) is smooth, no jitter is added. Keys of untargeted transitions next to a moved pose follow it with an
-eased displacement; keys farther away are not touched at all (bit for bit).
+because r(t) is smooth, no jitter is added (above 1, the frame-to-frame flicker of dense motion is not amplified
+either, see `scaled_detail`). On dense motion amplitude draws r(t) through each joint's own turning points instead
+(`turns`). Keys of untargeted transitions next to a moved pose follow it with an eased displacement; keys farther
+away are not touched at all (bit for bit).
 """
 
 from __future__ import annotations

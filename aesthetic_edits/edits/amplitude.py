@@ -7,6 +7,8 @@ the deltas from that average to the end value and to the start value (the previo
 a reference pose instead (the rest pose, or a pose named by a pose marker). Quaternion joints are scaled on the
 sphere (slerp about the average rotation), Euler and location channels component by component, like Blender's own
 Scale Average; the rig's joint limits are respected. In-between keys (dense motion) keep their detail, scaled by `a`.
+On dense motion the averages are taken at each joint's own turning points rather than at the whole body's key poses
+(`joint_turn_averages`), so what the animator sees, each joint's range, scales by `a`.
 """
 
 from __future__ import annotations
