@@ -5,8 +5,10 @@ Every pose key gets a reference value (the inter-pose average, the rest pose, th
 Keys inside the targeted transitions (and the holds that follow them) are scaled about a smooth reference curve
 through those references: `v' = r(t) + a(t) (v - r(t))`, on the sphere `q' = r exp(a log(r^-1 q))`. At a pose key
 that is exactly the paper's rule; between pose keys (dense motion, handles) the detail scales with the factor and,
-because r(t) is smooth, no jitter is added. Keys of untargeted transitions next to a moved pose follow it with an
-eased displacement; keys farther away are not touched at all (bit for bit).
+because r(t) is smooth, no jitter is added (above 1, the frame-to-frame flicker of dense motion is not amplified
+either, see `scaled_detail`). On dense motion amplitude draws r(t) through each joint's own turning points instead
+(`turns`). Keys of untargeted transitions next to a moved pose follow it with an eased displacement; keys farther
+away are not touched at all (bit for bit).
 """
 
 from __future__ import annotations
@@ -36,6 +38,23 @@ def hermite(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 DENSE_SMOOTHING = 3.0  # frames (Gaussian sigma) of smoothing of the reference on dense motion
+FLICKER = 1.0  # frames (Gaussian sigma): on dense motion, what is left after this much smoothing is capture noise
+
+
+def scaled_detail(track: Track, idx: np.ndarray, detail: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The detail (offsets from the reference) of keys `idx` scaled by their factors `a`. On dense motion its
+    frame-to-frame flicker (what FLICKER frames of smoothing removes: capture noise, periods of a few frames) is
+    scaled by at most 1: a larger motion does not shake more, a smaller one shakes less."""
+    out = a[:, None] * detail
+    if track.dense and len(idx) > 2 and np.any(a > 1.0):
+        half = int(np.ceil(3 * FLICKER))
+        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / FLICKER) ** 2)
+        kernel /= kernel.sum()
+        # Padded by odd reflection, so a curve running steadily at the ends has no flicker there.
+        padded = np.pad(detail, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
+        smooth = np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(detail.shape[1])], axis=1)
+        out += (np.minimum(a, 1.0) - a)[:, None] * (detail - smooth)
+    return out
 
 
 def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float, periodic: bool = False) -> np.ndarray:
@@ -154,7 +173,7 @@ def _seam_period(track: Track) -> float | None:
 
 
 def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, targeted: np.ndarray,
-                sphere: bool, rotate=None, *, initial: bool = True) -> bool:
+                sphere: bool, rotate=None, *, initial: bool = True, turns: tuple | None = None) -> bool:
     """Scale the track about per-pose-key `reference` values (in the track's units, or quaternions if `sphere`)
     by per-pose-key factors, within the targeted segments. Returns True if any key changed.
 
@@ -164,7 +183,14 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
     closed.
 
     `rotate(keys, reference, values, factors, scaled)`, on the sphere only, may replace the scaled rotations of the
-    keys in the region (`scaled`) with its own, e.g. to bound them (far shoulder extent)."""
+    keys in the region (`scaled`) with its own, e.g. to bound them (far shoulder extent).
+
+    `turns` = (key indices, references there) draws the reference curve through those keys instead of the pose keys
+    (amplitude on dense motion: each joint's own turning points); the factors still follow the pose keys.
+
+    On dense quaternion tracks the scaled keys are kept in one hemisphere, key to key: a sign flip of the source (q
+    to -q between two frames, common in motion capture) would otherwise stay as a jump in the curves, which Blender
+    interpolates component by component (a whip between the frames)."""
     p = track.pose_keys
     if len(p) < 2 or not targeted.any():
         return False
@@ -205,16 +231,24 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
     values = as_quaternions(track) if sphere else old
     new = values.copy()
     sigma = DENSE_SMOOTHING if track.dense else 0.0
+    if turns is not None:
+        cx, cy = times[turns[0]], np.asarray(turns[1], dtype=np.float64)
+        wrap = period is not None and len(cx) > 2
+        if wrap:
+            k = min(5, len(cx) - 1)
+            cx = np.concatenate([cx[-1 - k:-1] - period, cx, cx[1:k + 1] + period])
+            cy = np.concatenate([cy[-1 - k:-1], cy, cy[1:k + 1]])
     if sphere:
         r = sphere_curve(cx, rot.quat_normalize(cy), times, sigma)[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
-        new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(a[:, None] * detail)), values[idx])
+        new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(scaled_detail(track, idx, detail, a))),
+                                       values[idx])
         if rotate is not None:
             new[idx] = rot.quat_match_sign(rotate(idx, r, values[idx], a, new[idx]), values[idx])
     else:
         r = _smoothed(times, hermite(cx, cy, times), sigma, periodic=wrap)[idx]
-        new[idx] = r + a[:, None] * (values[idx] - r)
+        new[idx] = r + scaled_detail(track, idx, values[idx] - r, a)
     new[p[fixed]] = values[p[fixed]]
     closed = period is not None and moves[0] and bool(np.all(old[p[0]] == old[p[-1]]))
     # Untargeted segments between a moved pose key and an unmoved one follow with an eased displacement.
@@ -247,12 +281,33 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         out[touched] = rot.quat_normalize(new[touched])
     else:
         out[touched] = new[touched]
+    sign = np.ones(len(times))
+    if sphere and track.dense and track.dof.channel == "rotation_quaternion":
+        edited = touched.copy()
+        edited[idx] = True  # keys the scaling left as they were (a pose at its own reference) still follow the run
+        sign = hemisphere_signs(out, edited)
+        out *= sign[:, None]
+        touched |= sign < 0
     if closed:  # one pose: the loop's last key is its first, bit for bit
         out[p[-1]] = out[p[0]]
+        sign[p[-1]] = sign[p[0]]
     # Handles keep their offsets, scaled inside the region; untouched keys keep every bit.
     factor = np.ones(len(times))
     factor[idx] = a
     for h in (track.handle_left, track.handle_right):
-        h[touched, :, 1] = out[touched] + factor[touched, None] * (h[touched, :, 1] - old[touched])
+        h[touched, :, 1] = out[touched] + (factor * sign)[touched, None] * (h[touched, :, 1] - old[touched])
     track.values = out
     return True
+
+
+def hemisphere_signs(q: np.ndarray, touched: np.ndarray) -> np.ndarray:
+    """(n,) +1 or -1 per key: flipping the touched keys by these keeps each run of touched keys in the hemisphere of
+    the key before it (the run's first key: of the untouched key before it, if any). Untouched keys keep their sign."""
+    flip = np.zeros(len(q), dtype=bool)
+    flip[1:] = np.sum(q[1:] * q[:-1], axis=1) < 0
+    flip &= touched
+    starts = touched & ~np.concatenate([[False], touched[:-1]])
+    parity = np.cumsum(flip)
+    run_base = np.maximum.accumulate(np.where(starts, parity - flip, 0))  # flips before each run's first key
+    sign = np.where(touched & ((parity - run_base) % 2 == 1), -1.0, 1.0)
+    return sign
