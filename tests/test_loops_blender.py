@@ -152,5 +152,8 @@ def test_a_mocap_walk_loop_stays_closed(ext, bu, blender, factor):
     for key, co in curves(bu, obj).items():
         assert co[0, 0] == 1.0 and co[-1, 0] == 31.0, f"{key}: the loop changed length"
     torn = rigs.import_bvh("bandai_walk_normal_002.bvh")
-    assert call(blender, "amplitude", torn, only_selected=False, factor=factor, loop='OFF') == {"FINISHED"}
+    # Amplitude alone (Keep Contacts off): with Loop Off the contacts at the take's two ends are not one contact,
+    # so they may hold the feet a little differently there.
+    assert call(blender, "amplitude", torn, only_selected=False, factor=factor, loop='OFF',
+                contacts=False) == {"FINISHED"}
     assert max(seam_degrees(bu, torn, b, (1, 31)) for b in legs) < 1e-3

@@ -246,7 +246,8 @@ def test_extending_a_strip_says_when_later_strips_make_room(ext, bu, blender):
     result = run.apply_to_object(obj, [E.Succession(offset=0.2)], run.EditOptions())
     assert strip.frame_end > 50.0, "the delayed end runs past where the next strip started"
     assert after.frame_start >= strip.frame_end  # Blender never overlaps strips on a track
-    assert any(f"moved later to make room: {after.name}" in n for n in result.notes), result.notes  # 4.4 names it after its action
+    # Blender 4.4 names a new strip after its action whatever name it is given: use the name it got.
+    assert any(f"moved later to make room: {after.name}" in n for n in result.notes), result.notes
 
 
 def test_a_strip_playing_part_of_its_action_is_left_as_set(ext, bu, blender):

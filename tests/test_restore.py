@@ -184,4 +184,5 @@ def test_restore_in_tweak_mode_puts_the_strips_back(ext, bu, blender, capfd):
     out = capfd.readouterr().out
     assert bu.differences(keys, bu.snapshot(action), ignore_props=True) == []
     assert [(s.frame_start, s.frame_end, s.action_frame_start, s.action_frame_end) for s in (s1, s2)] == spans
-    assert "plays action frames 1-32 again" in out and "back where they were: S2 (35-66)" in out, out
+    # Blender 4.4 names a new strip after its action whatever name it is given: use the name it got.
+    assert "plays action frames 1-32 again" in out and f"back where they were: {s2.name} (35-66)" in out, out

@@ -30,7 +30,7 @@ from ..tracks import Track
 from ._common import rotations_into
 
 MAX_BLEND_SECONDS = 1.0  # the longest ease in or out of a contact
-EASE_RATE = np.radians(3.0)  # the most an ease adds to a joint's turn per frame, where there is room for it
+EASE_RATE = np.radians(2.0)  # the most an ease adds to a joint's turn per frame, where there is room for it
 REACH = 1.0 - 1e-3  # a leg is solved to at most this fraction of full stretch (a locked knee cannot turn)
 _SAME = 1e-7  # relative to the limb's length, and radians: below this an edit did not disturb a contact
 
@@ -56,12 +56,29 @@ class Contacts(MovementProperty):
                                                 rep.limits)
             original._fk_cache = {}  # never edited: its forward kinematics are computed once per bone and frames
             moved = _keep(rep, original, self, report)
+            _close_seams(action, moved)
             report.tracks_changed += len(moved)
             if target.bones is not None:
                 outside = sorted({b for b in moved if b not in target.bones})
                 if outside:
                     report.notes.append("contacts moved bones outside the selection: " + ", ".join(outside))
         return report
+
+
+def _close_seams(action, moved: set[str]) -> None:
+    """On a loop, a joint joined at the seam must still start and end alike: the contacts at its two ends are eased
+    separately and can solve its first and last keys a hair apart, so the last key takes the first one's pose."""
+    if getattr(action, "loop", None) is None:
+        return
+    for track in action.tracks:
+        if not track.seam or track.dof.bone not in moved or len(track.times) < 2:
+            continue
+        if np.array_equal(track.values[0], track.values[-1]):
+            continue
+        delta = track.values[0] - track.values[-1]
+        track.values[-1] = track.values[0]
+        track.handle_left[-1, :, 1] += delta
+        track.handle_right[-1, :, 1] += delta
 
 
 def chains_and_contacts(rep: UnderlyingRepresentation, original: UnderlyingRepresentation, feet: bool,
