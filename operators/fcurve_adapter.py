@@ -453,6 +453,49 @@ def _restore_untouched_handles(kp, track: Track, c: int, new: dict) -> None:
         kp.foreach_set(name, now.ravel())
 
 
+def write_track(mapping: Mapping, track: Track, fields: set[str]) -> None:
+    """Write one track's curves: the named key arrays (`Track._FIELDS` names) from the track, as `write` does for
+    the arrays an edit changed. A live edit names also the arrays its previous update wrote, so they go back to
+    what the track holds now (see operators/live.py)."""
+    for c, index in enumerate(track.dof.components):
+        _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, set(fields))
+
+
+_SELECT = ("select_control_point", "select_left_handle", "select_right_handle")
+
+
+def curve_keys(fc) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Every key array of a curve (as `fingerprint` reads them) and the keys' selection, to put back with
+    `set_curve_keys` exactly."""
+    kp = fc.keyframe_points
+    selection = []
+    for name in _SELECT:
+        buf = np.empty(len(kp), dtype=bool)
+        kp.foreach_get(name, buf)
+        selection.append(buf)
+    return _all_keys(fc), selection
+
+
+def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]]) -> None:
+    """Put back keys read with `curve_keys`, to the bit (no `update()`: the arrays are what Blender had)."""
+    arrays, selection = state
+    n = len(arrays[0]) // 2
+    kp = fc.keyframe_points
+    if len(kp) != n:
+        kp.clear()
+        kp.add(n)
+    names = list(_KEY_FLOATS) + list(_KEY_INTS) + [k for k, _ in _KEY_EXTRA]
+    for name, buf in zip(names, arrays):
+        kp.foreach_set(name, buf)
+    for name, buf in zip(_SELECT, selection):
+        kp.foreach_set(name, buf)
+
+
+def write_tension(mapping: Mapping) -> None:
+    """Store the tracks' tension if it changed since it was read or last stored (see `write`)."""
+    _write_tension(mapping)
+
+
 def _write_tension(mapping: Mapping) -> None:
     """Store the tension again when its values or the frames of its keys changed (a succession moves them)."""
     now = _tension_of_tracks(mapping.representation.tracks)

@@ -99,6 +99,7 @@ class PendingEdit:
     options: EditOptions
     old_end: float
     tolerance: float
+    built_structure: dict | None = None  # with prepare(record=True): the pose structure before the edits ran
 
     def commit(self) -> EditResult:
         obj, mapping, action = self.obj, self.mapping, self.action
@@ -148,14 +149,20 @@ def _end_notes(obj, old_end: float, end: float) -> list[str]:
 
 
 def prepare(obj, edits: list[MovementProperty], options: EditOptions,
-            progress: Callable[[float], None] | None = None) -> PendingEdit:
+            progress: Callable[[float], None] | None = None, *, mapping=None, structure: dict | None = None,
+            record: bool = False) -> PendingEdit:
     """Read the object's assigned action and apply the edits to it in memory, checking everything that can go wrong.
-    Raises fa.MappingError or ValueError; nothing in Blender is changed until `commit`."""
+    Raises fa.MappingError or ValueError; nothing in Blender is changed until `commit`.
+
+    For a live edit (operators/live.py): `mapping` is a mapping read earlier whose tracks were put back as read (it
+    is used instead of reading again), `structure` a pose structure to use instead of the action's recorded one,
+    and with `record` the returned edit's `built_structure` is the structure found before the edits ran."""
     step = progress or (lambda fraction: None)
     message = nla_message(obj)
     if message:
         raise fa.MappingError(message)
-    mapping = fa.read(obj, skip_unusable=options.skip_unusable, bones=options.bones)
+    if mapping is None:
+        mapping = fa.read(obj, skip_unusable=options.skip_unusable, bones=options.bones)
     step(0.25)
     rep = mapping.representation
     if options.bones is not None:
@@ -171,8 +178,11 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     if hint is not None:  # Blender says it loops: Auto is On, over the action's own range if it has one
         loop, (loop_range, loop_reason) = "ON", hint
     action = build_action(mapping.action.name, rep, mapping.markers, key_poses=options.key_poses,
-                          tolerance=tolerance, structure=fa.read_structure(mapping.action, mapping.slot),
+                          tolerance=tolerance, structure=structure if structure is not None else
+                          fa.read_structure(mapping.action, mapping.slot),
                           pose_window=options.pose_window, loop=loop, loop_range=loop_range, loop_reason=loop_reason)
+    built = recorded_structure(action, options.key_poses, tolerance, options.pose_window,
+                               mapping.markers) if record else None
     step(0.4)
     target = Target.parse(options.label, [action.name], options.bones)
     if target.action is not None and not target.matches_action(action.name):
@@ -198,7 +208,7 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
             else:
                 tension_set += int(np.sum(~np.isnan(now)))
     notes = mapping.notes + [n for r in reports for n in r.notes]
-    return PendingEdit(obj, mapping, action, changed, tension_set, notes, options, old_end, tolerance)
+    return PendingEdit(obj, mapping, action, changed, tension_set, notes, options, old_end, tolerance, built)
 
 
 def check_ramps(edit: MovementProperty, action, target) -> None:

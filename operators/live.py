@@ -1,0 +1,345 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A live-edit session: one edit whose properties change many times in a row (a slider, a script exploring values).
+
+    from bl_ext.user_default.aesthetic_edits.operators.live import LiveEdit
+
+    session = LiveEdit(rig, "amplitude", factor=1.2, only_selected=False)  # reads the action once, edits, writes
+    session.update(factor=1.5)    # recomputed from the keys as they were when the session began
+    session.update(factor=1.2)    # the same keys as after the first call, to the bit
+    session.confirm()             # keep the result: one undo step, the original kept as the operators keep it
+    # or session.cancel()         # put back every key exactly as it was before the session began
+
+`edit` is "succession", "amplitude", "extent" or "tension"; the keywords are that operator's property names with
+its defaults (`aesthetic.amplitude`'s `factor`, `reference`, `only_selected`, ...: read from the operator's RNA, so
+the session and the operator share one vocabulary, limits and enum items included). Bad values raise ValueError
+with the reason and leave the keys as the last good update left them.
+
+The session reads the action and finds its pose structure once; each update puts the tracks back as read (the
+tracks' originals, in memory), edits them, and writes only the curves that differ from what Blender holds now:
+curves the edit changes, and curves an earlier update changed that this one leaves alone (they get back their
+original bits). The first write keeps the action's original (`operators/originals.py`), as an operator does.
+
+`only_selected` and `skip_unusable` change what is read: updating them puts the keys back and reads again.
+Selected bones are taken when the session begins (and again when `only_selected` is updated).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import numbers
+
+import bpy
+import numpy as np
+
+from . import edit_ops
+from . import fcurve_adapter as fa
+from . import ik_arms, originals
+from .run import EditOptions, _end_notes, prepare
+
+EDITS = {
+    "succession": edit_ops.AESTHETIC_OT_succession,
+    "amplitude": edit_ops.AESTHETIC_OT_amplitude,
+    "extent": edit_ops.AESTHETIC_OT_extent,
+    "tension": edit_ops.AESTHETIC_OT_tension,
+}
+_READS = ("only_selected", "skip_unusable")  # properties that change what is read
+# The action's ID properties a session may change, put back as they were on cancel.
+_ACTION_PROPS = (originals.ORIGINALS_PROP, originals.LEGACY_PROP, fa.TENSION_PROP, fa.STRUCTURE_PROP)
+
+
+def properties_of(edit: str) -> dict:
+    """The operator's properties (RNA definitions) by name: the vocabulary of `LiveEdit(obj, edit, ...)`."""
+    if edit not in EDITS:
+        raise ValueError(f"unknown edit '{edit}': choose one of {', '.join(EDITS)}")
+    cls = EDITS[edit]
+    if not cls.is_registered:
+        raise RuntimeError(f"{cls.bl_idname} is not registered: enable the Aesthetic Edits extension first")
+    group, name = cls.bl_idname.split(".")
+    rna = getattr(getattr(bpy.ops, group), name).get_rna_type()  # the operator's own properties
+    return {p.identifier: p for p in rna.properties if p.identifier != "rna_type"}
+
+
+def defaults_of(edit: str) -> dict:
+    """The operator's property defaults, by name."""
+    return {name: _default(p) for name, p in properties_of(edit).items()}
+
+
+def _default(prop):
+    if prop.type == 'ENUM':
+        return prop.default_flag if prop.is_enum_flag else prop.default
+    return prop.default
+
+
+def _checked(edit: str, prop, value):
+    """The value, if the operator's property accepts it; otherwise a ValueError saying why."""
+    where = f"aesthetic.{edit}: '{prop.identifier}'"
+    if prop.type == 'BOOLEAN':
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{where} must be True or False, not {value!r}")
+        return bool(value)
+    if prop.type in ('FLOAT', 'INT'):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{where} must be a number, not {value!r}")
+        value = float(value) if prop.type == 'FLOAT' else value
+        if prop.type == 'INT' and value != int(value):
+            raise ValueError(f"{where} must be a whole number, not {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"{where} must be a finite number, not {value!r}")
+        if not prop.hard_min <= value <= prop.hard_max:
+            raise ValueError(f"{where} must be between {prop.hard_min:g} and {prop.hard_max:g}, not {value:g}")
+        # stored as the operator stores it (a float property holds a float32), so the edit is the operator's
+        return float(np.float32(value)) if prop.type == 'FLOAT' else int(value)
+    if prop.type == 'ENUM':
+        items = [item.identifier for item in prop.enum_items]
+        if not isinstance(value, str) or value not in items:
+            raise ValueError(f"{where} must be one of {', '.join(items)}, not {value!r}")
+        return value
+    if prop.type == 'STRING':
+        if not isinstance(value, str):
+            raise ValueError(f"{where} must be text, not {value!r}")
+        return value
+    raise ValueError(f"{where} cannot be set from a live edit")
+
+
+class _Settings:
+    """The operator's properties as attributes, so the operator's own `make_edit` builds the engine edit."""
+
+    intensity = edit_ops._AestheticEdit.intensity
+
+    def __init__(self, values: dict) -> None:
+        self.__dict__.update(values)
+
+
+def _clone(track):
+    """A copy of a track whose arrays can be edited freely; the originals it compares against are shared."""
+    out = copy.copy(track)
+    for name, value in vars(track).items():
+        if isinstance(value, np.ndarray):
+            setattr(out, name, value.copy())
+    return out
+
+
+class LiveEdit:
+    """One edit of one armature's action, recomputed from the same original keys as its properties change.
+
+    `LiveEdit(obj, edit, **properties)` reads the assigned action, applies the edit with the operator's defaults
+    overridden by `properties` and writes it (so the viewport shows it); `update(**properties)` changes any of them
+    and recomputes; `confirm()` keeps the result as one undo step; `cancel()` puts the keys back exactly as they were
+    before the session began. After either the session is over. Raises ValueError (bad values, with the keys as the
+    last good update left them) and fa.MappingError (an action that cannot be edited: nothing was changed).
+    """
+
+    def __init__(self, obj, edit: str, **properties) -> None:
+        self.edit = edit
+        self._vocabulary = properties_of(edit)
+        self._operator = EDITS[edit]
+        self.obj = obj
+        action, _ = fa.channelbag_of(obj)
+        self._action_props = {name: _plain(action.get(name)) for name in _ACTION_PROPS if name in action}
+        self._had_original = originals.original_of_action(action, obj.animation_data.action_slot) is not None
+        self._mapping = None
+        self._read_key = None
+        self._pristine: list = []  # the tracks as read, before any structure was laid over them
+        self._structures: dict = {}  # options that find the pose structure -> the structure found
+        self._arms: dict = {}  # arm chains -> the IK arms found (extent only)
+        self._saved: dict = {}  # (data path, index) -> the curve's keys before this session first wrote it
+        self._dirty: dict = {}  # data path -> (key arrays written, whether the key count changed)
+        self._kept = False
+        self.finished = False
+        self.result = None  # the last update's PendingEdit (its notes, changed tracks, tension set)
+        self.notes: list[str] = []  # after confirm: what the user should know (as an operator reports it)
+        self.properties = defaults_of(edit)
+        self.update(**properties)
+
+    # -- the session ---------------------------------------------------------------------------------------------
+    def update(self, **properties) -> None:
+        """Change any of the edit's properties and recompute it from the original keys; writes the curves that
+        change. Raises ValueError for a bad value (then the keys stay as they were)."""
+        self._alive()
+        values = dict(self.properties)
+        for name, value in properties.items():
+            prop = self._vocabulary.get(name)
+            if prop is None:
+                raise ValueError(f"aesthetic.{self.edit} has no property '{name}' (it has "
+                                 f"{', '.join(sorted(self._vocabulary))})")
+            values[name] = _checked(self.edit, prop, value)
+        settings = _Settings(values)
+        try:
+            edit = self._operator.make_edit(settings)
+        except TypeError as error:
+            raise ValueError(f"aesthetic.{self.edit}: {error}") from None
+        bones = self._bones(values)
+        options = EditOptions(values["target"], bones, values["key_poses"], values["tolerance"],
+                              values["skip_unusable"], loop=values["loop"], pose_window=values["pose_window"])
+        self._ensure_read(values, bones)
+        rep = self._mapping.representation
+        rep.tracks = [_clone(t) for t in self._pristine]
+        edit = self._with_arms(edit, values)
+        key = (options.key_poses, options.tolerance_deg, options.pose_window, options.loop)
+        pending = prepare(self.obj, [edit], options, mapping=self._mapping, structure=self._structures.get(key),
+                          record=key not in self._structures)
+        if pending.built_structure is not None:
+            self._structures[key] = pending.built_structure
+        self._write(rep.tracks)
+        self.properties = values
+        self.result = pending
+
+    def confirm(self, undo_push: bool = True) -> None:
+        """Keep the result, with the original kept as the operators keep it, as one undo step (`undo_push=False`
+        from an operator that makes its own step, such as a modal slider with the UNDO option). A result that
+        changes nothing (the last update was neutral) leaves the action as it was, with no original kept."""
+        self._alive()
+        mapping, pending = self._mapping, self.result
+        self.notes = list(pending.notes)
+        if self._dirty or pending.tension_set:
+            fa.write_structure(mapping.action, _recorded(pending), mapping.slot)
+            originals.record(mapping)
+            end = max((float(t.times[-1]) for t in mapping.representation.tracks), default=pending.old_end)
+            if end > pending.old_end + 1e-6:
+                self.notes += _end_notes(self.obj, pending.old_end, end)
+        else:
+            self._put_back()
+            self._forget()
+        self.obj.update_tag(refresh={'OBJECT'})
+        self.finished = True
+        if undo_push:
+            bpy.ops.ed.undo_push(message=f"Aesthetic {self._operator.bl_label}")
+
+    def cancel(self) -> None:
+        """Put back every key (and the tension, the recorded structure, the kept original) exactly as before."""
+        self._alive()
+        self._put_back()
+        self._forget()
+        self.obj.update_tag(refresh={'OBJECT'})
+        self.finished = True
+
+    # -- inside ----------------------------------------------------------------------------------------------------
+    def _alive(self) -> None:
+        if self.finished:
+            raise RuntimeError("this live edit is over (confirmed or cancelled): start a new LiveEdit")
+
+    def _bones(self, values: dict):
+        if not values["only_selected"]:
+            return None
+        chosen = frozenset(pb.name for pb in self.obj.pose.bones if pb.select)
+        if not chosen:
+            raise ValueError("No pose bones selected: select bones or use only_selected=False")
+        return chosen
+
+    def _ensure_read(self, values: dict, bones) -> None:
+        read_key = (bones, values["skip_unusable"])
+        if self._mapping is not None and read_key == self._read_key:
+            return
+        if self._mapping is not None:  # read again from the keys as they were
+            self._put_back()
+        self._mapping = fa.read(self.obj, skip_unusable=values["skip_unusable"], bones=bones)
+        self._read_key = read_key
+        self._pristine = [_clone(t) for t in self._mapping.representation.tracks]
+        self._structures.clear()
+        self._arms.clear()
+
+    def _with_arms(self, edit, values: dict):
+        """Extent on IK arms measures Blender's evaluated pose: find the arms once, and evaluate the original keys
+        (curves an update wrote are put back before Blender evaluates frames it has not evaluated yet)."""
+        if self.edit != "extent" or edit["ik_arms"] is not None:
+            return edit
+        key = values["arm_chains"]
+        if key not in self._arms:
+            found = ik_arms.with_ik_arms(edit, self.obj, self._mapping.representation)["ik_arms"] or []
+            self._arms[key] = [dataclasses.replace(arm, evaluate=self._original_pose(arm.evaluate)) for arm in found]
+        out = copy.copy(edit)
+        out.values = dict(edit.values, ik_arms=self._arms[key])
+        return out
+
+    def _original_pose(self, evaluate):
+        def original(bones, frames):
+            if self._dirty and any(float(f) not in evaluate.cache for f in np.unique(frames)):
+                self._put_back()
+            return evaluate(bones, frames)
+        return original
+
+    def _write(self, tracks) -> None:
+        mapping = self._mapping
+        now = {}
+        for track in tracks:
+            fields = track.changed_fields()
+            if fields:
+                now[track.dof.data_path] = (track, fields)
+        if now or self._dirty or mapping._tension_read != fa._tension_of_tracks(tracks):
+            self._keep_original()
+        by_path = {t.dof.data_path: t for t in tracks}
+        for path in [p for p in self._dirty if p not in now]:  # changed before, not now: back to the original
+            self._restore_track(by_path[path])
+        for path, (track, fields) in now.items():
+            resized = len(track.times) != len(track._original[0]) or track.resampled
+            wrote, was_resized = self._dirty.get(path, (set(), False))
+            if resized or was_resized:  # start from the original keys, as a one-shot edit does
+                self._restore_track(track)
+                wrote = set()
+            self._save(track)
+            fa.write_track(mapping, track, fields | wrote)
+            self._dirty[path] = (fields | wrote, resized)
+        fa.write_tension(mapping)
+        self.obj.update_tag(refresh={'OBJECT'})
+
+    def _keep_original(self) -> None:
+        if not self._kept:
+            originals.keep(self._mapping)  # while the keys are still the action's own (before the first write)
+            self._kept = True
+
+    def _save(self, track) -> None:
+        for index in track.dof.components:
+            key = (track.dof.data_path, index)
+            if key not in self._saved:
+                self._saved[key] = fa.curve_keys(self._mapping.curves[key])
+
+    def _restore_track(self, track) -> None:
+        for index in track.dof.components:
+            key = (track.dof.data_path, index)
+            if key in self._saved:
+                fa.set_curve_keys(self._mapping.curves[key], self._saved[key])
+        self._dirty.pop(track.dof.data_path, None)
+
+    def _put_back(self) -> None:
+        """Every curve this session wrote, and the stored tension, back to what they were before the session."""
+        for key, state in self._saved.items():
+            if key[0] in self._dirty:
+                fa.set_curve_keys(self._mapping.curves[key], state)
+        self._dirty.clear()
+        if self._mapping is not None:
+            self._restore_prop(self._mapping.action, fa.TENSION_PROP)
+            self._mapping._tension_read = fa._tension_of_tracks(self._pristine)
+
+    def _restore_prop(self, action, name: str) -> None:
+        before = self._action_props.get(name)
+        if before is None:
+            if name in action:
+                del action[name]
+        elif _plain(action.get(name)) != before:
+            action[name] = before
+
+    def _forget(self) -> None:
+        """The action's properties as before the session, and no original kept by it."""
+        action, slot = self.obj.animation_data.action, self.obj.animation_data.action_slot
+        created = None if self._had_original else originals.original_of_action(action, slot)
+        for name in _ACTION_PROPS:
+            self._restore_prop(action, name)
+        if created is not None:
+            bpy.data.actions.remove(created)
+        self._kept = False
+
+
+def _recorded(pending) -> dict:
+    from ..aesthetic_edits.representation import recorded_structure
+
+    options = pending.options
+    return recorded_structure(pending.action, options.key_poses, pending.tolerance, options.pose_window,
+                              pending.mapping.markers)
+
+
+def _plain(value):
+    """An ID property as plain Python data (groups as dicts), to compare and to put back."""
+    return value.to_dict() if hasattr(value, "to_dict") else (value.to_list() if hasattr(value, "to_list")
+                                                               else value)

@@ -1,0 +1,285 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The live-edit session (operators/live.py) in real Blender: updates recompute from the original keys and are exact
+(the first values again give the same bits, and the same keys as the operator), cancel puts everything back to the
+bit, confirm is one undo step with the original kept, bad values change nothing; every edit type, on a rig built in
+code, a real Rigify rig and a shared mocap take."""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+import pytest
+
+import rigs
+from test_edits_blender import RIGIFY_FRAMES, RIGIFY_POSES, key_controls
+
+FPS = 24
+# (edit, first properties, second properties) for every edit type
+EDITS = [
+    ("amplitude", dict(factor=1.3), dict(factor=0.6)),
+    ("succession", dict(offset=0.1), dict(offset=0.25, direction='REVERSE')),
+    ("extent", dict(method='SHOULDER', factor=0.7), dict(factor=1.4)),
+    ("extent", dict(method='REACH', factor=0.8), dict(factor=1.2)),
+    ("tension", dict(value=0.8), dict(value=0.2)),
+]
+IDS = ["amplitude", "succession", "extent-shoulder", "extent-reach", "tension"]
+
+
+@pytest.fixture
+def live(ext):
+    return importlib.import_module(ext.__name__ + ".operators.live")
+
+
+def arm_rig(bu):
+    """A small rig with a spine and two arms the engine finds by name, keyed with smooth motion on every 2nd frame."""
+    bones = [("hips", None, (0, 0, 1.0), (0, 0, 1.2), "QUATERNION"),
+             ("spine", "hips", (0, 0, 1.2), (0, 0, 1.45), "QUATERNION"),
+             ("shoulder.L", "spine", (0.05, 0, 1.45), (0.18, 0, 1.45), "QUATERNION"),
+             ("upper_arm.L", "shoulder.L", (0.18, 0, 1.45), (0.45, 0, 1.45), "QUATERNION"),
+             ("forearm.L", "upper_arm.L", (0.45, 0, 1.45), (0.7, 0, 1.45), "XYZ"),
+             ("hand.L", "forearm.L", (0.7, 0, 1.45), (0.78, 0, 1.45), "QUATERNION"),
+             ("shoulder.R", "spine", (-0.05, 0, 1.45), (-0.18, 0, 1.45), "QUATERNION"),
+             ("upper_arm.R", "shoulder.R", (-0.18, 0, 1.45), (-0.45, 0, 1.45), "QUATERNION"),
+             ("forearm.R", "upper_arm.R", (-0.45, 0, 1.45), (-0.7, 0, 1.45), "QUATERNION"),
+             ("hand.R", "forearm.R", (-0.7, 0, 1.45), (-0.78, 0, 1.45), "QUATERNION")]
+    from aesthetic_edits import rotations as rot
+
+    obj = bu.make_rig("Arms", bones)
+    bu.new_action(obj, "Gesture")
+    frames = np.array([1, 12, 20, 30, 44, 52, 64], float)
+    for b, (name, *_, mode) in enumerate(bones):
+        t = frames / 24.0
+        rotvec = np.stack([0.5 * np.sin(2 * np.pi * 0.4 * t + b + k) + 0.1 * np.sin(2 * np.pi * 1.1 * t + k)
+                           for k in range(3)], axis=1) * (1.0 if "arm" in name else 0.3)
+        values = rot.quat_to_rotation_mode(rot.quat_exp(rotvec), mode, compat=None)
+        bu.key_bone(obj, name, frames, values)
+    bu.key_bone(obj, "hips", frames, np.stack([0.02 * np.sin(frames / 5), frames * 0, frames * 0], 1),
+                channel="location")
+    return obj
+
+
+def keys(bu, obj):
+    snap = bu.snapshot(obj.animation_data.action)
+    del snap["__props__"]
+    return snap
+
+
+def props(action):
+    return {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in action.items()}
+
+
+def same(bu, a, b) -> list[str]:
+    return bu.differences(a, b)
+
+
+def call_op(bpy, obj, edit, **properties):
+    bpy.context.view_layer.objects.active = obj
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        result = getattr(bpy.ops.aesthetic, edit)(only_selected=False, **properties)
+    assert result == {"FINISHED"}
+
+
+def check_session(bpy, bu, live, obj, edit, first, second):
+    """update/cancel exactness and agreement with the operator, for one edit on one rig."""
+    action = obj.animation_data.action
+    before, before_props = keys(bu, obj), props(action)
+    actions_before = sorted(a.name for a in bpy.data.actions)
+    session = live.LiveEdit(obj, edit, only_selected=False, **first)
+    after_first, first_props, initial = keys(bu, obj), props(action), dict(session.properties)
+    assert same(bu, before, after_first) or first_props != before_props, "the first values changed nothing"
+    session.update(**second)
+    after_second, second_props = keys(bu, obj), props(action)
+    assert same(bu, after_first, after_second) or second_props != first_props, "the second values changed nothing"
+    session.update(**{name: initial[name] for name in second})
+    assert session.properties == initial
+    assert same(bu, after_first, keys(bu, obj)) == [], "the first values again must give the same bits"
+    assert props(action) == first_props
+    session.cancel()
+    assert same(bu, before, keys(bu, obj)) == [], "cancel must put back every key exactly"
+    assert props(action) == before_props, "cancel must put back tension, structure and the kept-original record"
+    assert sorted(a.name for a in bpy.data.actions) == actions_before, "cancel must leave no [original] copy"
+    # The session's results are the operator's: the first values, then (after restoring) the second
+    call_op(bpy, obj, edit, **first)
+    assert same(bu, after_first, keys(bu, obj)) == []
+    assert bpy.ops.aesthetic.restore_original() == {"FINISHED"}
+    call_op(bpy, obj, edit, **{**first, **second})
+    assert same(bu, after_second, keys(bu, obj)) == []
+    return session
+
+
+@pytest.mark.parametrize("edit,first,second", EDITS, ids=IDS)
+def test_update_again_is_bit_exact_cancel_restores_and_results_are_the_operators(ext, scene, blender, live, edit,
+                                                                                   first, second):
+    import blendutil as bu
+
+    scene.render.fps = FPS
+    obj = arm_rig(bu)
+    check_session(blender, bu, live, obj, edit, first, second)
+
+
+def test_properties_and_defaults_are_the_operators(ext, scene, blender, live):
+    for edit in live.EDITS:
+        rna = getattr(blender.ops.aesthetic, edit).get_rna_type()
+        names = {p.identifier for p in rna.properties if p.identifier != "rna_type"}
+        assert set(live.defaults_of(edit)) == names
+        for p in rna.properties:
+            if p.identifier != "rna_type":
+                assert live.defaults_of(edit)[p.identifier] == p.default
+    assert live.defaults_of("amplitude")["factor"] == 1.0 and live.defaults_of("extent")["method"] == "SHOULDER"
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    session = live.LiveEdit(obj, "amplitude", only_selected=False)
+    assert session.properties == {**live.defaults_of("amplitude"), "only_selected": False}
+    session.cancel()
+
+
+@pytest.mark.parametrize("bad,message", [
+    (dict(factor=-1.0), "between 0 and 10"), (dict(factor="big"), "must be a number"),
+    (dict(factor=float("nan")), "finite"), (dict(reference_pose="REST"), "has no property 'reference_pose'"),
+    (dict(only_selected=1), "True or False"), (dict(loop="SOMETIMES"), "one of AUTO, ON, OFF"),
+    (dict(reference="NoSuchPose"), "NoSuchPose"),
+])
+def test_bad_values_raise_and_leave_the_last_good_keys(ext, scene, blender, live, bad, message):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.2)
+    session.update(factor=1.5)
+    good, good_props = keys(bu, obj), props(obj.animation_data.action)
+    with pytest.raises(ValueError, match=message):
+        session.update(**bad)
+    assert same(bu, good, keys(bu, obj)) == []
+    assert props(obj.animation_data.action) == good_props
+    assert session.properties["factor"] == 1.5
+    session.update(factor=1.2)  # still usable
+    session.cancel()
+
+
+def test_bad_edit_name_and_bad_first_values_change_nothing(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    before, before_props = keys(bu, obj), props(obj.animation_data.action)
+    with pytest.raises(ValueError, match="unknown edit 'wobble'"):
+        live.LiveEdit(obj, "wobble")
+    with pytest.raises(ValueError, match="between 0 and 5"):
+        live.LiveEdit(obj, "extent", factor=7.0, only_selected=False)
+    with pytest.raises(ValueError, match="No pose bones selected"):
+        live.LiveEdit(obj, "amplitude", factor=1.2)
+    assert same(bu, before, keys(bu, obj)) == [] and props(obj.animation_data.action) == before_props
+    assert [a.name for a in blender.data.actions] == ["Gesture"]
+
+
+def test_confirm_keeps_the_original_and_is_one_undo_step(ext, scene, blender, live):
+    import blendutil as bu
+
+    bpy = blender
+    obj = arm_rig(bu)
+    bpy.ops.ed.undo_push(message="before the session")
+    before = keys(bu, obj)
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.4)
+    for factor in (1.1, 0.7, 1.6):
+        session.update(factor=factor)
+    edited = keys(bu, obj)
+    session.confirm()
+    with pytest.raises(RuntimeError, match="over"):
+        session.update(factor=1.0)
+    action = obj.animation_data.action
+    assert same(bu, edited, keys(bu, obj)) == []
+    original = bpy.data.actions.get("Gesture [original]")
+    assert original is not None and original.use_fake_user
+    assert same(bu, before, {k: v for k, v in bu.snapshot(original).items() if k != "__props__"}) == []
+    entry = action["aesthetic_originals"][str(obj.animation_data.action_slot.handle)]
+    fa = ext.operators.fcurve_adapter
+    assert entry["fingerprint"] == fa.fingerprint(bu.channelbag(obj)) and entry["hand_edited"] == 0
+    assert fa.read_structure(action, obj.animation_data.action_slot) is not None
+    bpy.ops.ed.undo()  # one step back: the keys exactly as before the session, no original kept
+    obj = bpy.data.objects["Arms"]
+    assert same(bu, before, keys(bu, obj)) == []
+    assert "Gesture [original]" not in bpy.data.actions
+    bpy.ops.ed.redo()
+    assert same(bu, edited, keys(bu, bpy.data.objects["Arms"])) == []
+
+
+def test_confirm_of_a_neutral_result_keeps_no_original(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    before, before_props = keys(bu, obj), props(obj.animation_data.action)
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.5)
+    session.update(factor=1.0)
+    session.confirm(undo_push=False)
+    assert same(bu, before, keys(bu, obj)) == [] and props(obj.animation_data.action) == before_props
+    assert [a.name for a in blender.data.actions] == ["Gesture"]
+
+
+def test_a_second_session_keeps_the_first_original_and_cancel_leaves_it(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    first = keys(bu, obj)
+    call_op(blender, obj, "amplitude", factor=1.3)
+    edited, edited_props = keys(bu, obj), props(obj.animation_data.action)
+    session = live.LiveEdit(obj, "succession", only_selected=False, offset=0.2)
+    session.cancel()
+    assert same(bu, edited, keys(bu, obj)) == [] and props(obj.animation_data.action) == edited_props
+    session = live.LiveEdit(obj, "succession", only_selected=False, offset=0.2)
+    session.confirm(undo_push=False)
+    assert blender.ops.aesthetic.restore_original() == {"FINISHED"}
+    assert same(bu, first, keys(bu, obj)) == []  # the original is still the one from before the first edit
+
+
+def test_selected_bones_only_and_unselected_bones_stay_bit_identical(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    before = keys(bu, obj)
+    for pb in obj.pose.bones:
+        pb.select = pb.name.endswith(".L")
+    session = live.LiveEdit(obj, "amplitude", factor=1.5)
+    session.update(factor=0.5)
+    after = keys(bu, obj)
+    diffs = bu.differences(before, after)
+    assert diffs and all('.L"]' in d for d in diffs), diffs
+    session.update(only_selected=False)  # reads again: now every bone
+    assert any('.R"]' in d for d in bu.differences(before, keys(bu, obj)))
+    session.cancel()
+    assert same(bu, before, keys(bu, obj)) == []
+
+
+@pytest.fixture(scope="module")
+def rigify_file(tmp_path_factory, ext):
+    import bpy
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    rig = rigs.make_rigify_rig()
+    rig.name = "rig"
+    path = tmp_path_factory.mktemp("rigify-live") / "rig.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("edit,first,second", [EDITS[0], EDITS[1], EDITS[3]], ids=[IDS[0], IDS[1], IDS[3]])
+def test_live_edit_on_rigify(ext, rigify_file, scene, blender, live, edit, first, second):
+    import blendutil as bu
+
+    blender.ops.wm.open_mainfile(filepath=str(rigify_file))
+    blender.context.scene.render.fps = FPS
+    rig = blender.data.objects["rig"]
+    bu.new_action(rig, "Gesture")
+    key_controls(bu, rig, RIGIFY_POSES, RIGIFY_FRAMES)
+    check_session(blender, bu, live, rig, edit, first, second)
+
+
+@pytest.mark.parametrize("edit,first,second", [EDITS[0], EDITS[1], EDITS[3], EDITS[4]],
+                         ids=[IDS[0], IDS[1], IDS[3], IDS[4]])
+def test_live_edit_on_a_shared_mocap_take(ext, scene, blender, live, edit, first, second):
+    import blendutil as bu
+
+    rigs.require_mocap()
+    scene.render.fps = FPS
+    obj = rigs.import_bvh("bandai_bow_normal_001.bvh")
+    check_session(blender, bu, live, obj, edit, first, second)
