@@ -8,8 +8,14 @@ the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows
 reported. The table goes to stdout and bench_output/bench.txt, a bar chart of the ratios to bench_output/bench.png,
 one of the jitter ratios (section 3, the shared mocap takes) to bench_output/jitter.png.
 
+First, issue 9's targets (bench/targets.py): one table of ours beside Blender's `graph.scale_average` (and a raw
+`foreach_get`, and peak memory in a fresh process), with the same figures for the code of an older commit (`--before
+REV`, exported with `git archive` and measured in a child process; `--before none` skips it).
+
 Options: --reps-mapping N (5), --reps-edits N (5), --keys N (2000 keys per F-curve), --profile (cProfile the
-adapter's read and write and print where the time goes), --no-chart, --no-jitter, --jitter-dance EDIT.
+adapter's read and write and print where the time goes), --no-chart, --no-jitter, --jitter-dance EDIT,
+--targets-only (only issue 9's table), --no-targets, --before REV (b9948ac, the commit issue 9's work started
+from), --reps-live N (5), --reps-operator N (3).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import cProfile
 import functools
 import gc
 import io
+import json
 import os
 import platform
 import pstats
@@ -36,6 +43,7 @@ import numpy as np
 
 from demo import session
 
+from . import targets
 from .jitter import JITTER_EDITS
 
 if TYPE_CHECKING:  # bpy may only be imported once session.start() has set up the user resources
@@ -430,14 +438,79 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
     parser.add_argument("--no-chart", action="store_true")
     parser.add_argument("--no-jitter", action="store_true", help="skip section 3 (jitter on the mocap takes)")
+    parser.add_argument("--targets-only", action="store_true", help="only issue 9's targets table")
+    parser.add_argument("--no-targets", action="store_true", help="skip issue 9's targets table")
+    parser.add_argument("--before", default="b9948ac", help="the commit whose code the targets are also measured "
+                        "on ('none' to skip)")
+    parser.add_argument("--reps-live", type=int, default=5)
+    parser.add_argument("--reps-operator", type=int, default=3)
+    parser.add_argument("--extension-source", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--targets-child", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--jitter-dance", default="amplitude_1.5",
                         choices=[e.key for e in JITTER_EDITS] + ["none"],
                         help="the one edit also measured on the long dance take (default amplitude_1.5)")
     return parser.parse_args(argv)
 
 
+def target_actions(rig, obj, pristine, dance, args) -> dict:
+    """The inputs of issue 9's targets: name -> (object, source action, live updates too, operator repetitions)."""
+    live_obj = rig.build_armature("Live60", 60)
+    live_action = rig.build_smooth_action(live_obj)
+    live_action.use_fake_user = True
+    out = {"48k": (live_obj, live_action, True, args.reps_operator + 2),
+           "2M": (obj, pristine, False, args.reps_operator)}
+    if dance is not None:
+        dance.animation_data.action.use_fake_user = True
+        out["dance"] = (dance, dance.animation_data.action, True, args.reps_operator)
+    return out
+
+
+def targets_child(args: argparse.Namespace) -> int:
+    """Issue 9's targets measured with the extension built from --extension-source; the figures go to a JSON file."""
+    bpy, ext = session.start(args.extension_source)
+    from . import rig
+
+    obj = rig.build_armature()
+    pristine = rig.build_dense_action(obj, n_keys=args.keys)
+    pristine.use_fake_user = True
+    found = targets.measure(bpy, ext, target_actions(rig, obj, pristine, rig.import_dance(), args), args.reps_live,
+                            lambda m: progress("(before) " + m))
+    args.targets_child.write_text(json.dumps(found))
+    return 0
+
+
+def before_figures(args: argparse.Namespace) -> tuple[dict | None, dict | None, str]:
+    """The targets and peak memory measured on the code of commit --before (child processes), or Nones."""
+    if args.before == "none":
+        return None, None, ""
+    import subprocess
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="aesthetic-edits-before-"))
+    rev = subprocess.run(["git", "rev-parse", "--short", args.before], capture_output=True, text=True,
+                         cwd=session.REPO_ROOT, check=True).stdout.strip()
+    archive = subprocess.run(["git", "archive", args.before], capture_output=True, cwd=session.REPO_ROOT, check=True)
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive.stdout, check=True)
+    progress(f"measuring the targets on commit {rev}'s code (a child process)")
+    out = folder / "targets.json"
+    command = [sys.executable, "-m", "bench", "--targets-child", str(out), "--extension-source", str(folder),
+               "--keys", str(args.keys), "--reps-live", str(args.reps_live), "--reps-operator",
+               str(args.reps_operator)]
+    proc = subprocess.run(command, cwd=session.REPO_ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"measuring commit {rev} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    progress(f"peak memory on commit {rev}'s code (a fresh process)")
+    return json.loads(out.read_text()), targets.memory(args.keys, folder), rev
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.memory_child:
+        print("MEMORY " + json.dumps(targets.memory_child(args.keys, args.extension_source)), flush=True)
+        return 0
+    if args.targets_child is not None:
+        return targets_child(args)
     progress("starting Blender with the extension installed (demo.session)")
     bpy, ext = session.start()
     from . import rig
@@ -451,6 +524,27 @@ def main(argv: list[str] | None = None) -> int:
     n_curves, n_keys = rig.key_count(obj)
     summary = f"{len(obj.pose.bones)} bones, {n_curves:,} F-curves, {n_keys:,} keys"
     progress(f"built: {summary}")
+
+    dance = None
+    if not args.no_targets:
+        dance = rig.import_dance()
+        progress("issue 9's targets (this commit)")
+        now = targets.measure(bpy, ext, target_actions(rig, obj, pristine, dance, args), args.reps_live, progress)
+        progress("peak memory of a 2 M-key edit (a fresh process)")
+        memory_now = targets.memory(args.keys)
+        before, memory_before, rev = before_figures(args)
+        lines += [f"0. Issue 9's targets: ours vs Blender's on the same keys, medians (LiveEdit {args.reps_live} "
+                  f"reps x 2 updates, operators {args.reps_operator}+ reps)"
+                  + (f"; 'before' is commit {rev}'s code in the same run" if rev else "")]
+        lines += targets.table(now, before, memory_now, memory_before)
+        lines.append("")
+        if args.targets_only:
+            text = "\n".join(lines) + "\n"
+            OUTPUT_DIR.mkdir(exist_ok=True)
+            (OUTPUT_DIR / "targets.txt").write_text(text)
+            print()
+            print(text)
+            return 0
 
     mapping = bench_mapping(ext, obj, args.reps_mapping)
     lines += mapping_table(mapping, summary, args.reps_mapping) + [""]
@@ -471,7 +565,7 @@ def main(argv: list[str] | None = None) -> int:
     lines.append("")
 
     progress(f"importing the dance take {rig.DANCE_TAKE.name} with Blender's BVH importer")
-    dance = rig.import_dance()
+    dance = dance or rig.import_dance()
     if dance is None:
         progress(f"NOTE: {rig.DANCE_TAKE} not found: the dance take is skipped")
         lines.append(f"  (ii) dance take skipped: {rig.DANCE_TAKE} not found")

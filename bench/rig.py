@@ -187,3 +187,41 @@ def drop_action(action: bpy.types.Action) -> None:
     for original in kept:
         if isinstance(original, bpy.types.Action):
             bpy.data.actions.remove(original)
+
+
+def build_smooth_action(obj: bpy.types.Object, n_keys: int = 200, name: str = "Smooth48kAction"
+                        ) -> bpy.types.Action:
+    """The issue's live-edit action: every bone's quaternion keyed on every frame 1..n_keys (60 bones: 48,000
+    keys), smooth motion (each bone turns by a rotation vector whose components are each a sum of three sines),
+    Bezier with auto-clamped handles, written in bulk; assigned to obj."""
+    action = bpy.data.actions.new(name)
+    slot = action.slots.new(id_type='OBJECT', name=obj.name)
+    cb = action.layers.new("Layer").strips.new(type='KEYFRAME').channelbag(slot, ensure=True)
+    frames = np.arange(1, n_keys + 1, dtype=np.float64)
+    t = frames / 24.0
+    bezier = np.full(n_keys, 2, dtype=np.int32)
+    auto_clamped = np.full(n_keys, 4, dtype=np.int32)
+    for b, pb in enumerate(obj.pose.bones):
+        pb.rotation_mode = 'QUATERNION'
+        phase = 0.37 * b
+        rotvec = np.stack([sum(a * np.sin(2.0 * np.pi * f * t + phase * (k + 1) + j)
+                               for j, (a, f) in enumerate(((0.35, 0.45), (0.12, 1.3), (0.05, 2.9))))
+                           for k in range(3)], axis=1)
+        angle = np.linalg.norm(rotvec, axis=1)
+        axis = rotvec / np.maximum(angle, 1e-12)[:, None]
+        quat = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axis], axis=1)
+        path = f'pose.bones["{pb.name}"].rotation_quaternion'
+        for index in range(4):
+            fc = cb.fcurves.new(path, index=index, group_name=pb.name)
+            kp = fc.keyframe_points
+            kp.add(n_keys)
+            kp.foreach_set("co", np.stack([frames, quat[:, index]], axis=1).astype(np.float32).ravel())
+            kp.foreach_set("interpolation", bezier)
+            kp.foreach_set("handle_left_type", auto_clamped)
+            kp.foreach_set("handle_right_type", auto_clamped)
+            fc.update()
+    if obj.animation_data is None:
+        obj.animation_data_create()
+    obj.animation_data.action = action
+    obj.animation_data.action_slot = slot
+    return action

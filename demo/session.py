@@ -29,18 +29,19 @@ def _scripts_dir() -> Path:
     return sorted(Path(spec.origin).parent.glob("*/scripts"))[-1]
 
 
-def build_zip(out_dir: Path) -> Path:
+def build_zip(out_dir: Path, source: Path = REPO_ROOT) -> Path:
     scripts = _scripts_dir()
     tool = scripts / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
     tags = scripts / "modules" / "_bpy_internal" / "extensions" / "tags.py"
     out_dir.mkdir(parents=True, exist_ok=True)
-    subprocess.run([sys.executable, str(tool), "build", "--valid-tags", str(tags), "--source-dir", str(REPO_ROOT),
+    subprocess.run([sys.executable, str(tool), "build", "--valid-tags", str(tags), "--source-dir", str(source),
                     "--output-dir", str(out_dir)], check=True, capture_output=True, text=True)
     return next(out_dir.glob(f"{PKG_ID}-*.zip"))
 
 
-def start():
-    """Returns (bpy, the installed extension package)."""
+def start(source: Path = REPO_ROOT):
+    """Returns (bpy, the installed extension package). `source`: the checkout to build it from (`make bench`
+    measures an older commit's code, exported to a folder, beside this one's)."""
     if "bpy" in sys.modules:
         raise RuntimeError("start() must run before bpy is imported")
     resources = Path(tempfile.mkdtemp(prefix="aesthetic-edits-session-"))
@@ -48,7 +49,7 @@ def start():
     os.environ["BLENDER_USER_RESOURCES"] = str(resources)
     import bpy
 
-    zip_path = build_zip(resources / "build")
+    zip_path = build_zip(resources / "build", Path(source))
     result = bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
                                                       enable_on_install=True)
     if result != {"FINISHED"}:
