@@ -58,6 +58,8 @@ class Mapping:
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # for the user: what was left alone and why
     _tension_read: dict = field(default_factory=dict)
+    _keys_read: dict = field(default_factory=dict)  # curve -> its key arrays, as `fingerprint` read them before a write
+    _written: set = field(default_factory=set)  # curves written since (data_path, index)
 
     @property
     def slot(self):
@@ -380,6 +382,7 @@ def write(mapping: Mapping, *, force: bool = False) -> list[str]:
         if changed or (force and not track.resampled):
             for c, index in enumerate(track.dof.components):
                 _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, changed)
+                mapping._written.add((track.dof.data_path, index))
             written.append(track.dof.data_path)
     _write_tension(mapping)
     return written
@@ -459,6 +462,7 @@ def write_track(mapping: Mapping, track: Track, fields: set[str]) -> None:
     what the track holds now (see operators/live.py)."""
     for c, index in enumerate(track.dof.components):
         _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, set(fields))
+        mapping._written.add((track.dof.data_path, index))
 
 
 _SELECT = ("select_control_point", "select_left_handle", "select_right_handle")
@@ -573,15 +577,26 @@ def _all_keys(fc) -> list[np.ndarray]:
     return out
 
 
-def fingerprint(cb) -> str:
+def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=frozenset()) -> str:
     """A digest of every key of every F-curve of a channelbag (paths, indices, every key array, extrapolation),
-    read in bulk: equal fingerprints mean the keys are the same to the bit."""
+    read in bulk: equal fingerprints mean the keys are the same to the bit.
+
+    `keep`, if given, is filled with each curve's key arrays, {(data_path, index): arrays}; `known` gives arrays
+    read by an earlier call for curves that have not been written since (all but those in `stale`), so they are not
+    read again (an edit fingerprints before and after its write: the second pass reads only the written curves)."""
     digest = hashlib.blake2b(digest_size=16)
     if cb is None:
         return ""
     for fc in cb.fcurves:
-        digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{len(fc.keyframe_points)}\0".encode())
-        for buf in _all_keys(fc):
+        n = len(fc.keyframe_points)
+        key = (fc.data_path, fc.array_index)
+        arrays = known.get(key) if known is not None and key not in stale else None
+        if arrays is None or len(arrays[0]) != 2 * n:
+            arrays = _all_keys(fc)
+        if keep is not None:
+            keep[key] = arrays
+        digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{n}\0".encode())
+        for buf in arrays:
             digest.update(buf.tobytes())
     return digest.hexdigest()
 

@@ -112,7 +112,9 @@ def keep(mapping) -> bpy.types.Action:
     action, slot = mapping.action, mapping.slot
     original, entry = _original_and_entry(action, slot)
     if entry is not None:
-        if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag):
+        mapping._keys_read.clear()
+        mapping._written.clear()
+        if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag, keep=mapping._keys_read):
             entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
         return original
     if original is not None:  # the older format, really this action's
@@ -127,8 +129,8 @@ def keep(mapping) -> bpy.types.Action:
 def record(mapping) -> None:
     """After an edit's write: remember the slot's keys, so a later restore can tell hand edits from edits."""
     entry = _own_entry(mapping.action, mapping.slot)
-    if entry is not None:
-        entry["fingerprint"] = fa.fingerprint(mapping.channelbag)
+    if entry is not None:  # curves not written since `keep` read them are not read again
+        entry["fingerprint"] = fa.fingerprint(mapping.channelbag, known=mapping._keys_read, stale=mapping._written)
 
 
 def restore(obj) -> tuple[bpy.types.Action, list[str]]:

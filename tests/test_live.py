@@ -283,3 +283,31 @@ def test_live_edit_on_a_shared_mocap_take(ext, scene, blender, live, edit, first
     scene.render.fps = FPS
     obj = rigs.import_bvh("bandai_bow_normal_001.bvh")
     check_session(blender, bu, live, obj, edit, first, second)
+
+
+def test_a_later_edit_reads_only_the_curves_it_wrote_to_record_their_fingerprint(ext, scene, blender, monkeypatch):
+    """Keeping the original is cheap after the first edit: the fingerprint taken before the write is reused for the
+    curves the edit did not write, and the recorded fingerprint is still that of every key."""
+    import blendutil as bu
+
+    fa = ext.operators.fcurve_adapter
+    obj = arm_rig(bu)
+    for pb in obj.pose.bones:
+        pb.select = True
+    call_op(blender, obj, "amplitude", factor=1.3)  # the first edit keeps the original
+    for pb in obj.pose.bones:
+        pb.select = pb.name == "upper_arm.L"
+    reads = []
+    real = fa._all_keys
+    monkeypatch.setattr(fa, "_all_keys", lambda fc: reads.append((fc.data_path, fc.array_index)) or real(fc))
+    blender.context.view_layer.objects.active = obj
+    with blender.context.temp_override(object=obj, active_object=obj,
+                                       selected_pose_bones=[obj.pose.bones["upper_arm.L"]]):
+        assert blender.ops.aesthetic.amplitude(factor=1.5) == {"FINISHED"}
+    n_curves = len(bu.channelbag(obj).fcurves)
+    arm = [r for r in reads if '"upper_arm.L"' in r[0]]
+    assert len(reads) == n_curves + 4 and len(arm) == 8, reads  # every curve once before the write, 4 again after
+    monkeypatch.setattr(fa, "_all_keys", real)
+    action = obj.animation_data.action
+    entry = action["aesthetic_originals"][str(obj.animation_data.action_slot.handle)]
+    assert entry["fingerprint"] == fa.fingerprint(bu.channelbag(obj)) and entry["hand_edited"] == 0
