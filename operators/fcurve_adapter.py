@@ -577,24 +577,30 @@ def _all_keys(fc) -> list[np.ndarray]:
     return out
 
 
+_KEEP_BYTES = 64 * 2 ** 20  # at most this many bytes of key arrays kept between an edit's two fingerprints
+
+
 def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=frozenset()) -> str:
     """A digest of every key of every F-curve of a channelbag (paths, indices, every key array, extrapolation),
     read in bulk: equal fingerprints mean the keys are the same to the bit.
 
     `keep`, if given, is filled with each curve's key arrays, {(data_path, index): arrays}; `known` gives arrays
     read by an earlier call for curves that have not been written since (all but those in `stale`), so they are not
-    read again (an edit fingerprints before and after its write: the second pass reads only the written curves)."""
+    read again (an edit fingerprints before and after its write: the second pass reads only the written curves).
+    At most `_KEEP_BYTES` are kept (about 1.5 M keys), so a huge action does not hold a second copy of its keys."""
     digest = hashlib.blake2b(digest_size=16)
     if cb is None:
         return ""
+    kept = 0
     for fc in cb.fcurves:
         n = len(fc.keyframe_points)
         key = (fc.data_path, fc.array_index)
         arrays = known.get(key) if known is not None and key not in stale else None
         if arrays is None or len(arrays[0]) != 2 * n:
             arrays = _all_keys(fc)
-        if keep is not None:
+        if keep is not None and kept < _KEEP_BYTES:  # bounded: huge actions read again rather than double up
             keep[key] = arrays
+            kept += sum(a.nbytes for a in arrays)
         digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{n}\0".encode())
         for buf in arrays:
             digest.update(buf.tobytes())

@@ -311,3 +311,18 @@ def test_a_later_edit_reads_only_the_curves_it_wrote_to_record_their_fingerprint
     action = obj.animation_data.action
     entry = action["aesthetic_originals"][str(obj.animation_data.action_slot.handle)]
     assert entry["fingerprint"] == fa.fingerprint(bu.channelbag(obj)) and entry["hand_edited"] == 0
+
+
+def test_the_fingerprint_keeps_a_bounded_copy_of_the_keys(ext, scene, blender, monkeypatch):
+    import blendutil as bu
+
+    fa = ext.operators.fcurve_adapter
+    obj = arm_rig(bu)
+    cb = bu.channelbag(obj)
+    kept: dict = {}
+    digest = fa.fingerprint(cb, keep=kept)
+    assert len(kept) == len(cb.fcurves)
+    monkeypatch.setattr(fa, "_KEEP_BYTES", 1)  # one curve's arrays, then no more
+    bounded: dict = {}
+    assert fa.fingerprint(cb, keep=bounded) == digest and len(bounded) == 1
+    assert fa.fingerprint(cb, known=bounded, stale=set()) == digest
