@@ -182,7 +182,7 @@ class LiveEdit:
                           record=key not in self._structures)
         if pending.built_structure is not None:
             self._structures[key] = pending.built_structure
-        self._write(rep.tracks)
+        self._write(rep.tracks, pending.changed)
         self.properties = values
         self.result = pending
 
@@ -260,14 +260,10 @@ class LiveEdit:
             return evaluate(bones, frames)
         return original
 
-    def _write(self, tracks) -> None:
+    def _write(self, tracks, changed) -> None:
         mapping = self._mapping
-        now = {}
-        for track in tracks:
-            fields = track.changed_fields()
-            if fields:
-                now[track.dof.data_path] = (track, fields)
-        if now or self._dirty or mapping._tension_read != fa._tension_of_tracks(tracks):
+        now = {track.dof.data_path: (track, track.changed_fields()) for track in changed}
+        if not self._kept and (now or self._dirty or mapping._tension_read != fa._tension_of_tracks(tracks)):
             self._keep_original()
         by_path = {t.dof.data_path: t for t in tracks}
         for path in [p for p in self._dirty if p not in now]:  # changed before, not now: back to the original
