@@ -12,10 +12,11 @@ First, issue 9's targets (bench/targets.py): one table of ours beside Blender's 
 `foreach_get`, and peak memory in a fresh process), with the same figures for the code of an older commit (`--before
 REV`, exported with `git archive` and measured in a child process; `--before none` skips it).
 
-Options: --reps-mapping N (5), --reps-edits N (5), --keys N (2000 keys per F-curve), --profile (cProfile the
+Options: --reps-mapping N (3), --reps-edits N (3), --keys N (2000 keys per F-curve), --profile (cProfile the
 adapter's read and write and print where the time goes), --no-chart, --no-jitter, --jitter-dance EDIT,
 --targets-only (only issue 9's table), --no-targets, --before REV (b9948ac, the commit issue 9's work started
-from), --reps-live N (5), --reps-operator N (3).
+from), --reps-live N (5), --reps-operator N (3). This commit's targets and the older commit's are each measured in a
+child process of their own, the peak memory in two more.
 """
 
 from __future__ import annotations
@@ -432,8 +433,8 @@ def bench_jitter(ext: ModuleType, dance: Object | None, dance_source: Action | N
 # -- main ---------------------------------------------------------------------------------------------------------
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--reps-mapping", type=int, default=5)
-    parser.add_argument("--reps-edits", type=int, default=5)
+    parser.add_argument("--reps-mapping", type=int, default=3)
+    parser.add_argument("--reps-edits", type=int, default=3)
     parser.add_argument("--keys", type=int, default=2000, help="keys per F-curve of the 100-bone action")
     parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
     parser.add_argument("--no-chart", action="store_true")
@@ -480,6 +481,23 @@ def targets_child(args: argparse.Namespace) -> int:
     return 0
 
 
+def child_figures(args: argparse.Namespace, source: Path, name: str) -> dict:
+    """Issue 9's targets measured in a child process with the extension built from `source` (so this commit's code
+    and an older one's are measured alike, each in a process of its own)."""
+    import subprocess
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix="aesthetic-edits-targets-")) / "targets.json"
+    progress(f"measuring the targets on {name} (a child process)")
+    command = [sys.executable, "-m", "bench", "--targets-child", str(out), "--extension-source", str(source),
+               "--keys", str(args.keys), "--reps-live", str(args.reps_live), "--reps-operator",
+               str(args.reps_operator)]
+    proc = subprocess.run(command, cwd=session.REPO_ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"measuring {name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return json.loads(out.read_text())
+
+
 def before_figures(args: argparse.Namespace) -> tuple[dict | None, dict | None, str]:
     """The targets and peak memory measured on the code of commit --before (child processes), or Nones."""
     if args.before == "none":
@@ -492,16 +510,9 @@ def before_figures(args: argparse.Namespace) -> tuple[dict | None, dict | None, 
                          cwd=session.REPO_ROOT, check=True).stdout.strip()
     archive = subprocess.run(["git", "archive", args.before], capture_output=True, cwd=session.REPO_ROOT, check=True)
     subprocess.run(["tar", "-x", "-C", str(folder)], input=archive.stdout, check=True)
-    progress(f"measuring the targets on commit {rev}'s code (a child process)")
-    out = folder / "targets.json"
-    command = [sys.executable, "-m", "bench", "--targets-child", str(out), "--extension-source", str(folder),
-               "--keys", str(args.keys), "--reps-live", str(args.reps_live), "--reps-operator",
-               str(args.reps_operator)]
-    proc = subprocess.run(command, cwd=session.REPO_ROOT, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"measuring commit {rev} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    found = child_figures(args, folder, f"commit {rev}'s code")
     progress(f"peak memory on commit {rev}'s code (a fresh process)")
-    return json.loads(out.read_text()), targets.memory(args.keys, folder), rev
+    return found, targets.memory(args.keys, folder), rev
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -517,19 +528,8 @@ def main(argv: list[str] | None = None) -> int:
 
     lines = [machine_line(bpy), "Aesthetic Edits benchmark, " + time.strftime("%Y-%m-%d %H:%M"), ""]
     progress(lines[0])
-    progress(f"building the 100-bone armature and its action ({args.keys} keys per F-curve, in bulk)")
-    obj = rig.build_armature()
-    action = rig.build_dense_action(obj, n_keys=args.keys)
-    pristine = action.copy()  # the input of the edit benchmarks (the mapping benchmark writes to `action`)
-    n_curves, n_keys = rig.key_count(obj)
-    summary = f"{len(obj.pose.bones)} bones, {n_curves:,} F-curves, {n_keys:,} keys"
-    progress(f"built: {summary}")
-
-    dance = None
     if not args.no_targets:
-        dance = rig.import_dance()
-        progress("issue 9's targets (this commit)")
-        now = targets.measure(bpy, ext, target_actions(rig, obj, pristine, dance, args), args.reps_live, progress)
+        now = child_figures(args, session.REPO_ROOT, "this checkout's code")
         progress("peak memory of a 2 M-key edit (a fresh process)")
         memory_now = targets.memory(args.keys)
         before, memory_before, rev = before_figures(args)
@@ -545,6 +545,14 @@ def main(argv: list[str] | None = None) -> int:
             print()
             print(text)
             return 0
+
+    progress(f"building the 100-bone armature and its action ({args.keys} keys per F-curve, in bulk)")
+    obj = rig.build_armature()
+    action = rig.build_dense_action(obj, n_keys=args.keys)
+    pristine = action.copy()  # the input of the edit benchmarks (the mapping benchmark writes to `action`)
+    n_curves, n_keys = rig.key_count(obj)
+    summary = f"{len(obj.pose.bones)} bones, {n_curves:,} F-curves, {n_keys:,} keys"
+    progress(f"built: {summary}")
 
     mapping = bench_mapping(ext, obj, args.reps_mapping)
     lines += mapping_table(mapping, summary, args.reps_mapping) + [""]
@@ -565,7 +573,7 @@ def main(argv: list[str] | None = None) -> int:
     lines.append("")
 
     progress(f"importing the dance take {rig.DANCE_TAKE.name} with Blender's BVH importer")
-    dance = dance or rig.import_dance()
+    dance = rig.import_dance()
     if dance is None:
         progress(f"NOTE: {rig.DANCE_TAKE} not found: the dance take is skipped")
         lines.append(f"  (ii) dance take skipped: {rig.DANCE_TAKE} not found")
