@@ -274,6 +274,24 @@ def test_live_edit_on_rigify(ext, rigify_file, scene, blender, live, edit, first
     check_session(blender, bu, live, rig, edit, first, second)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("edit,first,second", [EDITS[2], EDITS[3]], ids=[IDS[2], IDS[3]])
+def test_live_extent_on_rigify_ik_arms_measures_the_original_pose(ext, rigify_file, scene, blender, live, edit,
+                                                                   first, second):
+    """Extent on IK arms measures Blender's evaluated pose: each update measures the original keys (not the last
+    update's), so its keys are the operator's."""
+    import blendutil as bu
+    from test_extent_blender import key_ik_arms
+
+    blender.ops.wm.open_mainfile(filepath=str(rigify_file))
+    blender.context.scene.render.fps = FPS
+    rig = blender.data.objects["rig"]
+    bu.new_action(rig, "IK")
+    key_ik_arms(bu, rig)
+    session = check_session(blender, bu, live, rig, edit, first, second)
+    assert session._arms.get("") and all(arm.target.startswith("hand_ik") for arm in session._arms[""])
+
+
 @pytest.mark.parametrize("edit,first,second", [EDITS[0], EDITS[1], EDITS[3], EDITS[4]],
                          ids=[IDS[0], IDS[1], IDS[3], IDS[4]])
 def test_live_edit_on_a_shared_mocap_take(ext, scene, blender, live, edit, first, second):
