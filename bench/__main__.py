@@ -9,8 +9,15 @@ the repetitions are interleaved (a, b, c, a, b, c, ...), so a busy machine slows
 reported. The table goes to stdout and bench_output/bench.txt, a bar chart of the ratios to bench_output/bench.png,
 one of the jitter ratios (section 3, the shared mocap takes) to bench_output/jitter.png.
 
-Options: --reps-mapping N (5), --reps-edits N (5), --keys N (2000 keys per F-curve), --profile (cProfile the
-adapter's read and write and print where the time goes), --no-chart, --no-jitter, --no-contacts, --jitter-dance EDIT.
+First, issue 9's targets (bench/targets.py): one table of ours beside Blender's `graph.scale_average` (and a raw
+`foreach_get`, and peak memory in a fresh process), with the same figures for the code of an older commit (`--before
+REV`, exported with `git archive` and measured in a child process; `--before none` skips it).
+
+Options: --reps-mapping N (3), --reps-edits N (3), --keys N (2000 keys per F-curve), --profile (cProfile the
+adapter's read and write and print where the time goes), --no-chart, --no-jitter, --no-contacts, --jitter-dance EDIT,
+--targets-only (only issue 9's table), --no-targets, --before REV (b9948ac, the commit issue 9's work started
+from), --reps-live N (5), --reps-operator N (3). This commit's targets and the older commit's are each measured in a
+child process of their own, the peak memory in two more.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import cProfile
 import functools
 import gc
 import io
+import json
 import os
 import platform
 import pstats
@@ -37,6 +45,7 @@ import numpy as np
 
 from demo import session
 
+from . import targets
 from .jitter import JITTER_EDITS
 
 if TYPE_CHECKING:  # bpy may only be imported once session.start() has set up the user resources
@@ -425,27 +434,120 @@ def bench_jitter(ext: ModuleType, dance: Object | None, dance_source: Action | N
 # -- main ---------------------------------------------------------------------------------------------------------
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--reps-mapping", type=int, default=5)
-    parser.add_argument("--reps-edits", type=int, default=5)
+    parser.add_argument("--reps-mapping", type=int, default=3)
+    parser.add_argument("--reps-edits", type=int, default=3)
     parser.add_argument("--keys", type=int, default=2000, help="keys per F-curve of the 100-bone action")
     parser.add_argument("--profile", action="store_true", help="cProfile the adapter's read and write")
     parser.add_argument("--no-chart", action="store_true")
     parser.add_argument("--no-jitter", action="store_true", help="skip section 3 (jitter on the mocap takes)")
     parser.add_argument("--no-contacts", action="store_true", help="skip section 4 (foot slide on the walks)")
+    parser.add_argument("--targets-only", action="store_true", help="only issue 9's targets table")
+    parser.add_argument("--no-targets", action="store_true", help="skip issue 9's targets table")
+    parser.add_argument("--before", default="b9948ac", help="the commit whose code the targets are also measured "
+                        "on ('none' to skip)")
+    parser.add_argument("--reps-live", type=int, default=5)
+    parser.add_argument("--reps-operator", type=int, default=3)
+    parser.add_argument("--extension-source", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--targets-child", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--jitter-dance", default="amplitude_1.5",
                         choices=[e.key for e in JITTER_EDITS] + ["none"],
                         help="the one edit also measured on the long dance take (default amplitude_1.5)")
     return parser.parse_args(argv)
 
 
+def target_actions(rig, obj, pristine, dance, args) -> dict:
+    """The inputs of issue 9's targets: name -> (object, source action, live updates too, operator repetitions)."""
+    live_obj = rig.build_armature("Live60", 60)
+    live_action = rig.build_smooth_action(live_obj)
+    live_action.use_fake_user = True
+    out = {"48k": (live_obj, live_action, True, args.reps_operator + 2),
+           "2M": (obj, pristine, False, args.reps_operator)}
+    if dance is not None:
+        dance.animation_data.action.use_fake_user = True
+        out["dance"] = (dance, dance.animation_data.action, True, args.reps_operator)
+    return out
+
+
+def targets_child(args: argparse.Namespace) -> int:
+    """Issue 9's targets measured with the extension built from --extension-source; the figures go to a JSON file."""
+    bpy, ext = session.start(args.extension_source)
+    from . import rig
+
+    obj = rig.build_armature()
+    pristine = rig.build_dense_action(obj, n_keys=args.keys)
+    pristine.use_fake_user = True
+    found = targets.measure(bpy, ext, target_actions(rig, obj, pristine, rig.import_dance(), args), args.reps_live,
+                            lambda m: progress("(before) " + m))
+    args.targets_child.write_text(json.dumps(found))
+    return 0
+
+
+def child_figures(args: argparse.Namespace, source: Path, name: str) -> dict:
+    """Issue 9's targets measured in a child process with the extension built from `source` (so this commit's code
+    and an older one's are measured alike, each in a process of its own)."""
+    import subprocess
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix="aesthetic-edits-targets-")) / "targets.json"
+    progress(f"measuring the targets on {name} (a child process)")
+    command = [sys.executable, "-m", "bench", "--targets-child", str(out), "--extension-source", str(source),
+               "--keys", str(args.keys), "--reps-live", str(args.reps_live), "--reps-operator",
+               str(args.reps_operator)]
+    proc = subprocess.run(command, cwd=session.REPO_ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"measuring {name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return json.loads(out.read_text())
+
+
+def before_figures(args: argparse.Namespace) -> tuple[dict | None, dict | None, str]:
+    """The targets and peak memory measured on the code of commit --before (child processes), or Nones."""
+    if args.before == "none":
+        return None, None, ""
+    import subprocess
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="aesthetic-edits-before-"))
+    rev = subprocess.run(["git", "rev-parse", "--short", args.before], capture_output=True, text=True,
+                         cwd=session.REPO_ROOT, check=True).stdout.strip()
+    archive = subprocess.run(["git", "archive", args.before], capture_output=True, cwd=session.REPO_ROOT, check=True)
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive.stdout, check=True)
+    found = child_figures(args, folder, f"commit {rev}'s code")
+    progress(f"peak memory on commit {rev}'s code (a fresh process)")
+    return found, targets.memory(args.keys, folder), rev
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    if args.memory_child:
+        print("MEMORY " + json.dumps(targets.memory_child(args.keys, args.extension_source)), flush=True)
+        return 0
+    if args.targets_child is not None:
+        return targets_child(args)
     progress("starting Blender with the extension installed (demo.session)")
     bpy, ext = session.start()
     from . import rig
 
     lines = [machine_line(bpy), "Aesthetic Edits benchmark, " + time.strftime("%Y-%m-%d %H:%M"), ""]
     progress(lines[0])
+    if not args.no_targets:
+        now = child_figures(args, session.REPO_ROOT, "this checkout's code")
+        progress("peak memory of a 2 M-key edit (a fresh process)")
+        memory_now = targets.memory(args.keys)
+        before, memory_before, rev = before_figures(args)
+        lines += [f"0. Issue 9's targets: ours vs Blender's on the same keys, medians (LiveEdit {args.reps_live} "
+                  f"reps x 2 updates, operators {args.reps_operator}+ reps)"
+                  + (f"; 'before' is commit {rev}'s code in the same run" if rev else "")]
+        lines += targets.table(now, before, memory_now, memory_before)
+        lines.append("")
+        if args.targets_only:
+            text = "\n".join(lines) + "\n"
+            OUTPUT_DIR.mkdir(exist_ok=True)
+            (OUTPUT_DIR / "targets.txt").write_text(text)
+            print()
+            print(text)
+            return 0
+
     progress(f"building the 100-bone armature and its action ({args.keys} keys per F-curve, in bulk)")
     obj = rig.build_armature()
     action = rig.build_dense_action(obj, n_keys=args.keys)

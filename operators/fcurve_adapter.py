@@ -59,6 +59,8 @@ class Mapping:
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # for the user: what was left alone and why
     _tension_read: dict = field(default_factory=dict)
+    _keys_read: dict = field(default_factory=dict)  # curve -> its key arrays, as `fingerprint` read them before a write
+    _written: set = field(default_factory=set)  # curves written since (data_path, index)
 
     @property
     def slot(self):
@@ -381,6 +383,7 @@ def write(mapping: Mapping, *, force: bool = False) -> list[str]:
         if changed or (force and not track.resampled):
             for c, index in enumerate(track.dof.components):
                 _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, changed)
+                mapping._written.add((track.dof.data_path, index))
             written.append(track.dof.data_path)
     _write_tension(mapping)
     return written
@@ -452,6 +455,50 @@ def _restore_untouched_handles(kp, track: Track, c: int, new: dict) -> None:
         now = now.reshape(-1, 2)
         now[keep] = old[keep]
         kp.foreach_set(name, now.ravel())
+
+
+def write_track(mapping: Mapping, track: Track, fields: set[str]) -> None:
+    """Write one track's curves: the named key arrays (`Track._FIELDS` names) from the track, as `write` does for
+    the arrays an edit changed. A live edit names also the arrays its previous update wrote, so they go back to
+    what the track holds now (see operators/live.py)."""
+    for c, index in enumerate(track.dof.components):
+        _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, set(fields))
+        mapping._written.add((track.dof.data_path, index))
+
+
+_SELECT = ("select_control_point", "select_left_handle", "select_right_handle")
+
+
+def curve_keys(fc) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Every key array of a curve (as `fingerprint` reads them) and the keys' selection, to put back with
+    `set_curve_keys` exactly."""
+    kp = fc.keyframe_points
+    selection = []
+    for name in _SELECT:
+        buf = np.empty(len(kp), dtype=bool)
+        kp.foreach_get(name, buf)
+        selection.append(buf)
+    return _all_keys(fc), selection
+
+
+def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]]) -> None:
+    """Put back keys read with `curve_keys`, to the bit (no `update()`: the arrays are what Blender had)."""
+    arrays, selection = state
+    n = len(arrays[0]) // 2
+    kp = fc.keyframe_points
+    if len(kp) != n:
+        kp.clear()
+        kp.add(n)
+    names = list(_KEY_FLOATS) + list(_KEY_INTS) + [k for k, _ in _KEY_EXTRA]
+    for name, buf in zip(names, arrays):
+        kp.foreach_set(name, buf)
+    for name, buf in zip(_SELECT, selection):
+        kp.foreach_set(name, buf)
+
+
+def write_tension(mapping: Mapping) -> None:
+    """Store the tracks' tension if it changed since it was read or last stored (see `write`)."""
+    _write_tension(mapping)
 
 
 def _write_tension(mapping: Mapping) -> None:
@@ -531,15 +578,32 @@ def _all_keys(fc) -> list[np.ndarray]:
     return out
 
 
-def fingerprint(cb) -> str:
+_KEEP_BYTES = 64 * 2 ** 20  # at most this many bytes of key arrays kept between an edit's two fingerprints
+
+
+def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=frozenset()) -> str:
     """A digest of every key of every F-curve of a channelbag (paths, indices, every key array, extrapolation),
-    read in bulk: equal fingerprints mean the keys are the same to the bit."""
+    read in bulk: equal fingerprints mean the keys are the same to the bit.
+
+    `keep`, if given, is filled with each curve's key arrays, {(data_path, index): arrays}; `known` gives arrays
+    read by an earlier call for curves that have not been written since (all but those in `stale`), so they are not
+    read again (an edit fingerprints before and after its write: the second pass reads only the written curves).
+    At most `_KEEP_BYTES` are kept (about 1.5 M keys), so a huge action does not hold a second copy of its keys."""
     digest = hashlib.blake2b(digest_size=16)
     if cb is None:
         return ""
+    kept = 0
     for fc in cb.fcurves:
-        digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{len(fc.keyframe_points)}\0".encode())
-        for buf in _all_keys(fc):
+        n = len(fc.keyframe_points)
+        key = (fc.data_path, fc.array_index)
+        arrays = known.get(key) if known is not None and key not in stale else None
+        if arrays is None or len(arrays[0]) != 2 * n:
+            arrays = _all_keys(fc)
+        if keep is not None and kept < _KEEP_BYTES:  # bounded: huge actions read again rather than double up
+            keep[key] = arrays
+            kept += sum(a.nbytes for a in arrays)
+        digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{n}\0".encode())
+        for buf in arrays:
             digest.update(buf.tobytes())
     return digest.hexdigest()
 

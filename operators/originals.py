@@ -160,7 +160,9 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
             notes += _follow_renames(mapping.obj, slot, mapping.channelbag, original)
         except fa.MappingError:
             pass
-        if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag):
+        mapping._keys_read.clear()
+        mapping._written.clear()
+        if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag, keep=mapping._keys_read):
             entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
             kept = _plain_copy(action, _suffixed(action, slot, "hand edits"))
             notes.append(f"the keys were changed by hand since the last aesthetic edit: they are kept as they were "
@@ -177,8 +179,8 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
 def record(mapping) -> None:
     """After an edit's write: remember the slot's keys, so a later restore can tell hand edits from edits."""
     entry = _own_entry(mapping.action, mapping.slot)
-    if entry is not None:
-        entry["fingerprint"] = fa.fingerprint(mapping.channelbag)
+    if entry is not None:  # curves not written since `keep` read them are not read again
+        entry["fingerprint"] = fa.fingerprint(mapping.channelbag, known=mapping._keys_read, stale=mapping._written)
 
 
 # -- NLA strips an edit changed in tweak mode -------------------------------------------------------------------
