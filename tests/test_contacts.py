@@ -435,3 +435,35 @@ def test_feet_stay_planted_on_euler_mocap(ext, blender, scene):
     s0 = slide(out["before"], frames, cs, up)
     assert slide(out[False], frames, cs, up) / s0 > SLIDE_TARGET
     assert slide(out[True], frames, cs, up) / s0 <= SLIDE_TARGET
+
+
+@pytest.mark.parametrize("factor", [1.5, 0.6])
+@pytest.mark.parametrize("name", WALKS)
+def test_walk_amplitude_keeps_the_feet_while_the_arm_swing_scales_with_the_factor(ext, blender, scene, name,
+                                                                                  factor):
+    """Issue 8's combined target, as an animator meets it (the operator's defaults: Loop Auto, Keep Contacts on):
+    the feet slide at most 1.2x the original's own slide during its contacts, while the arm swing still scales with
+    the factor within 15% (the median range ratio of the arm bones that swing more than 10 degrees)."""
+    from aesthetic_edits.contacts import slide
+    from aesthetic_edits.limbs import find_arm_chains
+    from test_amplitude_dense import range_ratios
+    from test_edits_blender import local_rotations
+
+    obj, frames = take(scene, name)
+    legs, cs, up = found_contacts(ext, obj)
+    leg_bones = [b for leg in legs for b in (leg.upper, leg.lower, leg.end)]
+    arms = [b for chain in find_arm_chains(ext.operators.fcurve_adapter.read(obj).representation.skeleton)
+            for b in (chain.upper, chain.fore)]
+    before_feet, before_arms = positions(obj, frames, leg_bones)[0], local_rotations(obj, frames, arms)
+    bpy = blender
+    bpy.context.view_layer.objects.active = obj
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        assert bpy.ops.aesthetic.amplitude(only_selected=False, factor=factor) == {"FINISHED"}
+    after_feet, after_arms = positions(obj, frames, leg_bones)[0], local_rotations(obj, frames, arms)
+    ratio = slide(after_feet, frames, cs, up) / slide(before_feet, frames, cs, up)
+    swing = range_ratios(before_arms, after_arms)
+    assert len(swing) >= 2, f"the arms barely swing in {name}: {swing}"
+    median = float(np.median(list(swing.values())))
+    print(f"\n{name} amplitude {factor}: feet slide {ratio:.2f}x, arm swing median {median:.2f} ({swing})")
+    assert ratio <= SLIDE_TARGET
+    assert median == pytest.approx(factor, rel=0.15)
