@@ -33,7 +33,7 @@ import numbers
 import bpy
 import numpy as np
 
-from . import edit_ops
+from . import compat, edit_ops
 from . import fcurve_adapter as fa
 from . import ik_arms, originals
 from .run import EditOptions, _end_notes, prepare
@@ -223,7 +223,7 @@ class LiveEdit:
     def _bones(self, values: dict):
         if not values["only_selected"]:
             return None
-        chosen = frozenset(pb.name for pb in self.obj.pose.bones if pb.select)
+        chosen = frozenset(pb.name for pb in self.obj.pose.bones if compat.pose_bone_selected(pb))
         if not chosen:
             raise ValueError("No pose bones selected: select bones or use only_selected=False")
         return chosen

@@ -23,6 +23,8 @@ VERSION_DEPENDENT = {
     "5.0's animdata_get_channelbag_for_assigned_slot": re.compile(r"animdata_get_channelbag_for_assigned_slot"),
     "5.0's fcurves.new(..., group_name=...)": re.compile(r"fcurves\.new\([^)]*group_name"),
     "4.x's Bone.select": re.compile(r"\.bone\.select\b"),
+    # A pose bone's own select flag (5.0 only), in the names the code gives pose bones.
+    "5.0's PoseBone.select": re.compile(r"\b(pb|pose_bone|pbone)\.select\b(?!_)"),
 }
 
 

@@ -237,7 +237,7 @@ def test_selected_bones_only_and_unselected_bones_stay_bit_identical(ext, scene,
     obj = arm_rig(bu)
     before = keys(bu, obj)
     for pb in obj.pose.bones:
-        pb.select = pb.name.endswith(".L")
+        rigs.compat().select_pose_bone(pb, pb.name.endswith(".L"))
     session = live.LiveEdit(obj, "amplitude", factor=1.5)
     session.update(factor=0.5)
     after = keys(bu, obj)
@@ -311,10 +311,10 @@ def test_a_later_edit_reads_only_the_curves_it_wrote_to_record_their_fingerprint
     fa = ext.operators.fcurve_adapter
     obj = arm_rig(bu)
     for pb in obj.pose.bones:
-        pb.select = True
+        rigs.compat().select_pose_bone(pb, True)
     call_op(blender, obj, "amplitude", factor=1.3)  # the first edit keeps the original
     for pb in obj.pose.bones:
-        pb.select = pb.name == "upper_arm.L"
+        rigs.compat().select_pose_bone(pb, pb.name == "upper_arm.L")
     reads = []
     real = fa._all_keys
     monkeypatch.setattr(fa, "_all_keys", lambda fc: reads.append((fc.data_path, fc.array_index)) or real(fc))
