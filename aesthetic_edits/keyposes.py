@@ -266,8 +266,9 @@ def turning_points(path: np.ndarray, sphere: bool, floor: float = 0.0, fraction:
     n = len(path)
     if n <= 2:
         return np.arange(n)
-    far = joint_distances(path, np.arange(n), 0, sphere)  # its range: from the first sample to the farthest one,
-    spread = max(float(far.max()), float(joint_distances(path, np.arange(n), int(np.argmax(far)), sphere).max()))  # and on
+    # Its range: from the first sample to the farthest one, and on from there.
+    far = joint_distances(path, np.arange(n), 0, sphere)
+    spread = max(float(far.max()), float(joint_distances(path, np.arange(n), int(np.argmax(far)), sphere).max()))
     threshold = max(min(fraction * spread, cap), floor)
     keep = np.zeros(n, dtype=bool)
     keep[[0, n - 1]] = True

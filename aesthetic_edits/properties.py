@@ -45,6 +45,9 @@ class Parameter:
                 raise ValueError(f"{self.name} per pose takes {{pose number: value}}; {bad[0]!r} is not a pose number")
             return {int(k): self.check(v) for k, v in value.items()}
         if numeric:
+            # A number, not text that reads as one ('2') nor a truth value: scripts get told, not guessed at.
+            if isinstance(value, (str, bytes, bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+                raise ValueError(f"{self.name} must be a number, not {value!r}")
             value = float(value)
             if not np.isfinite(value):
                 raise ValueError(f"{self.name} must be a finite number")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 
 import bpy
+import numpy as np
 from bpy.props import BoolProperty, IntProperty
 
 from ..aesthetic_edits.contacts import parse_user_contacts
@@ -42,10 +43,19 @@ def write_contacts(action, data: dict) -> None:
         del action[CONTACTS_PROP]
 
 
+def _has_keys(action) -> bool:
+    return any(len(fc.keyframe_points) for layer in action.layers for strip in layer.strips
+               for cb in strip.channelbags for fc in cb.fcurves)
+
+
 def add_contact(action, bone: str, first: float, last: float) -> dict:
     """Add a contact of `bone` over [first, last], merged with the ranges it overlaps or touches."""
     if last < first:
         first, last = last, first
+    start, end = (float(f) for f in action.frame_range)
+    if _has_keys(action) and (last < start or first > end):
+        raise ValueError(f"frames {first:g}-{last:g} are outside action '{action.name}' (frames {start:g}-{end:g}): "
+                         "nothing there to keep in contact")
     data = read_contacts(action)
     ranges = sorted(data.get(bone, []) + [[float(first), float(last)]])
     merged: list[list[float]] = []
@@ -59,12 +69,25 @@ def add_contact(action, bone: str, first: float, last: float) -> dict:
     return data
 
 
-def with_contacts(edits: list, action, enabled: bool) -> list:
+def with_contacts(edits: list, action, enabled: bool, notes: list[str] | None = None) -> list:
     """The edits, followed by the Contacts property (found feet and the action's user-set contacts) if enabled and
-    not already among them."""
+    not already among them. User contacts are kept to the action's frame range: a pin reaching past it would make
+    the edit key the limb out there and lengthen the action; what is cut is said in `notes`."""
     if not enabled or any(isinstance(e, Contacts) for e in edits):
         return list(edits)
-    return list(edits) + [Contacts(user=read_contacts(action) or None)]
+    user = read_contacts(action) or {}
+    start, end = (float(f) for f in action.frame_range) if _has_keys(action) else (-np.inf, np.inf)
+    kept: dict = {}
+    for bone, ranges in user.items():
+        for first, last in ranges:
+            a, b = max(float(first), start), min(float(last), end)
+            if (a, b) != (float(first), float(last)) and notes is not None:
+                where = f"frames {a:g}-{b:g}" if a <= b else "nothing"
+                notes.append(f"the contact of '{bone}' over frames {first:g}-{last:g} runs past the action "
+                             f"(frames {start:g}-{end:g}): only {where} of it is kept")
+            if a <= b:
+                kept.setdefault(bone, []).append([a, b])
+    return list(edits) + [Contacts(user=kept or None)]
 
 
 def _active_bone(context):

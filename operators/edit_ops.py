@@ -3,7 +3,8 @@
 
 Public, stable names for scripts and batch jobs. Each acts on the selected pose bones (or all bones with
 `only_selected=False`) of the active armature and of every other armature with selected pose bones (multi-object pose
-mode), runs headless with a context override, reports bad input and cancels with nothing changed on any rig. The edit itself is the engine's; these classes only gather options.
+mode), runs headless with a context override, reports bad input and cancels with nothing changed on any rig. The
+edit itself is the engine's; these classes only gather options.
 """
 
 from __future__ import annotations
@@ -65,6 +66,13 @@ def rigs_of(context, only_selected: bool = True) -> list[tuple[object, frozenset
     if only_selected:
         return [(rig, frozenset(bones)) for rig, bones in chosen.items() if bones]
     return [(rig, None) for rig in chosen]
+
+
+def edit_options(props, bones: frozenset[str] | None) -> EditOptions:
+    """The run options from an edit operator's properties (the operator's own, or a live session's values with the
+    same names): the one place they are gathered, so every property reaches the edit the same way."""
+    return EditOptions(props.target, bones, props.key_poses, props.tolerance, props.skip_unusable, loop=props.loop,
+                       pose_window=props.pose_window, contacts=props.contacts)
 
 
 class _AestheticEdit:
@@ -138,8 +146,7 @@ class _AestheticEdit:
         try:
             edit = self.make_edit()
             for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
-                options = EditOptions(self.target, bones, self.key_poses, self.tolerance, self.skip_unusable,
-                                      loop=self.loop, pose_window=self.pose_window, contacts=self.contacts)
+                options = edit_options(self, bones)
                 try:
                     pending.append(prepare(rig, [edit], options,
                                            progress=lambda f: wm.progress_update(100 * (n + f) / len(rigs))))

@@ -36,7 +36,7 @@ import numpy as np
 from . import compat, edit_ops
 from . import fcurve_adapter as fa
 from . import ik_arms, originals
-from .run import EditOptions, _end_notes, prepare
+from .run import _end_notes, prepare
 
 EDITS = {
     "succession": edit_ops.AESTHETIC_OT_succession,
@@ -171,8 +171,7 @@ class LiveEdit:
         except TypeError as error:
             raise ValueError(f"aesthetic.{self.edit}: {error}") from None
         bones = self._bones(values)
-        options = EditOptions(values["target"], bones, values["key_poses"], values["tolerance"],
-                              values["skip_unusable"], loop=values["loop"], pose_window=values["pose_window"])
+        options = edit_ops.edit_options(settings, bones)
         self._ensure_read(values, bones)
         rep = self._mapping.representation
         rep.tracks = [_clone(t) for t in self._pristine]

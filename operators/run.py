@@ -46,6 +46,9 @@ class EditOptions:
             if isinstance(self.bones, str) or not all(isinstance(b, str) for b in self.bones):
                 raise ValueError("bones must be a set of bone names (or None for every bone)")
             object.__setattr__(self, "bones", frozenset(self.bones))
+        for name in ("skip_unusable", "contacts"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, not {getattr(self, name)!r}")
         if self.key_poses not in KEY_POSE_MODES:
             raise ValueError(f"key_poses must be one of {', '.join(KEY_POSE_MODES)}, not {self.key_poses!r}")
         if self.loop not in LOOP_MODES:
@@ -230,7 +233,7 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     old_end = max(float(t.times[-1]) for t in rep.tracks)
     tension_before = [t.tension.copy() for t in rep.tracks]
     edits = [ik_arms.with_ik_arms(edit, obj, rep) for edit in edits]  # extent on IK arms measures Blender's pose
-    edits = with_contacts(edits, mapping.action, options.contacts)
+    edits = with_contacts(edits, mapping.action, options.contacts, mapping.notes)
     reports = apply_edits(Script([action]), [(edit, target) for edit in edits])
     step(0.75)
     changed = [t for t in rep.tracks if t.keys_changed()]

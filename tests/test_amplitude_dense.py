@@ -152,8 +152,8 @@ def test_amplitude_on_dense_motion_keeps_scaled_quaternions_in_one_hemisphere(ex
         bu.key_bone(obj, "upper_arm.L", frames, keys)
         call(blender, "amplitude", obj, factor=0.5)
         fc = [c for c in bu.channelbag(obj).fcurves if c.data_path.endswith("rotation_quaternion")]
-        values = np.stack([np.array([k.co[1] for k in c.keyframe_points]) for c in sorted(fc, key=lambda c: c.array_index)],
-                          axis=1)
+        ordered = sorted(fc, key=lambda c: c.array_index)
+        values = np.stack([np.array([k.co[1] for k in c.keyframe_points]) for c in ordered], axis=1)
         dots = np.sum(values[1:] * values[:-1], axis=1)
         assert np.all(dots > 0), f"{name}: a hemisphere flip is left in the keys at {np.flatnonzero(dots <= 0)}"
         posed[name] = local_rotations(obj, np.arange(1.0, 81.0, 0.25), ["upper_arm.L"])["upper_arm.L"]

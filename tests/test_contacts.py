@@ -137,7 +137,8 @@ def test_switch_off_is_exactly_the_edit_without_contacts(ext, blender, scene, mo
         blender.ops.wm.read_homefile(use_empty=True)
         obj, _ = take(blender.context.scene, "cmu_12_01_walk.bvh")
         if way == "no contacts code":
-            monkeypatch.setattr(ext.operators.run, "with_contacts", lambda edits, action, enabled: list(edits))
+            monkeypatch.setattr(ext.operators.run, "with_contacts",
+                                lambda edits, action, enabled, notes=None: list(edits))
             call(blender, obj, "amplitude", contacts=True, factor=1.5)
             monkeypatch.undo()
         else:
@@ -467,3 +468,20 @@ def test_walk_amplitude_keeps_the_feet_while_the_arm_swing_scales_with_the_facto
     print(f"\n{name} amplitude {factor}: feet slide {ratio:.2f}x, arm swing median {median:.2f} ({swing})")
     assert ratio <= SLIDE_TARGET
     assert median == pytest.approx(factor, rel=0.15)
+
+
+def test_user_contacts_past_the_action_are_kept_to_it(ext, blender, scene):
+    """Found by a fresh user: a hand pinned over frames 25-60 of the 1-31 walk keyed the arm out to frame 60, and
+    `add_contact(-100, -50)` was accepted. A pin is kept to the action's frames, with a note; one wholly outside it
+    is refused."""
+    obj, frames = take(scene, "bandai_walk_normal_002.bvh")
+    act = obj.animation_data.action
+    store = ext.operators.contacts
+    with pytest.raises(ValueError, match="outside action"):
+        store.add_contact(act, "Hand_L", -100, -50)
+    start, end = act.frame_range
+    store.add_contact(act, "Hand_L", 25, 60)
+    run, E = ext.operators.run, ext.aesthetic_edits.edits
+    result = run.apply_to_object(obj, [E.Amplitude(factor=1.5)], run.EditOptions())
+    assert tuple(act.frame_range) == (start, end), "the pin lengthened the action"
+    assert any("'Hand_L' over frames 25-60 runs past the action" in n for n in result.notes), result.notes

@@ -344,3 +344,26 @@ def test_the_fingerprint_keeps_a_bounded_copy_of_the_keys(ext, scene, blender, m
     bounded: dict = {}
     assert fa.fingerprint(cb, keep=bounded) == digest and len(bounded) == 1
     assert fa.fingerprint(cb, known=bounded, stale=set()) == digest
+
+
+@pytest.mark.parametrize("contacts", [False, True])
+def test_keep_contacts_reaches_the_live_edit_as_it_reaches_the_operator(ext, scene, blender, live, contacts):
+    """Found by a fresh user: a live session built its run options itself and dropped Keep Contacts, so
+    `contacts=False` still held the feet. Both now gather them in one place."""
+    import blendutil as bu
+
+    rigs.require_mocap()
+    scene.render.fps = FPS
+    obj = rigs.import_bvh("bandai_walk_normal_002.bvh")
+    before = keys(bu, obj)
+    session = live.LiveEdit(obj, "amplitude", factor=1.5, only_selected=False, contacts=contacts)
+    session.update(factor=1.5)
+    ours = keys(bu, obj)
+    session.cancel()
+    assert bu.differences(before, keys(bu, obj)) == []
+    call_op(blender, obj, "amplitude", factor=1.5, contacts=contacts)
+    assert bu.differences(ours, keys(bu, obj)) == []
+    other = obj.animation_data.action.copy()  # the other switch setting gives other keys: the switch is live
+    ext.operators.originals.restore(obj)
+    call_op(blender, obj, "amplitude", factor=1.5, contacts=not contacts)
+    assert bu.differences(bu.snapshot(other), bu.snapshot(obj.animation_data.action), ignore_props=True)

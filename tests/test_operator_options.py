@@ -272,6 +272,7 @@ def test_a_strip_playing_part_of_its_action_is_left_as_set(ext, bu, blender):
     (dict(pose_window=float("inf")), "pose_window must be a number from 0 to 24"),
     (dict(label=3), "the target label must be text"),
     (dict(bones="spine"), "bones must be a set of bone names"),
+    (dict(contacts="yes"), "contacts must be True or False"),
 ])
 def test_script_options_are_checked_in_words(ext, options, expect):
     with pytest.raises(ValueError, match=expect):
@@ -295,3 +296,10 @@ def test_labels_naming_what_is_not_there_are_refused(ext, bu, blender, label, ex
     with pytest.raises(RuntimeError, match=expect):
         call(blender, "amplitude", obj, only_selected=False, factor=1.5, target=label)
     unchanged(blender, bu, before)
+
+
+@pytest.mark.parametrize("value", ["2", True, None, [1.5]])
+def test_edit_parameters_take_numbers_not_things_that_read_as_numbers(ext, value):
+    """Found by a fresh user: Amplitude(factor='2') was read as 2."""
+    with pytest.raises(ValueError, match="factor must be a number"):
+        ext.aesthetic_edits.edits.Amplitude(factor=value)
