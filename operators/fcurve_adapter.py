@@ -101,6 +101,31 @@ def channelbag_of(obj) -> tuple[bpy.types.Action, object]:
     return action, cb
 
 
+def tweaked_strip(obj):
+    """The NLA strip being edited in tweak mode (its action is the assigned one), or None."""
+    ad = obj.animation_data
+    if ad is None or not ad.use_tweak_mode or ad.action is None:
+        return None
+    tracks = [ad.nla_tracks.active] if ad.nla_tracks.active is not None else []
+    tracks += [t for t in ad.nla_tracks if t not in tracks]
+    for track in tracks:
+        found = [s for s in track.strips if s.action == ad.action]
+        found.sort(key=lambda s: (not s.active, not s.select))
+        if found:
+            return found[0]
+    return None
+
+
+def scene_frames(obj, action_frames: np.ndarray) -> np.ndarray:
+    """Scene frames at which the assigned action plays `action_frames`: the same frames, except in NLA tweak mode,
+    where the tweaked strip maps them (its start, action range and scale; its first repetition)."""
+    strip = tweaked_strip(obj)
+    frames = np.asarray(action_frames, dtype=np.float64)
+    if strip is None:
+        return frames
+    return strip.frame_start + (frames - strip.action_frame_start) * strip.scale
+
+
 def read_skeleton(obj) -> Skeleton:
     bones = obj.data.bones
     n = len(bones)

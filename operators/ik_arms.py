@@ -20,6 +20,7 @@ import numpy as np
 
 from ..aesthetic_edits.edits.extent import IKArm
 from ..aesthetic_edits.limbs import find_arm_chains
+from . import fcurve_adapter as fa
 
 _SAME_HEAD = 1e-4  # metres (armature units) between rest heads of an IK chain and the arm it drives
 
@@ -41,9 +42,10 @@ class Evaluator:
             pbs = self.obj.pose.bones
             buf = np.empty(len(pbs) * 16, dtype=np.float32)
             try:
-                for f in missing:
-                    whole = int(np.floor(f))
-                    scene.frame_set(whole, subframe=float(f - whole))
+                # Action frames, played at the scene frames an NLA strip in tweak mode maps them to.
+                for f, at in zip(missing, fa.scene_frames(self.obj, np.array(missing, dtype=np.float64))):
+                    whole = int(np.floor(at))
+                    scene.frame_set(whole, subframe=float(at - whole))
                     pbs.foreach_get("matrix", buf)
                     self.cache[float(f)] = buf.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
             finally:

@@ -100,21 +100,6 @@ def nla_message(obj) -> str | None:
     return None
 
 
-def tweaked_strip(obj):
-    """The NLA strip being edited in tweak mode (its action is the assigned one), or None."""
-    ad = obj.animation_data
-    if ad is None or not ad.use_tweak_mode or ad.action is None:
-        return None
-    tracks = [ad.nla_tracks.active] if ad.nla_tracks.active is not None else []
-    tracks += [t for t in ad.nla_tracks if t not in tracks]
-    for track in tracks:
-        found = [s for s in track.strips if s.action == ad.action]
-        found.sort(key=lambda s: (not s.active, not s.select))
-        if found:
-            return found[0]
-    return None
-
-
 @dataclass
 class PendingEdit:
     """An edit computed and checked on one rig but not yet written (see `prepare`); `commit` writes it."""
@@ -153,7 +138,7 @@ class PendingEdit:
 def _end_notes(obj, old_end: float, end: float) -> list[str]:
     """Notes (and the NLA strip's longer range) when the edit moved the action's end later, in scene time."""
     notes = []
-    strip = tweaked_strip(obj)
+    strip = fa.tweaked_strip(obj)
     scene_end, where = end, "motion"
     if strip is not None:
         if strip.action_frame_end < old_end - 1e-3:  # the strip plays part of the action only: leave it so

@@ -320,3 +320,27 @@ def test_extent_on_a_selected_ik_control_edits_that_arm_only(ext, rigify, blende
     after = {s: curve_keys(rigify, f"hand_ik.{s}") for s in "LR"}
     assert any(not np.array_equal(after["L"][k], v) for k, v in before["L"].items())
     assert all(np.array_equal(after["R"][k], v) for k, v in before["R"].items())
+
+
+def test_reach_on_an_ik_arm_in_an_nla_strip_gives_the_keys_it_gives_played_directly(ext, rigify, blender):
+    """Found by a fresh user: in tweak mode on a strip starting at frame 101 with scale 2, extent measured the IK arm
+    at the action's frames as if they were scene frames, so it saw another pose and wrote other keys. Blender's pose
+    is now measured where the strip plays each action frame."""
+    import blendutil as bu
+    from test_operator_options import to_strip, tweak
+
+    bu.new_action(rigify, "IK")
+    key_ik_arms(bu, rigify)
+    ad = rigify.animation_data
+    untouched = ad.action.copy()
+    call(blender, "extent", rigify, method="REACH", factor=0.7)
+    direct = bu.snapshot(ad.action)
+    ad.action = untouched
+    ad.action_slot = untouched.slots[0]
+    strip = to_strip(bu, rigify, start=101.0)
+    strip.scale = 2.0
+    tweak(rigify, strip)
+    call(blender, "extent", rigify, method="REACH", factor=0.7)
+    in_strip = bu.snapshot(ad.action)
+    for key in (k for k in direct if isinstance(k, tuple) and "hand_ik" in k[1]):
+        np.testing.assert_allclose(in_strip[key]["co"], direct[key]["co"], atol=1e-4, err_msg=str(key))
