@@ -584,15 +584,16 @@ def test_shape_edits_keep_key_count_order_and_unit_quaternions(motion, factor, w
         np.testing.assert_allclose(np.linalg.norm(t.values, axis=1), 1.0, atol=1e-9)
 
 
-def test_a_delay_that_exactly_fills_the_last_hold_keeps_the_action_end():
-    """Found by a fresh user: a 12-frame delay into a 12-frame final hold pushed the hold's end key 0.1 frame past
-    the action's end (the key spacing), so the action grew and a note said its end had moved."""
+def test_a_delay_that_exactly_fills_the_last_hold_keeps_its_timing_and_keeps_the_hold_key():
+    """A 12-frame delay into a 12-frame final hold: the transition starts exactly 12 frames later (the paper's depth
+    x t), and the hold's last key, which a key cannot share a frame with, stays a key spacing after it. The action
+    is then 0.1 frame longer, and the note says so: no key is dropped and no delay is shortened."""
     frames = [1.0, 13.0, 25.0]  # a transition, then a 12-frame hold
     track = make_track(0, "hips", "rotation_quaternion", frames, quat_keys([0, 30, 30]))
     track2 = make_track(1, "spine", "rotation_quaternion", frames, quat_keys([0, 30, 30]))
     rep = UnderlyingRepresentation(humanoid(), [track, track2], 24.0)
     action = build_action("Act", rep, loop="OFF")
     report = Succession(offset=0.5).apply(Script([action]), Target())  # spine is one step deep: 12 frames
-    assert track2.times[-1] == 25.0 and len(track2.times) == 3
-    assert track2.times[1] == pytest.approx(25.0 - MIN_SPACING)
-    assert not any("end moved" in n for n in report.notes)
+    assert len(track2.times) == 3 and track2.times[0] == 13.0 and track2.times[1] == 25.0
+    assert track2.times[2] == pytest.approx(25.0 + MIN_SPACING)
+    assert any("end moved 0.1 frame(s)" in n for n in report.notes)

@@ -141,14 +141,6 @@ def retime(track: Track, delay: np.ndarray, end_limit: float | None = None, outc
         if outcome is not None:
             outcome["limited"] = float(np.max(x - capped))
         x = capped
-    elif end_key[-1] < len(t) - 1:
-        # A delay that exactly fills the last hold would push the hold's end on by its key spacing alone (a 0.1-frame
-        # longer action): end the transition that much earlier instead, so the action keeps its end.
-        tail = (len(t) - 1 - end_key[-1]) * MIN_SPACING
-        over = x[-1] + dur[-1] + tail - t[-1]
-        if 0 < over <= tail + 1e-9:
-            lowest = max(s[-1], x[-2] + step[-1]) if len(x) > 1 else s[-1]
-            x[-1] = max(x[-1] - over, lowest)
     shift = x - s
 
     new_t = t.copy()
