@@ -34,6 +34,7 @@ SLOW = 0.7  # below this fraction of the geometric mean of the foot's slow and f
 SLOW_FLOOR = 0.02  # ... or below this many leg lengths per second, whichever is more
 HYSTERESIS = 1.5  # once planted, a contact holds while within these thresholds times this
 MIN_SECONDS = 0.1  # shorter contacts are dropped, and shorter gaps bridged
+STILL = 1e-6  # leg lengths per second: a foot this slow is held, not moving
 
 
 @dataclass(frozen=True)
@@ -193,6 +194,7 @@ class FootSignals:
     speed: dict[str, np.ndarray]  # per foot bone, in leg lengths per second
     up: np.ndarray
     leg_length: dict[str, float]
+    positions: dict[str, np.ndarray] | None = None  # per foot bone, (frames, 3) world positions
 
 
 def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: np.ndarray | None = None,
@@ -207,13 +209,14 @@ def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: n
     hips = np.mean([mats[hip_of[leg.end]][:, :3, 3] for leg in legs], axis=0)
     rough = float(np.mean([sk.lengths[sk.index(leg.upper)] + sk.lengths[sk.index(leg.lower)] for leg in legs]))
     up = up_axis(hips, [mats[leg.end][:, :3, 3] for leg in legs], rough)
-    heights, speeds, lengths = {}, {}, {}
+    heights, speeds, lengths, places = {}, {}, {}, {}
     low_points = {}
     for leg in legs:
         length = float(sk.lengths[sk.index(leg.upper)] + sk.lengths[sk.index(leg.lower)])
         if length <= 1e-9:
             length = float(np.linalg.norm(sk.head(leg.end) - sk.head(leg.upper))) or 1.0
         p = mats[leg.end][:, :3, 3]
+        places[leg.end] = p
         h = p @ up
         if leg.toe:  # a foot on its toes is down too: the lower of heel-end and toe counts
             h = np.minimum(h, mats[leg.toe][:, :3, 3] @ up)
@@ -226,7 +229,7 @@ def foot_signals(rep: UnderlyingRepresentation, legs: list[LimbChain], frames: n
     floor = min(np.percentile(h, 2) for h in low_points.values()) if low_points else 0.0
     for leg in legs:
         heights[leg.end] = (low_points[leg.end] - floor) / lengths[leg.end]
-    return FootSignals(frames, heights, speeds, up, lengths)
+    return FootSignals(frames, heights, speeds, up, lengths, places)
 
 
 def detect_foot_contacts(rep: UnderlyingRepresentation, legs: list[LimbChain] | None = None,
@@ -240,9 +243,42 @@ def detect_foot_contacts(rep: UnderlyingRepresentation, legs: list[LimbChain] | 
     out = []
     for leg in legs:
         speed = s.speed[leg.end]
-        slow = max(SLOW * float(np.sqrt(np.percentile(speed, 10) * np.percentile(speed, 90))), SLOW_FLOOR)
+        moving = _without_still_ends(speed)
+        slow = max(SLOW * float(np.sqrt(np.percentile(moving, 10) * np.percentile(moving, 90))), SLOW_FLOOR)
         mask = planted(s.height[leg.end], speed, LOW, slow, min_frames)
+        mask = _held_edges(mask, s.positions[leg.end], s.height[leg.end], slow * s.leg_length[leg.end] / rep.fps)
         out += [Contact(leg.end, float(s.frames[a]), float(s.frames[b])) for a, b in _runs(mask)]
+    return out
+
+
+def _without_still_ends(speed: np.ndarray) -> np.ndarray:
+    """A foot's speeds without the frames at the take's start and end where it does not move at all: holds before
+    the first key or after the last (a succession's delayed joints leave one several frames long) say nothing of
+    how slowly this foot moves when planted, yet they would pull its slow speed to zero and every real contact of
+    a capture would read as moving."""
+    moves = np.flatnonzero(speed > STILL)
+    if len(moves) < 2:
+        return speed
+    return speed[moves[0]:moves[-1] + 1]
+
+
+def _held_edges(mask: np.ndarray, p: np.ndarray, height: np.ndarray, step: float) -> np.ndarray:
+    """Each contact grown to the frames next to it where the foot already stands (or still stands) where it is
+    planted: the smoothed central speed counts a foot that lands on a key as moving for a frame or two after it
+    stops (keyed every 2 frames, the frames on and after the landing key), so the hold would start late. A frame is
+    added while the foot moves at most `step` (a slow foot's travel in a frame) to the contact's side, and is low."""
+    out = mask.copy()
+    moves = np.linalg.norm(np.diff(p, axis=0), axis=1) <= step  # frame k to k+1 is slow
+    low = height <= LOW * HYSTERESIS
+    for a, b in _runs(mask):
+        k = a - 1
+        while k >= 0 and not out[k] and moves[k] and low[k]:
+            out[k] = True
+            k -= 1
+        k = b + 1
+        while k < len(out) and not out[k] and moves[k - 1] and low[k]:
+            out[k] = True
+            k += 1
     return out
 
 

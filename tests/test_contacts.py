@@ -380,6 +380,13 @@ def test_rigify_walk_on_ik_feet_moves_the_ik_controls(ext, blender, scene, rigif
         print(f"rigify walk {bone}: slide {s0:.4f} m before, {s_off:.4f} m without contacts, {s_on:.4f} m with")
         assert s_off > 0.2  # the edit slides the feet by tens of centimetres
         assert s_on <= SLIDE_TARGET * s0 + 1e-3  # the original's own slide (about zero) plus a millimetre
+        # Every frame the original foot stands still (from the evaluated pose, not from the detector: a contact
+        # found late would hide its first frames), landing frames included, the foot is where it was.
+        still = np.linalg.norm(np.diff(out["before"][f"foot_ik.{side}"], axis=0), axis=1) < 1e-6
+        stance = np.r_[still, False] | np.r_[False, still]
+        off = np.linalg.norm(out[True][bone] - out["before"][bone], axis=1)[stance]
+        print(f"rigify walk {bone}: {int(stance.sum())} stance frames, worst {off.max():.5f} m off its plant")
+        assert stance.sum() >= 40 and off.max() <= 1e-4
 
 
 def test_short_lifts_between_contacts_are_held_through_without_pops(ext, blender, scene):
@@ -467,3 +474,41 @@ def test_walk_amplitude_keeps_the_feet_while_the_arm_swing_scales_with_the_facto
     print(f"\n{name} amplitude {factor}: feet slide {ratio:.2f}x, arm swing median {median:.2f} ({swing})")
     assert ratio <= SLIDE_TARGET
     assert median == pytest.approx(factor, rel=0.15)
+
+
+# -- stacked edits: a second call on a result with contacts ----------------------------------------------------
+STACKS = {
+    "succession then amplitude 0.6": [("succession", {"offset": 0.08}), ("amplitude", {"factor": 0.6})],
+    "succession then amplitude 1.5": [("succession", {"offset": 0.08}), ("amplitude", {"factor": 1.5})],
+    "succession then succession": [("succession", {"offset": 0.08}), ("succession", {"offset": 0.08})],
+}
+STACK_CASES = [pytest.param(n, s, marks=pytest.mark.xfail(
+    strict=True, reason="1.28x against the unedited take's contacts: the second call finds its contacts on the "
+    "first result, a frame shorter at each end (README, Contacts)")) if (n, s) == (WALKS[0], "succession then succession")
+    else (n, s) for n in WALKS for s in STACKS]
+
+
+@pytest.mark.parametrize("name,stack", STACK_CASES)
+def test_stacked_edits_keep_the_feet_planted(ext, blender, scene, name, stack):
+    """Two calls, each with contacts (the operator's defaults): after each, the feet slide at most 1.2x during the
+    unedited take's contacts, and during the contacts of the result the call started from (found on it as the
+    call finds them). A succession's delayed joints hold the action's end for several frames, which used to make
+    the second call find almost no contacts on the first result (6x to 11x slides on the Bandai walk)."""
+    from aesthetic_edits.contacts import slide
+
+    obj, frames = take(scene, name)
+    legs, cs, up = found_contacts(ext, obj)
+    feet = [leg.end for leg in legs]
+    frames = np.arange(frames[0], frames[-1] + 40)  # the edits move the action's end later
+    first = before = positions(obj, frames, feet)[0]
+    before_cs = cs
+    for op, props in STACKS[stack]:
+        call(blender, obj, op, **props)
+        after = positions(obj, frames, feet)[0]
+        vs_unedited = slide(after, frames, cs, up) / slide(first, frames, cs, up)
+        vs_previous = slide(after, frames, before_cs, up) / slide(before, frames, before_cs, up)
+        print(f"{name} {stack}, {op}: slide {vs_unedited:.2f}x on the unedited take's contacts, "
+              f"{vs_previous:.2f}x on the previous result's")
+        assert vs_unedited <= SLIDE_TARGET and vs_previous <= SLIDE_TARGET
+        before, before_cs = after, found_contacts(ext, obj)[1]
+        assert {c.bone for c in before_cs} == set(feet) and len(before_cs) >= len(cs)

@@ -342,12 +342,15 @@ def _align_keys(tracks: list[Track], contacts) -> None:
     """Key the whole limb on the same frames inside its contacts, so it is solved as one. An earlier edit may have
     moved the joints' keys apart (a succession delays each joint by its own fraction of a frame) or opened gaps
     (its delayed start). Dense motion (a key on every frame) gets a key on every whole frame of its contacts;
-    keyed motion gets each joint's keys on the other joints' key frames there (no more)."""
+    keyed motion gets each joint's keys on the other joints' key frames there, and a key on each contact's first
+    and last whole frame where it has none (a succession's delayed start spreads the keys out, so the nearest key
+    can fall outside the contact, eased, and the frames up to it would drift off the plant)."""
     spans = [(np.ceil(c.start - 1e-6), np.floor(c.end + 1e-6)) for c in contacts]
     whole = np.unique(np.concatenate([np.arange(a, b + 1) for a, b in spans])) if spans else np.zeros(0)
     inside = [t.times[np.any([(t.times >= a - 1e-6) & (t.times <= b + 1e-6) for a, b in spans], axis=0)]
               for t in tracks] if spans else []
-    shared = np.unique(np.concatenate(inside)) if inside else np.zeros(0)
+    edges = [e for a, b in spans if b >= a for e in (a, b)]
+    shared = np.unique(np.concatenate(inside + [np.array(edges, dtype=float)])) if inside else np.zeros(0)
     for track in tracks:
         if track.dense:
             _fill_gaps(track, whole, 0.05)
@@ -511,6 +514,7 @@ def _hold_control(rep, original, control: IkControl, contacts, blend: float) -> 
     """An IK control takes its eased original armature-space matrix: new local = (parent frame)^-1 @ goal."""
     sk = rep.skeleton
     loc, r = _ik_tracks(rep, control.bone)
+    _align_keys([t for t in (loc, r) if t is not None], contacts)
     moved = set()
     parent = sk.parent(control.bone)
     rest = sk.rest[sk.index(control.bone)]
