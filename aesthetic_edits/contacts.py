@@ -246,7 +246,8 @@ def detect_foot_contacts(rep: UnderlyingRepresentation, legs: list[LimbChain] | 
         moving = _without_still_ends(speed)
         slow = max(SLOW * float(np.sqrt(np.percentile(moving, 10) * np.percentile(moving, 90))), SLOW_FLOOR)
         mask = planted(s.height[leg.end], speed, LOW, slow, min_frames)
-        mask = _held_edges(mask, s.positions[leg.end], s.height[leg.end], slow * s.leg_length[leg.end] / rep.fps)
+        step = HYSTERESIS * slow * s.leg_length[leg.end] / rep.fps  # a planted foot's most travel in a frame
+        mask = _held_edges(mask, s.positions[leg.end], s.height[leg.end], step)
         out += [Contact(leg.end, float(s.frames[a]), float(s.frames[b])) for a, b in _runs(mask)]
     return out
 
@@ -264,9 +265,12 @@ def _without_still_ends(speed: np.ndarray) -> np.ndarray:
 
 def _held_edges(mask: np.ndarray, p: np.ndarray, height: np.ndarray, step: float) -> np.ndarray:
     """Each contact grown to the frames next to it where the foot already stands (or still stands) where it is
-    planted: the smoothed central speed counts a foot that lands on a key as moving for a frame or two after it
-    stops (keyed every 2 frames, the frames on and after the landing key), so the hold would start late. A frame is
-    added while the foot moves at most `step` (a slow foot's travel in a frame) to the contact's side, and is low."""
+    planted: the smoothed speed (central differences, averaged over 3 frames) spreads the motion next to a contact
+    into its first and last frames. A foot keyed every 2 frames lands on a key but reads as moving for a frame or
+    two after it, so the hold would start late; on an edited result the earlier edit's ease just outside a contact
+    makes it a frame shorter at each end, so a second edit would move those frames. A frame is added while the foot
+    moves from it to the contact's side at most `step` (what the hysteresis lets a planted foot travel in a frame)
+    and is low."""
     out = mask.copy()
     moves = np.linalg.norm(np.diff(p, axis=0), axis=1) <= step  # frame k to k+1 is slow
     low = height <= LOW * HYSTERESIS

@@ -63,6 +63,26 @@ def world_turns(m):
     return np.degrees(np.arccos(np.clip((np.trace(rel, axis1=2, axis2=3) - 1) / 2, -1, 1)))
 
 
+def joint_turns(obj, m, bones):
+    """(frames-1, bones) degrees each bone turns from one frame to the next relative to its parent: a knee's own
+    bend, what a pop looks like in the Graph Editor (a world turn can hide it: the thigh turns the shin too)."""
+    assert m.shape[1] == len(bones)
+    R = m[..., :3, :3] / np.linalg.norm(m[..., :3, :3], axis=-2, keepdims=True)
+    out = []
+    for i, b in enumerate(bones):
+        bone = obj.data.bones[b]
+        parent = bone.parent.name if bone.parent else None
+        if parent in bones:
+            P = R[:, bones.index(parent)]
+            rest = np.linalg.inv(np.array(bone.parent.matrix_local)[:3, :3]) @ np.array(bone.matrix_local)[:3, :3]
+            local = rest.T @ P.transpose(0, 2, 1) @ R[:, i]  # the basis: world = parent @ rest offset @ basis
+        else:
+            local = R[:, i]
+        rel = np.einsum("fji,fjk->fik", local[:-1], local[1:])
+        out.append(np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1))))
+    return np.stack(out, axis=1)
+
+
 def edited_both_ways(ext, blender, scene, name, op, props, bones=None):
     """The take before, edited with contacts off and with contacts on: (frames, legs, contacts, up, before,
     off, on), each a (positions, matrices) pair over the leg bones."""
@@ -108,6 +128,33 @@ def test_contacts_ease_in_and_out_without_pops(ext, blender, scene, name, edit):
     extra = world_turns(on[1]) - np.maximum(world_turns(before[1]), world_turns(off[1]))
     print(f"{name} {edit}: worst extra turn {extra.max():.2f} degrees")
     assert extra.max() <= 5.0
+
+
+# Joint turns pop where world turns do not. Bandai's 0.08 s succession delays the hips by 2 frames, so in the ease
+# before the left landing the knee must straighten faster than the original's to bring the foot down on time (the
+# solve follows the original foot's swing, and a nearly straight knee's bend is the most sensitive to reach). On
+# CMU, the take's first frame is a capture glitch (19.6 degrees in one frame); the succession delays it into
+# frames 1-3 of the hips, and the held left foot counter-turns against it (its world pose is right). Not fixed yet.
+JOINT_POPS = {(WALKS[0], "succession 0.08 s"): "6.7 degrees extra (LowerLeg_L, frame 21 to 22)",
+              (WALKS[1], "succession 0.08 s"): "15.0 degrees extra (LeftFoot, frame 3 to 4: the delayed glitch)"}
+
+
+@pytest.mark.parametrize("name,edit", [pytest.param(n, e, marks=pytest.mark.xfail(strict=True, reason=JOINT_POPS[
+    (n, e)])) if (n, e) in JOINT_POPS else (n, e) for n, e in PAIRS])
+def test_contacts_ease_in_and_out_without_joint_pops(ext, blender, scene, name, edit):
+    """The same, turn by turn relative to the parent (what an animator sees of a knee in the Graph Editor, and what
+    a fresh user measured from the pose bones' basis): a world turn can hide a knee's pop, since the thigh's own
+    turn goes the other way."""
+    op, props = EDITS[edit]
+    frames, legs, cs, up, before, off, on = edited_both_ways(ext, blender, scene, name, op, props)
+    obj = blender.context.active_object
+    bones = [b for leg in legs for b in (leg.upper, leg.lower, leg.end)]
+    turns = [joint_turns(obj, m[1], bones) for m in (before, off, on)]
+    joint = turns[2] - np.maximum(turns[0], turns[1])
+    f, b = np.unravel_index(int(np.argmax(joint)), joint.shape)
+    print(f"{name} {edit}: worst extra joint turn {joint.max():.2f} degrees ({bones[b]}, frame {frames[f]:.0f} to "
+          f"{frames[f] + 1:.0f})")
+    assert joint.max() <= 5.0
 
 
 def test_contacts_leave_the_rest_of_the_edit_alone(ext, blender, scene):
@@ -482,10 +529,7 @@ STACKS = {
     "succession then amplitude 1.5": [("succession", {"offset": 0.08}), ("amplitude", {"factor": 1.5})],
     "succession then succession": [("succession", {"offset": 0.08}), ("succession", {"offset": 0.08})],
 }
-STACK_CASES = [pytest.param(n, s, marks=pytest.mark.xfail(
-    strict=True, reason="1.28x against the unedited take's contacts: the second call finds its contacts on the "
-    "first result, a frame shorter at each end (README, Contacts)")) if (n, s) == (WALKS[0], "succession then succession")
-    else (n, s) for n in WALKS for s in STACKS]
+STACK_CASES = [(n, s) for n in WALKS for s in STACKS]
 
 
 @pytest.mark.parametrize("name,stack", STACK_CASES)
