@@ -63,6 +63,26 @@ def world_turns(m):
     return np.degrees(np.arccos(np.clip((np.trace(rel, axis1=2, axis2=3) - 1) / 2, -1, 1)))
 
 
+def joint_turns(obj, m, bones):
+    """(frames-1, bones) degrees each bone turns from one frame to the next relative to its parent: a knee's own
+    bend, what a pop looks like in the Graph Editor (a world turn can hide it: the thigh turns the shin too)."""
+    assert m.shape[1] == len(bones)
+    R = m[..., :3, :3] / np.linalg.norm(m[..., :3, :3], axis=-2, keepdims=True)
+    out = []
+    for i, b in enumerate(bones):
+        bone = obj.data.bones[b]
+        parent = bone.parent.name if bone.parent else None
+        if parent in bones:
+            P = R[:, bones.index(parent)]
+            rest = np.linalg.inv(np.array(bone.parent.matrix_local)[:3, :3]) @ np.array(bone.matrix_local)[:3, :3]
+            local = rest.T @ P.transpose(0, 2, 1) @ R[:, i]  # the basis: world = parent @ rest offset @ basis
+        else:
+            local = R[:, i]
+        rel = np.einsum("fji,fjk->fik", local[:-1], local[1:])
+        out.append(np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1))))
+    return np.stack(out, axis=1)
+
+
 def edited_both_ways(ext, blender, scene, name, op, props, bones=None):
     """The take before, edited with contacts off and with contacts on: (frames, legs, contacts, up, before,
     off, on), each a (positions, matrices) pair over the leg bones."""
@@ -108,6 +128,33 @@ def test_contacts_ease_in_and_out_without_pops(ext, blender, scene, name, edit):
     extra = world_turns(on[1]) - np.maximum(world_turns(before[1]), world_turns(off[1]))
     print(f"{name} {edit}: worst extra turn {extra.max():.2f} degrees")
     assert extra.max() <= 5.0
+
+
+# Joint turns pop where world turns do not. Bandai's 0.08 s succession delays the hips by 2 frames, so in the ease
+# before the left landing the knee must straighten faster than the original's to bring the foot down on time (the
+# solve follows the original foot's swing, and a nearly straight knee's bend is the most sensitive to reach). On
+# CMU, the take's first frame is a capture glitch (19.6 degrees in one frame); the succession delays it into
+# frames 1-3 of the hips, and the held left foot counter-turns against it (its world pose is right). Not fixed yet.
+JOINT_POPS = {(WALKS[0], "succession 0.08 s"): "6.7 degrees extra (LowerLeg_L, frame 21 to 22)",
+              (WALKS[1], "succession 0.08 s"): "15.0 degrees extra (LeftFoot, frame 3 to 4: the delayed glitch)"}
+
+
+@pytest.mark.parametrize("name,edit", [pytest.param(n, e, marks=pytest.mark.xfail(strict=True, reason=JOINT_POPS[
+    (n, e)])) if (n, e) in JOINT_POPS else (n, e) for n, e in PAIRS])
+def test_contacts_ease_in_and_out_without_joint_pops(ext, blender, scene, name, edit):
+    """The same, turn by turn relative to the parent (what an animator sees of a knee in the Graph Editor, and what
+    a fresh user measured from the pose bones' basis): a world turn can hide a knee's pop, since the thigh's own
+    turn goes the other way."""
+    op, props = EDITS[edit]
+    frames, legs, cs, up, before, off, on = edited_both_ways(ext, blender, scene, name, op, props)
+    obj = blender.context.active_object
+    bones = [b for leg in legs for b in (leg.upper, leg.lower, leg.end)]
+    turns = [joint_turns(obj, m[1], bones) for m in (before, off, on)]
+    joint = turns[2] - np.maximum(turns[0], turns[1])
+    f, b = np.unravel_index(int(np.argmax(joint)), joint.shape)
+    print(f"{name} {edit}: worst extra joint turn {joint.max():.2f} degrees ({bones[b]}, frame {frames[f]:.0f} to "
+          f"{frames[f] + 1:.0f})")
+    assert joint.max() <= 5.0
 
 
 def test_contacts_leave_the_rest_of_the_edit_alone(ext, blender, scene):
@@ -381,6 +428,13 @@ def test_rigify_walk_on_ik_feet_moves_the_ik_controls(ext, blender, scene, rigif
         print(f"rigify walk {bone}: slide {s0:.4f} m before, {s_off:.4f} m without contacts, {s_on:.4f} m with")
         assert s_off > 0.2  # the edit slides the feet by tens of centimetres
         assert s_on <= SLIDE_TARGET * s0 + 1e-3  # the original's own slide (about zero) plus a millimetre
+        # Every frame the original foot stands still (from the evaluated pose, not from the detector: a contact
+        # found late would hide its first frames), landing frames included, the foot is where it was.
+        still = np.linalg.norm(np.diff(out["before"][f"foot_ik.{side}"], axis=0), axis=1) < 1e-6
+        stance = np.r_[still, False] | np.r_[False, still]
+        off = np.linalg.norm(out[True][bone] - out["before"][bone], axis=1)[stance]
+        print(f"rigify walk {bone}: {int(stance.sum())} stance frames, worst {off.max():.5f} m off its plant")
+        assert stance.sum() >= 40 and off.max() <= 1e-4
 
 
 def test_short_lifts_between_contacts_are_held_through_without_pops(ext, blender, scene):
@@ -485,3 +539,38 @@ def test_user_contacts_past_the_action_are_kept_to_it(ext, blender, scene):
     result = run.apply_to_object(obj, [E.Amplitude(factor=1.5)], run.EditOptions())
     assert tuple(act.frame_range) == (start, end), "the pin lengthened the action"
     assert any("'Hand_L' over frames 25-60 runs past the action" in n for n in result.notes), result.notes
+
+
+# -- stacked edits: a second call on a result with contacts ----------------------------------------------------
+STACKS = {
+    "succession then amplitude 0.6": [("succession", {"offset": 0.08}), ("amplitude", {"factor": 0.6})],
+    "succession then amplitude 1.5": [("succession", {"offset": 0.08}), ("amplitude", {"factor": 1.5})],
+    "succession then succession": [("succession", {"offset": 0.08}), ("succession", {"offset": 0.08})],
+}
+STACK_CASES = [(n, s) for n in WALKS for s in STACKS]
+
+
+@pytest.mark.parametrize("name,stack", STACK_CASES)
+def test_stacked_edits_keep_the_feet_planted(ext, blender, scene, name, stack):
+    """Two calls, each with contacts (the operator's defaults): after each, the feet slide at most 1.2x during the
+    unedited take's contacts, and during the contacts of the result the call started from (found on it as the
+    call finds them). A succession's delayed joints hold the action's end for several frames, which used to make
+    the second call find almost no contacts on the first result (6x to 11x slides on the Bandai walk)."""
+    from aesthetic_edits.contacts import slide
+
+    obj, frames = take(scene, name)
+    legs, cs, up = found_contacts(ext, obj)
+    feet = [leg.end for leg in legs]
+    frames = np.arange(frames[0], frames[-1] + 40)  # the edits move the action's end later
+    first = before = positions(obj, frames, feet)[0]
+    before_cs = cs
+    for op, props in STACKS[stack]:
+        call(blender, obj, op, **props)
+        after = positions(obj, frames, feet)[0]
+        vs_unedited = slide(after, frames, cs, up) / slide(first, frames, cs, up)
+        vs_previous = slide(after, frames, before_cs, up) / slide(before, frames, before_cs, up)
+        print(f"{name} {stack}, {op}: slide {vs_unedited:.2f}x on the unedited take's contacts, "
+              f"{vs_previous:.2f}x on the previous result's")
+        assert vs_unedited <= SLIDE_TARGET and vs_previous <= SLIDE_TARGET
+        before, before_cs = after, found_contacts(ext, obj)[1]
+        assert {c.bone for c in before_cs} == set(feet) and len(before_cs) >= len(cs)
