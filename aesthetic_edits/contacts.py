@@ -83,6 +83,11 @@ def _fits(name: str, role: str) -> int:
         return 0
     if _plain(name) in _LEG_ROLES[role]:
         return 3 if "_fk" in low else 2
+    # A character prefix before the role ('Char_UpperLeg_L', 'Hero.Foot_L'): the rest of the name must fit exactly.
+    parts = [p for p in re.split(r"[._\-\s]+", _core(name)) if p]
+    for i in range(1, len(parts)):
+        if _plain("_".join(parts[i:])) in _LEG_ROLES[role]:
+            return 1
     return 0
 
 

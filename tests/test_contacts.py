@@ -574,3 +574,33 @@ def test_stacked_edits_keep_the_feet_planted(ext, blender, scene, name, stack):
         assert vs_unedited <= SLIDE_TARGET and vs_previous <= SLIDE_TARGET
         before, before_cs = after, found_contacts(ext, obj)[1]
         assert {c.bone for c in before_cs} == set(feet) and len(before_cs) >= len(cs)
+
+
+@pytest.mark.parametrize("prefix", ["Char_", "Char ", "Hero."])
+def test_legs_are_found_under_a_character_prefix(ext, blender, scene, prefix):
+    """Found by a fresh user: renaming the walk's bones `Char_UpperLeg_L` (or `Hero.UpperLeg_L`) silently turned
+    contacts off, and the feet slid 4.85x."""
+    from aesthetic_edits.contacts import slide
+
+    obj, frames = take(scene, "bandai_walk_normal_002.bvh")
+    legs, cs, up = found_contacts(ext, obj)
+    feet = [leg.end for leg in legs]
+    before = positions(obj, frames, feet)[0]
+    for bone in obj.data.bones:
+        bone.name = prefix + bone.name
+    renamed = found_contacts(ext, obj)[0]
+    assert [leg.end for leg in renamed] == [prefix + f for f in feet]
+    call(blender, obj, "amplitude", factor=1.5, loop="OFF")
+    after = positions(obj, frames, [prefix + f for f in feet])[0]
+    after = {f: after[prefix + f] for f in feet}
+    assert slide(after, frames, cs, up) / slide(before, frames, cs, up) <= SLIDE_TARGET
+
+
+def test_a_leg_that_cannot_be_found_is_said(ext, blender, scene):
+    obj, frames = take(scene, "bandai_walk_normal_002.bvh")
+    for bone in obj.data.bones:  # one leg in German: Oberschenkel > Unterschenkel > Fuss
+        bone.name = {"UpperLeg_R": "Oberschenkel_R", "LowerLeg_R": "Unterschenkel_R", "Foot_R": "Fuss_R"}.get(
+            bone.name, bone.name)
+    run, E = ext.operators.run, ext.aesthetic_edits.edits
+    result = run.apply_to_object(obj, [E.Amplitude(factor=1.5)], run.EditOptions())
+    assert any("no keyed R leg found to keep its foot planted" in n for n in result.notes), result.notes

@@ -24,6 +24,7 @@ from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, fin
 from ..hierarchy import Target
 from ..kinematics import pose_matrices
 from ..limbs import find_arm_chains
+from ..skeleton import side_of
 from ..properties import EditReport, MovementProperty, Parameter
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
@@ -81,6 +82,9 @@ def _close_seams(action, moved: set[str]) -> None:
         track.handle_right[-1, :, 1] += delta
 
 
+_LEGGY = ("leg", "thigh", "shin", "knee", "foot", "ankle", "calf", "toe")
+
+
 def chains_and_contacts(rep: UnderlyingRepresentation, original: UnderlyingRepresentation, feet: bool,
                         user: dict | None, report: EditReport | None = None):
     """The limbs to hold and their contacts: [(LimbChain or IkControl, [Contact, ...])]."""
@@ -93,6 +97,14 @@ def chains_and_contacts(rep: UnderlyingRepresentation, original: UnderlyingRepre
             if a.hand and rep.rotation_track(a.upper) and rep.rotation_track(a.fore)]
     out: list = []
     found: list[Contact] = []
+    missing = sorted({"L", "R"} - {c.side for c in legs + controls})
+    if feet and report is not None and missing and any(
+            side_of(n) in missing and any(w in n.lower() for w in _LEGGY) for n in animated):
+        # Said only where a keyed bone on that side looks like part of a leg, so upper-body rigs hear nothing.
+        report.notes.append(f"no keyed {' or '.join(missing)} leg found to keep its foot planted (looked for "
+                            "thigh > shin > foot bones named like UpperLeg/UpLeg/Thigh, LowerLeg/Leg/Shin/Knee, "
+                            "Foot/Ankle, or a keyed foot_ik control); name-prefixed bones are read without their "
+                            "prefix")
     if feet:
         ik_sides = {c.side for c in controls}
         fk_legs = [c for c in legs if c.side not in ik_sides]
