@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import rigs
+from test_edits_blender import rigify_file  # noqa: F401  (the module's generated Rigify rig, saved)
 
 FPS = 24
 WALKS = ["bandai_walk_normal_002.bvh", "cmu_12_01_walk.bvh"]
@@ -377,18 +378,6 @@ def key_rigify_walk(bu, rig):
         pb = rig.pose.bones[f"foot_ik.{side}"]
         bu.key_bone(rig, pb.name, frames, np.array(feet[side]), channel="location")
         bu.key_bone(rig, pb.name, frames, rot.quat_to_rotation_mode(np.array(turns[side]), pb.rotation_mode))
-
-
-@pytest.fixture(scope="module")
-def rigify_file(tmp_path_factory, ext):
-    import bpy
-
-    bpy.ops.wm.read_homefile(use_empty=True)
-    rig = rigs.make_rigify_rig()
-    rig.name = "rig"
-    path = tmp_path_factory.mktemp("rigify") / "rig.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path
 
 
 @pytest.mark.slow
