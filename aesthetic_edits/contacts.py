@@ -293,9 +293,13 @@ def _held_edges(mask: np.ndarray, p: np.ndarray, height: np.ndarray, step: float
 
 def parse_user_contacts(data: dict | None) -> list[Contact]:
     """User-set contacts, `{bone: [[start, end], ...]}` (frames inclusive), as Contacts; bad entries raise."""
+    if data is not None and not isinstance(data, dict):
+        raise ValueError(f"user contacts are {{bone: [[first, last], ...]}}, not {data!r}")
     out = []
     for bone, ranges in (data or {}).items():
         for pair in ranges:
+            if isinstance(pair, (str, bytes)) or len(pair) != 2:
+                raise ValueError(f"contact of '{bone}' needs [first, last] frames, not {pair!r}")
             start, end = float(pair[0]), float(pair[1])
             if not (np.isfinite(start) and np.isfinite(end)) or end < start:
                 raise ValueError(f"contact of '{bone}' has a bad frame range {pair!r}")

@@ -130,3 +130,10 @@ def test_filling_keys_past_a_tracks_last_key_keeps_it_ending_on_a_pose_key():
     assert len(track.segment_pose) == len(track.pose_keys) - 1
     last = int(np.flatnonzero(track.times == 17.0)[0])
     np.testing.assert_array_equal(track.values[-1], track.values[last])  # held, as extrapolation held it
+
+
+@pytest.mark.parametrize("user", ["x", {"Hand_L": "12"}, {"Hand_L": [[1, 2, 3]]}])
+def test_malformed_user_contacts_are_refused_in_words(user):
+    """Found by a fresh user: Contacts(user='x') raised a raw AttributeError."""
+    with pytest.raises(ValueError, match="contact"):
+        C.parse_user_contacts(user)
