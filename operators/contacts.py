@@ -157,16 +157,23 @@ class AESTHETIC_OT_clear_contacts(bpy.types.Operator):
             write_contacts(action, {})
             self.report({'INFO'}, f"Cleared every contact set on '{action.name}'")
             return {'FINISHED'}
-        if pb is None:
-            self.report({'ERROR'}, "No active pose bone: make one active or use All Bones")
+        # The selected pose bones of this rig, as Blender's own tools act on the selection; else the active one.
+        chosen = [b.name for b in (getattr(context, "selected_pose_bones", None) or []) if b.id_data == obj]
+        if not chosen and pb is not None:
+            chosen = [pb.name]
+        if not chosen:
+            self.report({'ERROR'}, "No pose bone selected or active: select bones or use All Bones")
             return {'CANCELLED'}
         try:
             data = read_contacts(action)
         except ValueError:
             data = {}
-        data.pop(pb.name, None)
+        cleared = [name for name in chosen if data.pop(name, None) is not None]
         write_contacts(action, data)
-        self.report({'INFO'}, f"Cleared the contacts of '{pb.name}'")
+        if cleared:
+            self.report({'INFO'}, "Cleared the contacts of " + ", ".join(f"'{n}'" for n in cleared))
+        else:
+            self.report({'INFO'}, "No contacts were set on " + ", ".join(f"'{n}'" for n in chosen))
         return {'FINISHED'}
 
 

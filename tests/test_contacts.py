@@ -593,3 +593,18 @@ def test_a_leg_that_cannot_be_found_is_said(ext, blender, scene):
     run, E = ext.operators.run, ext.aesthetic_edits.edits
     result = run.apply_to_object(obj, [E.Amplitude(factor=1.5)], run.EditOptions())
     assert any("no keyed R leg found to keep its foot planted" in n for n in result.notes), result.notes
+
+
+def test_clear_contacts_clears_the_selected_bones_and_names_them(ext, blender, scene):
+    """Found by a fresh user: with bones selected, Clear Contacts named only the active bone. It now clears the
+    selected bones' contacts (the active bone's when none is selected) and names those it cleared."""
+    obj, _ = take(scene, "bandai_walk_normal_002.bvh")
+    act = obj.animation_data.action
+    store = ext.operators.contacts
+    for bone in ("Hand_L", "Hand_R", "Head"):
+        store.add_contact(act, bone, 5, 10)
+    chosen = [obj.pose.bones["Hand_L"], obj.pose.bones["Hand_R"]]
+    with blender.context.temp_override(object=obj, active_object=obj, active_pose_bone=chosen[0],
+                                       selected_pose_bones=chosen):
+        assert blender.ops.aesthetic.clear_contacts() == {"FINISHED"}
+    assert store.read_contacts(act) == {"Head": [[5.0, 10.0]]}
