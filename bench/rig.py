@@ -101,26 +101,13 @@ def build_dense_action(obj: bpy.types.Object, n_keys: int = 2000, name: str = "B
     slot = action.slots.new(id_type='OBJECT', name=obj.name)
     cb = action.layers.new("Layer").strips.new(type='KEYFRAME').channelbag(slot, ensure=True)
     frames = np.arange(1, n_keys + 1, dtype=np.float64)
-    bezier = np.full(n_keys, 2, dtype=np.int32)
-    auto_clamped = np.full(n_keys, 4, dtype=np.int32)
     for b, pb in enumerate(obj.pose.bones):
         for channel, size in CHANNELS:
             values = _channel_values(b, channel, size, frames)
             path = f'pose.bones["{pb.name}"].{channel}'
             for index in range(size):
-                fc = compat().new_fcurve(cb, path, index, pb.name)
-                kp = fc.keyframe_points
-                kp.add(n_keys)
-                kp.foreach_set("co", np.stack([frames, values[:, index]], axis=1).astype(np.float32).ravel())
-                kp.foreach_set("interpolation", bezier)
-                kp.foreach_set("handle_left_type", auto_clamped)
-                kp.foreach_set("handle_right_type", auto_clamped)
-                fc.update()
-    if obj.animation_data is None:
-        obj.animation_data_create()
-    obj.animation_data.action = action
-    obj.animation_data.action_slot = slot
-    return action
+                _bezier_curve(cb, path, index, pb.name, frames, values[:, index])
+    return _assign(obj, action, slot)
 
 
 def import_dance(path: Path = DANCE_TAKE) -> bpy.types.Object | None:
@@ -200,8 +187,6 @@ def build_smooth_action(obj: bpy.types.Object, n_keys: int = 200, name: str = "S
     cb = action.layers.new("Layer").strips.new(type='KEYFRAME').channelbag(slot, ensure=True)
     frames = np.arange(1, n_keys + 1, dtype=np.float64)
     t = frames / 24.0
-    bezier = np.full(n_keys, 2, dtype=np.int32)
-    auto_clamped = np.full(n_keys, 4, dtype=np.int32)
     for b, pb in enumerate(obj.pose.bones):
         pb.rotation_mode = 'QUATERNION'
         phase = 0.37 * b
@@ -213,14 +198,24 @@ def build_smooth_action(obj: bpy.types.Object, n_keys: int = 200, name: str = "S
         quat = np.concatenate([np.cos(angle / 2)[:, None], np.sin(angle / 2)[:, None] * axis], axis=1)
         path = f'pose.bones["{pb.name}"].rotation_quaternion'
         for index in range(4):
-            fc = compat().new_fcurve(cb, path, index, pb.name)
-            kp = fc.keyframe_points
-            kp.add(n_keys)
-            kp.foreach_set("co", np.stack([frames, quat[:, index]], axis=1).astype(np.float32).ravel())
-            kp.foreach_set("interpolation", bezier)
-            kp.foreach_set("handle_left_type", auto_clamped)
-            kp.foreach_set("handle_right_type", auto_clamped)
-            fc.update()
+            _bezier_curve(cb, path, index, pb.name, frames, quat[:, index])
+    return _assign(obj, action, slot)
+
+
+def _bezier_curve(cb, path: str, index: int, group: str, frames: np.ndarray, values: np.ndarray) -> None:
+    """One F-curve keyed in bulk: Bezier keys with auto-clamped handles, as keying tools make them."""
+    n = len(frames)
+    fc = compat().new_fcurve(cb, path, index, group)
+    kp = fc.keyframe_points
+    kp.add(n)
+    kp.foreach_set("co", np.stack([frames, values], axis=1).astype(np.float32).ravel())
+    kp.foreach_set("interpolation", np.full(n, 2, dtype=np.int32))
+    kp.foreach_set("handle_left_type", np.full(n, 4, dtype=np.int32))
+    kp.foreach_set("handle_right_type", np.full(n, 4, dtype=np.int32))
+    fc.update()
+
+
+def _assign(obj, action, slot):
     if obj.animation_data is None:
         obj.animation_data_create()
     obj.animation_data.action = action

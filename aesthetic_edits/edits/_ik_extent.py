@@ -115,14 +115,20 @@ def _location_track(rep, bone, why, what):
     return track
 
 
-def ik_reach(action, rep, arm: IKArm, reached: dict, factor: np.ndarray, report: EditReport, why: list) -> int:
+def _reached_target(action, rep, arm: IKArm, reached: dict, why: list):
+    """The IK target's location track and the transitions the target reaches on it, or (None, None)."""
     loc = _location_track(rep, arm.target, why, f"{arm.side} arm: the IK target")
     if loc is None:
-        return 0
+        return None, None
     i = next(k for k, t in enumerate(action.tracks) if t is loc)
-    if i not in reached:
+    return (loc, reached[i]) if i in reached else (None, None)
+
+
+def ik_reach(action, rep, arm: IKArm, reached: dict, factor: np.ndarray, report: EditReport, why: list) -> int:
+    loc, mask = _reached_target(action, rep, arm, reached, why)
+    if loc is None:
         return 0
-    pose_times, *spans = _spans(loc, reached[i], factor)
+    pose_times, *spans = _spans(loc, mask, factor)
     rows = np.flatnonzero(_inside(loc.times, spans)[0])
     k = _inside(loc.times, spans)[1][rows]
     sk = rep.skeleton
@@ -155,13 +161,10 @@ def ik_shoulder(action, rep, arm: IKArm, reached: dict, factor: np.ndarray, repo
     frame) and how many keys were capped."""
     from .extent import ARMS_DOWN_SPLAY, torso_frames  # noqa: PLC0415  (extent imports this module)
 
-    loc = _location_track(rep, arm.target, why, f"{arm.side} arm: the IK target")
+    loc, mask = _reached_target(action, rep, arm, reached, why)
     if loc is None:
         return 0
-    i = next(k for k, t in enumerate(action.tracks) if t is loc)
-    if i not in reached:
-        return 0
-    _, *spans = _spans(loc, reached[i], factor)
+    _, *spans = _spans(loc, mask, factor)
 
     def delta(times, k):
         """(S, Δ): the shoulder and the rotation about it that the arm gets at the frames."""

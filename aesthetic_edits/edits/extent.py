@@ -28,7 +28,7 @@ from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
 from ._common import as_quaternions, clamp_to_limits, first_key_moves, rotations_into, runs, targeted
-from ._ik_extent import IKArm, ik_reach, ik_shoulder  # noqa: F401  (IKArm: for the Blender layer)
+from ._ik_extent import IKArm, _inside, ik_reach, ik_shoulder  # noqa: F401  (IKArm: for the Blender layer)
 from ._scale import moving_runs, region_of, run_endpoints, scale_about
 
 ARMS_DOWN_SPLAY = np.radians(10.0)  # the arms-down pose hangs a little away from the torso
@@ -317,12 +317,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         if not editable[which]:
             continue
         t = track.times
-        inside = np.zeros(len(t), dtype=bool)
-        k_factor = np.ones(len(t))
-        for a, b, fac in zip(span_start, span_end, span_factor):
-            sel = (t >= a - 1e-6) & (t <= b + 1e-6)
-            inside |= sel
-            k_factor = np.where(sel, fac, k_factor)
+        inside, k_factor = _inside(t, (span_start, span_end, span_factor))
         # A key of a track the target reaches takes that track's own share of the edit; the keys of the other arm
         # tracks (a succession staggers them) take the share of the targeted track nearest in time.
         own = weights.get(which)
