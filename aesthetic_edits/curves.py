@@ -61,6 +61,7 @@ DEFAULT_PERIOD = 4.1
 
 _F = np.float32
 _KEY_SNAP = _F(0.0001)  # the threshold of Blender's key search
+KEY_SNAP = _KEY_SNAP  # (public: tracks snap times to keys the same way)
 _FLT_EPSILON = _F(np.finfo(np.float32).eps)
 _PI = _F(np.pi)
 _HALF_PI = _F(np.pi / 2.0)

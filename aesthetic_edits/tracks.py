@@ -122,12 +122,28 @@ class Track:
     def value_at(self, t: float | np.ndarray) -> np.ndarray:
         """The DOF's value at t (Blender's interpolation, per component; rotations are not renormalised)."""
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        at_keys = self._keys_at(t)
+        if at_keys is not None:  # every time on a key (dense motion sampled on its frames): the keys' own values
+            return self.values[at_keys].astype(np.float32).astype(np.float64)
         out = np.empty((len(t), self.size))
         for c in range(self.size):
             co = np.stack([self.times, self.values[:, c]], axis=1)
             out[:, c] = curves.evaluate(co, self.handle_left[:, c], self.handle_right[:, c],
                                         self.interpolation[:, c], self.easing[:, c], t)
         return out
+
+    def _keys_at(self, t: np.ndarray) -> np.ndarray | None:
+        """The key each time falls on, as Blender's evaluation snaps a time to a key (`curves.evaluate`: within
+        its snap distance, in float32), or None if any time falls between keys."""
+        if len(self.times) < 2 or len(t) == 0:
+            return None
+        x, f = self.times.astype(np.float32), t.astype(np.float32)
+        seg = np.clip(np.searchsorted(x, f, side="right") - 1, 0, len(x) - 2)
+        left = np.abs(f - x[seg]) <= curves.KEY_SNAP
+        right = ~left & (np.abs(x[seg + 1] - f) <= curves.KEY_SNAP)
+        if not np.all(left | right):
+            return None
+        return seg + right
 
     # -- structure -------------------------------------------------------------------------------------------
     def segment_is_flat(self, tolerance: float = 0.0) -> np.ndarray:

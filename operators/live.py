@@ -33,6 +33,7 @@ import numbers
 import bpy
 import numpy as np
 
+from ..aesthetic_edits import memo
 from . import compat, edit_ops
 from . import fcurve_adapter as fa
 from . import ik_arms, originals
@@ -144,6 +145,7 @@ class LiveEdit:
         self._pristine: list = []  # the tracks as read, before any structure was laid over them
         self._structures: dict = {}  # options that find the pose structure -> the structure found
         self._arms: dict = {}  # arm chains -> the IK arms found (extent only)
+        self._memo: dict = {}  # the engine's derived results (aesthetic_edits.memo), kept between updates
         self._saved: dict = {}  # (data path, index) -> the curve's keys before this session first wrote it
         self._dirty: dict = {}  # data path -> (key arrays written, whether the key count changed)
         self._kept = False
@@ -177,8 +179,9 @@ class LiveEdit:
         rep.tracks = [_clone(t) for t in self._pristine]
         edit = self._with_arms(edit, values)
         key = (options.key_poses, options.tolerance_deg, options.pose_window, options.loop)
-        pending = prepare(self.obj, [edit], options, mapping=self._mapping, structure=self._structures.get(key),
-                          record=key not in self._structures)
+        with memo.session(self._memo):  # what the edit derives from the original keys, kept between updates
+            pending = prepare(self.obj, [edit], options, mapping=self._mapping,
+                              structure=self._structures.get(key), record=key not in self._structures)
         if pending.built_structure is not None:
             self._structures[key] = pending.built_structure
         self._write(rep.tracks, pending.changed)
@@ -238,6 +241,7 @@ class LiveEdit:
         self._pristine = [_clone(t) for t in self._mapping.representation.tracks]
         self._structures.clear()
         self._arms.clear()
+        self._memo.clear()
 
     def _with_arms(self, edit, values: dict):
         """Extent on IK arms measures Blender's evaluated pose: find the arms once, and evaluate the original keys

@@ -318,3 +318,32 @@ def test_matches_blender_for_random_bezier_handles(
                 np.full(n, HANDLE_ENUM["FREE"]), extrapolation, (hl, hr)) as fc:
         x = read_keys(fc)["co"][:, 0]
         assert_matches_blender(fc, probe_frames(x, step=(x[-1] - x[0] + 12.0) / 300.0), label="hypothesis bezier")
+
+
+def test_track_value_at_keys_is_blenders_evaluation_there():
+    """Track.value_at takes the keys' own values when every time falls on a key (dense motion sampled on its
+    frames): the same float32-rounded values as the full evaluation, for every interpolation, at times within
+    Blender's key snap too; a time between keys evaluates the curves."""
+    from aesthetic_edits.tracks import Dof, Track
+
+    rng = np.random.default_rng(5)
+    n = 12
+    times = np.cumsum(rng.uniform(0.5, 2.0, n))
+    values = rng.normal(size=(n, 3)) * 1.3
+    hl = np.stack([np.broadcast_to(times[:, None] - 0.3, (n, 3)), values + rng.normal(size=(n, 3))], axis=2)
+    hr = np.stack([np.broadcast_to(times[:, None] + 0.3, (n, 3)), values + rng.normal(size=(n, 3))], axis=2)
+    ipo = rng.integers(0, 3, size=(n, 3)).astype(np.int32)  # constant, linear, Bezier mixed
+    track = Track(Dof(0, "location", (0, 1, 2)), times, values, hl.copy(), hr.copy(), ipo,
+                  np.zeros((n, 3), np.int32), np.zeros((n, 3), np.int32), np.zeros((n, 3), np.int32))
+
+    def full(t):
+        return np.stack([curves.evaluate(np.stack([times, values[:, c]], axis=1), hl[:, c], hr[:, c], ipo[:, c],
+                                         np.zeros(n, np.int32), t) for c in range(3)], axis=1)
+
+    at_keys = np.concatenate([times, times[[0, 3, -1]] + 4e-5, times[[2, 5]] - 4e-5])
+    assert track._keys_at(at_keys) is not None
+    assert np.array_equal(track.value_at(at_keys), full(at_keys))
+    between = np.concatenate([times[:3], [0.5 * (times[4] + times[5])]])
+    assert track._keys_at(between) is None
+    assert np.array_equal(track.value_at(between), full(between))
+    assert not np.array_equal(track.value_at(between)[-1], values[4])

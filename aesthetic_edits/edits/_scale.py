@@ -13,8 +13,11 @@ away are not touched at all (bit for bit).
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
+from .. import memo
 from .. import rotations as rot
 from ..tracks import Track
 from ._common import as_quaternions, rotations_into, runs, segment_of_keys
@@ -46,15 +49,23 @@ def scaled_detail(track: Track, idx: np.ndarray, detail: np.ndarray, a: np.ndarr
     frame-to-frame flicker (what FLICKER frames of smoothing removes: capture noise, periods of a few frames) is
     scaled by at most 1: a larger motion does not shake more, a smaller one shakes less."""
     out = a[:, None] * detail
-    if track.dense and len(idx) > 2 and np.any(a > 1.0):
-        half = int(np.ceil(3 * FLICKER))
-        kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / FLICKER) ** 2)
-        kernel /= kernel.sum()
-        # Padded by odd reflection, so a curve running steadily at the ends has no flicker there.
-        padded = np.pad(detail, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
-        smooth = np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(detail.shape[1])], axis=1)
-        out += (np.minimum(a, 1.0) - a)[:, None] * (detail - smooth)
+    flicker = _flicker(track, idx, detail)
+    if flicker is not None and np.any(a > 1.0):
+        out += (np.minimum(a, 1.0) - a)[:, None] * flicker
     return out
+
+
+def _flicker(track: Track, idx: np.ndarray, detail: np.ndarray) -> np.ndarray | None:
+    """The detail's frame-to-frame flicker on dense motion (the detail less its FLICKER-frame smoothing), or None."""
+    if not (track.dense and len(idx) > 2):
+        return None
+    half = int(np.ceil(3 * FLICKER))
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / FLICKER) ** 2)
+    kernel /= kernel.sum()
+    # Padded by odd reflection, so a curve running steadily at the ends has no flicker there.
+    padded = np.pad(detail, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
+    smooth = np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(detail.shape[1])], axis=1)
+    return detail - smooth
 
 
 def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float, periodic: bool = False) -> np.ndarray:
@@ -190,21 +201,31 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
 
     On dense quaternion tracks the scaled keys are kept in one hemisphere, key to key: a sign flip of the source (q
     to -q between two frames, common in motion capture) would otherwise stay as a jump in the curves, which Blender
-    interpolates component by component (a whip between the frames)."""
-    p = track.pose_keys
-    if len(p) < 2 or not targeted.any():
+    interpolates component by component (a whip between the frames).
+
+    The work is in two parts: `_plan` (the region, the reference curve and each key's detail about it: everything
+    the factors do not change, kept by the session memo while a slider drags) and `_scaled` (the factors applied)."""
+    if len(track.pose_keys) < 2 or not targeted.any():
         return False
+    d = track.dof
+    plan = memo.cached("scale plan", lambda: _plan(track, reference, targeted, sphere, initial, turns),
+                       track.values, track.times, track.pose_keys, track.segment_pose, targeted,
+                       np.asarray(reference, dtype=np.float64), sphere, initial, track.seam, track.dense, d.channel,
+                       d.rotation_mode, None if turns is None else (turns[0], np.asarray(turns[1], np.float64)))
+    return _scaled(track, plan, pose_factor, rotate)
+
+
+def _plan(track: Track, reference, targeted, sphere: bool, initial: bool, turns) -> SimpleNamespace:
+    p = track.pose_keys
     times, old = track.times, track.values
     run, is_transition = runs(track)
-    moves, anchors = moving_runs(track, targeted, initial)
+    moves, _ = moving_runs(track, targeted, initial)
     period = _seam_period(track)
-    pose_factor = np.asarray(pose_factor, dtype=np.float64).copy()
     reference = np.asarray(reference, dtype=np.float64).copy()
+    on = targeted[np.flatnonzero(is_transition)]
+    seam_ends = None
     if period is not None and moves[0]:
-        on = targeted[np.flatnonzero(is_transition)]
-        ends = [pose_factor[0]] if on[0] else []
-        ends += [pose_factor[-1]] if on[-1] else []
-        pose_factor[(run == 0) | (run == run[-1])] = float(np.mean(ends)) if ends else 1.0
+        seam_ends = ((run == 0) | (run == run[-1]), bool(on[0]), bool(on[-1]))
         reference[-1] = reference[0]
     region = targeted | (~is_transition & moves[run[:-1]])
     left, right = segment_of_keys(track)
@@ -216,49 +237,76 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
     pose_in |= moves[run]
     in_region[p[pose_in]] = True
     fixed = pose_in & ~moves[run]  # anchors: in the region's bounds, never moved
-    pose_factor[fixed] = 1.0
     # Regions are scaled about a smooth reference through the pose keys of the region. On dense motion the
     # reference is also smoothed over a few frames: poses found a few frames apart would otherwise make it step.
     idx = np.flatnonzero(in_region)
-    cx, cy, cf = times[p][pose_in], reference[pose_in], pose_factor[pose_in]
+    cx, cy = times[p][pose_in], reference[pose_in]
     wrap = period is not None and pose_in[0] and pose_in[-1] and len(cx) > 2
+    fx, k = cx, 0  # the factors' controls
     if wrap:  # the curves run on across the seam: the controls of the loop's other end, a period away
         k = min(5, len(cx) - 1)
-        cx = np.concatenate([cx[-1 - k:-1] - period, cx, cx[1:k + 1] + period])
+        fx = cx = np.concatenate([cx[-1 - k:-1] - period, cx, cx[1:k + 1] + period])
         cy = np.concatenate([cy[-1 - k:-1], cy, cy[1:k + 1]])
-        cf = np.concatenate([cf[-1 - k:-1], cf, cf[1:k + 1]])
-    a = np.interp(times[idx], cx, cf)
-    values = as_quaternions(track) if sphere else old
-    new = values.copy()
+    values = np.array(as_quaternions(track), dtype=np.float64) if sphere else old  # a copy: plans are kept
     sigma = DENSE_SMOOTHING if track.dense else 0.0
     if turns is not None:
         cx, cy = times[turns[0]], np.asarray(turns[1], dtype=np.float64)
         wrap = period is not None and len(cx) > 2
         if wrap:
-            k = min(5, len(cx) - 1)
-            cx = np.concatenate([cx[-1 - k:-1] - period, cx, cx[1:k + 1] + period])
-            cy = np.concatenate([cy[-1 - k:-1], cy, cy[1:k + 1]])
+            n = min(5, len(cx) - 1)
+            cx = np.concatenate([cx[-1 - n:-1] - period, cx, cx[1:n + 1] + period])
+            cy = np.concatenate([cy[-1 - n:-1], cy, cy[1:n + 1]])
     if sphere:
         r = sphere_curve(cx, rot.quat_normalize(cy), times, sigma)[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
-        new[idx] = rot.quat_match_sign(rot.quat_mul(r, rot.quat_exp(scaled_detail(track, idx, detail, a))),
-                                       values[idx])
-        if rotate is not None:
-            new[idx] = rot.quat_match_sign(rotate(idx, r, values[idx], a, new[idx]), values[idx])
     else:
         r = _smoothed(times, hermite(cx, cy, times), sigma, periodic=wrap)[idx]
-        new[idx] = r + scaled_detail(track, idx, values[idx] - r, a)
-    new[p[fixed]] = values[p[fixed]]
-    closed = period is not None and moves[0] and bool(np.all(old[p[0]] == old[p[-1]]))
-    # Untargeted segments between a moved pose key and an unmoved one follow with an eased displacement.
-    pose_moved = np.any(new[p] != values[p], axis=1)
+        detail = values[idx] - r
     is_pose = np.zeros(len(times), dtype=bool)
     is_pose[p] = True
     outside = np.flatnonzero(~in_region & ~is_pose)  # pose keys outside the region do not move
     seg = np.clip(np.searchsorted(p, outside, side="right") - 1, 0, len(p) - 2)
+    return SimpleNamespace(
+        sphere=sphere, values=values if sphere else None, r=r, detail=detail, flicker=_flicker(track, idx, detail), idx=idx,
+        pose_in=pose_in, fixed=fixed, fx=fx, wrap_k=k, seam_ends=seam_ends, outside=outside, outside_seg=seg,
+        closed=period is not None and bool(moves[0]) and bool(np.all(old[p[0]] == old[p[-1]])))
+
+
+def _scaled(track: Track, plan: SimpleNamespace, pose_factor: np.ndarray, rotate) -> bool:
+    """Apply the factors to a plan: the keys of the region scaled about the reference, the keys that follow a
+    moved pose eased after it, the hemisphere kept, the handles moved with their keys."""
+    p, times, old = track.pose_keys, track.times, track.values
+    idx, sphere = plan.idx, plan.sphere
+    values = plan.values if sphere else old
+    pose_factor = np.asarray(pose_factor, dtype=np.float64).copy()
+    if plan.seam_ends is not None:
+        ends_at, first_on, last_on = plan.seam_ends
+        ends = ([pose_factor[0]] if first_on else []) + ([pose_factor[-1]] if last_on else [])
+        pose_factor[ends_at] = float(np.mean(ends)) if ends else 1.0
+    pose_factor[plan.fixed] = 1.0
+    cf = pose_factor[plan.pose_in]
+    if plan.wrap_k:
+        k = plan.wrap_k
+        cf = np.concatenate([cf[-1 - k:-1], cf, cf[1:k + 1]])
+    a = np.interp(times[idx], plan.fx, cf)
+    new = values.copy()
+    scaled = a[:, None] * plan.detail
+    if plan.flicker is not None and np.any(a > 1.0):
+        scaled += (np.minimum(a, 1.0) - a)[:, None] * plan.flicker
+    if sphere:
+        new[idx] = rot.quat_match_sign(rot.quat_mul(plan.r, rot.quat_exp(scaled)), values[idx])
+        if rotate is not None:
+            new[idx] = rot.quat_match_sign(rotate(idx, plan.r, values[idx], a, new[idx]), values[idx])
+    else:
+        new[idx] = plan.r + scaled
+    fixed_keys = p[plan.fixed]
+    new[fixed_keys] = values[fixed_keys]
+    # Untargeted segments between a moved pose key and an unmoved one follow with an eased displacement.
+    pose_moved = np.any(new[p] != values[p], axis=1)
+    seg = plan.outside_seg
     follow = pose_moved[seg] | pose_moved[seg + 1]
-    outside, seg = outside[follow], seg[follow]
+    outside, seg = plan.outside[follow], seg[follow]
     if len(outside):
         t0, t1 = times[p[seg]], times[p[seg + 1]]
         u = np.clip((times[outside] - t0) / np.maximum(t1 - t0, 1e-12), 0, 1)
@@ -288,7 +336,7 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
         sign = hemisphere_signs(out, edited)
         out *= sign[:, None]
         touched |= sign < 0
-    if closed:  # one pose: the loop's last key is its first, bit for bit
+    if plan.closed:  # one pose: the loop's last key is its first, bit for bit
         out[p[-1]] = out[p[0]]
         sign[p[-1]] = sign[p[0]]
     # Handles keep their offsets, scaled inside the region; untouched keys keep every bit.

@@ -17,7 +17,7 @@ import numpy as np
 
 from types import SimpleNamespace
 
-from .. import keyposes
+from .. import keyposes, memo
 from .. import rotations as rot
 from ..hierarchy import Target
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
@@ -75,9 +75,13 @@ class Amplitude(MovementProperty):
                 sphere = track.dof.is_whole_rotation and track.dof.channel != "rotation_euler"
                 turns = None
                 if reference == "AVERAGE":
-                    ref = inter_pose_averages(track, mask, sphere)
+                    ref = memo.cached("inter-pose averages", lambda: inter_pose_averages(track, mask, sphere),
+                                      track.values, track.pose_keys, track.segment_pose, mask, track.seam, sphere,
+                                      track.dof.rotation_mode)
                     if track.dense:  # the averages of the joint's own swing (see `joint_turn_averages`)
-                        turns = joint_turn_averages(track, sphere)
+                        turns = memo.cached("turn averages", lambda: joint_turn_averages(track, sphere),
+                                            track.values, track.times, track.seam, sphere, track.dof.channel,
+                                            track.dof.components, track.dof.rotation_mode)
                 else:
                     value = track.value_at(named[0].time)[0] if named is not None else \
                         np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import memo
 from .. import rotations as rot
 from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains, fk,
                         foot_signals, parse_user_contacts, sample_frames, weights)
@@ -55,7 +56,10 @@ class Contacts(MovementProperty):
                 continue  # nothing was edited, so nothing can have been disturbed
             original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps,
                                                 rep.limits)
-            original._fk_cache = {}  # never edited: its forward kinematics are computed once per bone and frames
+            # Never edited: its forward kinematics are computed once per bone and frames (in a live edit, once
+            # for the whole session: the key is the unedited keys themselves).
+            original._memo_key = memo.digest(*_content(original)) if memo.active() else None
+            original._fk_cache = memo.shelf("unedited fk", original._memo_key) if memo.active() else {}
             moved = _keep(rep, original, self, report)
             _close_seams(action, moved)
             report.tracks_changed += len(moved)
@@ -155,8 +159,28 @@ def _ik_contacts(original: UnderlyingRepresentation, controls: list[IkControl], 
 
 
 # -- holding the limbs ---------------------------------------------------------------------------------------
+def _content(rep: UnderlyingRepresentation) -> tuple:
+    """What the motion of a representation is made of, for the session memo's keys."""
+    return (rep.skeleton.rest, rep.fps, tuple((t.dof.data_path, t.dof.components, t.dof.rotation_mode, t.times,
+                                               t.values, t.handle_left, t.handle_right, t.interpolation, t.easing)
+                                              for t in rep.tracks))
+
+
+def _found(rep, original, feet: bool, user) -> tuple[list, list[str]]:
+    """The limbs and contacts (found on the unedited motion) with what to tell the user about them."""
+    report = EditReport("contacts")
+    limbs = chains_and_contacts(rep, original, feet, user, report)
+    return limbs, report.notes
+
+
 def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
-    limbs = chains_and_contacts(rep, original, bool(edit["feet"]), edit["user"], report)
+    feet, user = bool(edit["feet"]), edit["user"]
+    if memo.active():
+        limbs, notes = memo.cached("contacts found", lambda: _found(rep, original, feet, user),
+                                   original._memo_key, feet, repr(user))
+    else:
+        limbs, notes = _found(rep, original, feet, user)
+    report.notes.extend(notes)
     blend = float(edit["blend"])
     moved: set[str] = set()
     disturbed = [(limb, cs) for limb, cs in limbs if _disturbed(rep, original, limb, cs)]

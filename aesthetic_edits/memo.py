@@ -1,0 +1,100 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A session memo: what an edit derives from keys that do not change, kept while a live edit runs.
+
+A slider drags one parameter (amplitude's factor) many times over the same original keys. Most of what an edit
+computes does not depend on that parameter: the inter-pose averages, a joint's turning points, the smooth reference
+curve through them, each key's detail about it, the contacts found on the original. Inside `session()` those
+results are kept, keyed by the *content* of their inputs (a digest of the arrays' bytes, shapes and dtypes, never
+an object's identity), so a result is reused only when every input is bit for bit the same, and an edit's outcome
+is exactly what it would be without the memo. Outside a session nothing is kept (one-shot operators and scripts pay
+no memory for it).
+
+Kept results are shared: the arrays are made read-only, so a caller that would change one fails loudly instead of
+corrupting the next update.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from contextlib import contextmanager
+
+import numpy as np
+
+_store: dict | None = None  # key digest -> result, while a session is open
+LIMIT = 4096  # results kept at most (the oldest go first): results of edited keys change every update
+
+
+@contextmanager
+def session(store: dict | None = None):
+    """Keep derived results in `store` (a new dict if None) while the block runs; a live edit passes the same dict
+    to every update. Sessions nest: an inner one uses the outer one's store."""
+    global _store
+    outer = _store
+    if outer is None:
+        _store = {} if store is None else store
+    try:
+        yield
+    finally:
+        if outer is None:
+            _store = None
+
+
+def active() -> bool:
+    return _store is not None
+
+
+def _feed(h, part) -> None:
+    if isinstance(part, np.ndarray):
+        h.update(f"a{part.dtype.str}{part.shape}".encode())
+        h.update(np.ascontiguousarray(part).view(np.uint8).data)
+    elif isinstance(part, (tuple, list)):
+        h.update(f"t{len(part)}".encode())
+        for item in part:
+            _feed(h, item)
+    elif part is None or isinstance(part, (bool, int, float, str, bytes, np.generic)):
+        h.update(f"{type(part).__name__}:{part!r};".encode())
+    else:
+        raise TypeError(f"memo keys are arrays and plain values, not {type(part).__name__}")
+
+
+def digest(*parts) -> bytes:
+    h = hashlib.blake2b(digest_size=20)
+    for part in parts:
+        _feed(h, part)
+    return h.digest()
+
+
+def _frozen(result):
+    if isinstance(result, np.ndarray):
+        result.flags.writeable = False
+    elif isinstance(result, tuple):
+        for item in result:
+            _frozen(item)
+    elif hasattr(result, "__dict__"):
+        for item in vars(result).values():
+            _frozen(item)
+    return result
+
+
+def cached(name: str, compute, *inputs):
+    """compute(), or its kept result when a session is open and `name` was computed from the same inputs."""
+    if _store is None:
+        return compute()
+    key = digest(name, *inputs)
+    if key in _store:
+        return _store[key]
+    result = _store[key] = _frozen(compute())
+    while len(_store) > LIMIT:
+        del _store[next(iter(_store))]
+    return result
+
+
+def shelf(name: str, *inputs) -> dict:
+    """A dict kept for the session under `name` and the inputs (a fresh one outside a session): for results a
+    caller fills in as it goes, such as the forward kinematics of the unedited motion, bone by bone."""
+    if _store is None:
+        return {}
+    key = digest("shelf", name, *inputs)
+    if key not in _store:
+        _store[key] = {}
+    return _store[key]

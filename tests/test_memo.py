@@ -1,0 +1,86 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The session memo (aesthetic_edits/memo.py, issue 9): inside a session an edit's factor-free work is kept and
+reused, keyed by the content of its inputs, and the result is bit for bit what it is without the memo."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from aesthetic_edits import Script, Target, UnderlyingRepresentation, apply_edits, build_action, edit_types, memo
+from aesthetic_edits import rotations as rot
+from engine_fixtures import humanoid, make_track
+
+
+def dense_rep(seed: int = 3, frames: int = 120) -> UnderlyingRepresentation:
+    """Every bone of the humanoid turning smoothly on every frame (dense motion)."""
+    sk = humanoid()
+    rng = np.random.default_rng(seed)
+    t = np.arange(1.0, frames + 1)
+    tracks = []
+    for bone in sk.names:
+        w = rng.uniform(0.5, 2.0, 3)
+        rv = np.stack([0.4 * np.sin(2 * np.pi * w[k] * t / 24 + k) for k in range(3)], axis=1)
+        tracks.append(make_track(len(tracks), bone, "rotation_quaternion", t, rot.quat_exp(rv)))
+    return UnderlyingRepresentation(sk, tracks, 24.0)
+
+
+def amplitude(rep: UnderlyingRepresentation, factor: float) -> list[np.ndarray]:
+    rep = copy.deepcopy(rep)
+    action = build_action("a", rep)
+    edit = edit_types()["amplitude"](factor=factor)
+    apply_edits(Script([action]), [(edit, Target())])
+    return [np.concatenate([t.values.ravel(), t.handle_left.ravel(), t.handle_right.ravel()]) for t in rep.tracks]
+
+
+def test_a_session_gives_the_same_bits_and_reuses_the_factor_free_work(monkeypatch):
+    from aesthetic_edits.edits import _scale
+
+    rep = dense_rep()
+    plans = []
+    real = _scale._plan
+    monkeypatch.setattr(_scale, "_plan", lambda *a: plans.append(1) or real(*a))
+    without = {f: amplitude(rep, f) for f in (1.4, 0.7)}
+    planned_without = len(plans)
+    assert planned_without == 2 * len(rep.tracks)  # outside a session every call plans every track
+    plans.clear()
+    with memo.session():
+        within = {f: amplitude(rep, f) for f in (1.4, 0.7, 1.4)}
+    assert len(plans) == len(rep.tracks)  # planned once: the factor does not change the plan
+    for f, keys in without.items():
+        assert any(not np.array_equal(a, b) for a, b in zip(keys, [t.values.ravel() for t in rep.tracks]))
+        for a, b in zip(keys, within[f]):
+            assert np.array_equal(a, b)
+
+
+def test_kept_results_are_keyed_by_content_and_read_only():
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return np.arange(4.0), np.ones(2)
+
+    a = np.array([1.0, 2.0, 3.0])
+    with memo.session():
+        first = memo.cached("x", compute, a)
+        again = memo.cached("x", compute, a.copy())  # another array with the same content
+        other = memo.cached("x", compute, a + 1e-12)  # different content, a new result
+        typed = memo.cached("x", compute, a.astype(np.float32))  # same numbers, other dtype: different
+    assert len(calls) == 3 and first is again and other is not first and typed is not first
+    with pytest.raises(ValueError):
+        first[0][0] = 5.0
+    assert memo.cached("x", compute, a) is not first and len(calls) == 4  # no session: nothing is kept
+
+
+def test_a_live_store_is_bounded(monkeypatch):
+    monkeypatch.setattr(memo, "LIMIT", 3)
+    store: dict = {}
+    with memo.session(store):
+        for i in range(10):
+            memo.cached("n", lambda: np.zeros(1), i)
+    assert len(store) == 3
+    with pytest.raises(TypeError):
+        with memo.session():
+            memo.cached("bad", lambda: 1, object())
