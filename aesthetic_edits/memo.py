@@ -76,17 +76,48 @@ def _frozen(result):
     return result
 
 
+def key(name: str, *inputs) -> bytes:
+    """The key of `name` computed from the inputs (for `get` and `put`)."""
+    return digest(name, *inputs)
+
+
+def get(key: bytes):
+    """The result kept under `key`, or None (always None outside a session)."""
+    return None if _store is None else _store.get(key)
+
+
+def put(key: bytes, result):
+    """Keep `result` (made read-only) under `key` while the session lasts; returns it."""
+    if _store is None:
+        return result
+    _store[key] = _frozen(result)
+    while len(_store) > LIMIT:
+        del _store[next(iter(_store))]
+    return result
+
+
 def cached(name: str, compute, *inputs):
     """compute(), or its kept result when a session is open and `name` was computed from the same inputs."""
     if _store is None:
         return compute()
-    key = digest(name, *inputs)
-    if key in _store:
-        return _store[key]
-    result = _store[key] = _frozen(compute())
-    while len(_store) > LIMIT:
-        del _store[next(iter(_store))]
-    return result
+    k = key(name, *inputs)
+    if k in _store:
+        return _store[k]
+    return put(k, compute())
+
+
+def cached_many(name: str, items: list, key_of, compute) -> list:
+    """`compute(items)` (one result per item), computed for many items at once; in a session only the items without
+    a kept result (keyed by `key_of(item)`, a tuple of arrays and plain values) are computed, in one call."""
+    if _store is None:
+        return list(compute(items))
+    keys = [key(name, *key_of(item)) for item in items]
+    out = [_store.get(k) for k in keys]
+    todo = [i for i, result in enumerate(out) if result is None]
+    if todo:
+        for i, result in zip(todo, compute([items[i] for i in todo])):
+            out[i] = put(keys[i], result)
+    return out
 
 
 def shelf(name: str, *inputs) -> dict:

@@ -13,6 +13,7 @@ away are not touched at all (bit for bit).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -113,6 +114,71 @@ def sphere_curve(x: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float = 0.0
     return out
 
 
+def sphere_curves(curves: list[tuple[np.ndarray, np.ndarray, np.ndarray]], sigma: float = 0.0) -> list[np.ndarray]:
+    """`sphere_curve(x, q, t, sigma)` for many joints at once: `curves` is [(x, q, t), ...] (unit quaternions q at
+    times x, evaluated at t), each joint with its own controls and times. All joints' controls are concatenated into
+    flat arrays with each joint's bounds, so every step is a few numpy calls for all of them; the result of each is
+    the per-joint function's (same arithmetic, element by element)."""
+    if not curves:
+        return []
+    m = np.array([len(x) for x, _, _ in curves])
+    n = np.array([len(t) for _, _, t in curves])
+    joint = np.repeat(np.arange(len(curves)), m)
+    first = np.concatenate([[0], np.cumsum(m)[:-1]])
+    lo, hi = first[joint], (first + m - 1)[joint]  # each control's joint's first and last control
+    x = np.concatenate([np.asarray(c[0], dtype=np.float64) for c in curves])
+    q = np.concatenate([np.asarray(c[1], dtype=np.float64).reshape(-1, 4) for c in curves])
+    t = np.concatenate([np.asarray(c[2], dtype=np.float64) for c in curves])
+    at = np.repeat(np.arange(len(curves)), n)  # each time's joint
+    if sigma > 0:
+        smooth = m[joint] >= 3
+        q = np.where(smooth[:, None], _smooth_flat(x, q, sigma, lo, hi), q)
+    one = m[at] == 1
+    # Continuous (each joint's first rotation kept), like quat_make_continuous per joint.
+    step = np.ones(len(q))
+    step[1:] = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0.0, -1.0, 1.0)
+    step[first] = 1.0
+    signs = np.cumprod(step)
+    q = q * (signs * signs[first][joint])[:, None]
+    # Per segment (each control but its joint's last): its four control rotations seen from its first one.
+    nb = np.clip(np.arange(len(x))[:, None] + np.arange(-1, 3), lo[:, None], hi[:, None])
+    logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(q[:, None]), q[nb]))
+    xs = x[nb]
+    h = xs[:, 2] - xs[:, 1]
+    m1 = (logs[:, 2] - logs[:, 0]) / np.maximum(xs[:, 2] - xs[:, 0], 1e-12)[:, None] * h[:, None]
+    m2 = (logs[:, 3] - logs[:, 1]) / np.maximum(xs[:, 3] - xs[:, 1], 1e-12)[:, None] * h[:, None]
+    # Each time's segment: how many of its joint's controls lie at or before it (searchsorted "right"), found for
+    # all joints in one stable sort by joint, then time, controls before times.
+    keys_joint = np.concatenate([joint, at])
+    keys_time = np.concatenate([x, t])
+    is_control = np.concatenate([np.ones(len(x), dtype=np.int64), np.zeros(len(t), dtype=np.int64)])
+    order = np.lexsort((1 - is_control, keys_time, keys_joint))
+    before = np.cumsum(is_control[order])
+    count = np.empty(len(order), dtype=np.int64)
+    count[order] = before
+    count = count[len(x):] - first[at]
+    i = first[at] + np.clip(count - 1, 0, np.maximum(m[at] - 2, 0))
+    u = np.clip((t - x[i]) / np.where(one, 1.0, h[i]), 0.0, 1.0)[:, None]
+    curve = ((-2 * u ** 3 + 3 * u ** 2) * logs[i, 2] + (u ** 3 - 2 * u ** 2 + u) * m1[i]
+             + (u ** 3 - u ** 2) * m2[i])  # the first control rotation's own log is zero
+    out = rot.quat_mul(q[i], rot.quat_exp(curve))
+    out[one] = q[i[one]]
+    return np.split(out, np.cumsum(n)[:-1])
+
+
+def _smooth_flat(x, q, sigma: float, lo, hi, reach: int = 4) -> np.ndarray:
+    """`smooth_rotations` over concatenated joints: neighbours are taken within each control's own joint."""
+    total = np.zeros((len(x), 3))
+    norm = np.zeros((len(x), 1))
+    own = np.arange(len(x))
+    for k in range(-reach, reach + 1):  # the kernel's taps, not the joints
+        j = np.clip(own + k, lo, hi)
+        w = np.exp(-0.5 * ((x[j] - x) / sigma) ** 2)[:, None]
+        total += w * rot.quat_log(rot.quat_mul(rot.quat_inverse(q), q[j]))
+        norm += w
+    return rot.quat_mul(q, rot.quat_exp(total / norm))
+
+
 def smooth_rotations(x: np.ndarray, q: np.ndarray, sigma: float, reach: int = 4) -> np.ndarray:
     """Rotations at times x smoothed with a Gaussian of `sigma` frames over their `reach` neighbours each side,
     locally: each moves to the weighted mean of its neighbours as seen from itself (no wrapping)."""
@@ -205,17 +271,64 @@ def scale_about(track: Track, reference: np.ndarray, pose_factor: np.ndarray, ta
 
     The work is in two parts: `_plan` (the region, the reference curve and each key's detail about it: everything
     the factors do not change, kept by the session memo while a slider drags) and `_scaled` (the factors applied)."""
-    if len(track.pose_keys) < 2 or not targeted.any():
-        return False
-    d = track.dof
-    plan = memo.cached("scale plan", lambda: _plan(track, reference, targeted, sphere, initial, turns),
-                       track.values, track.times, track.pose_keys, track.segment_pose, targeted,
-                       np.asarray(reference, dtype=np.float64), sphere, initial, track.seam, track.dense, d.channel,
-                       d.rotation_mode, None if turns is None else (turns[0], np.asarray(turns[1], np.float64)))
-    return _scaled(track, plan, pose_factor, rotate)
+    return scale_many([ScaleJob(track, reference, pose_factor, targeted, sphere, rotate, initial, turns)])[0]
 
 
-def _plan(track: Track, reference, targeted, sphere: bool, initial: bool, turns) -> SimpleNamespace:
+@dataclass
+class ScaleJob:
+    """One track's `scale_about`, for `scale_many`."""
+
+    track: Track
+    reference: np.ndarray
+    pose_factor: np.ndarray
+    targeted: np.ndarray
+    sphere: bool
+    rotate: object = None
+    initial: bool = True
+    turns: tuple | None = None
+
+    def key(self) -> tuple:
+        """What its plan depends on (the session memo's key): everything but the factors."""
+        t, d = self.track, self.track.dof
+        turns = None if self.turns is None else (self.turns[0], np.asarray(self.turns[1], np.float64))
+        return (t.values, t.times, t.pose_keys, t.segment_pose, self.targeted,
+                np.asarray(self.reference, dtype=np.float64), self.sphere, self.initial, t.seam, t.dense, d.channel,
+                d.rotation_mode, turns)
+
+
+def scale_many(jobs: list[ScaleJob]) -> list[bool]:
+    """`scale_about` for many tracks: their plans are made together (the reference curves of all rotation tracks in
+    one `sphere_curves` call), reused from the session memo where their inputs are unchanged; then each track's
+    factors are applied. Returns, per job, whether its track changed."""
+    live = [j for j in jobs if len(j.track.pose_keys) >= 2 and j.targeted.any()]
+    plans: dict[int, SimpleNamespace] = {}
+    keys = {id(j): memo.key("scale plan", *j.key()) for j in live} if memo.active() else {}
+    todo = []
+    for job in live:
+        kept = memo.get(keys[id(job)]) if keys else None
+        if kept is not None:
+            plans[id(job)] = kept
+        else:
+            todo.append(job)
+    for job, plan in zip(todo, _plans(todo)):
+        plans[id(job)] = memo.put(keys[id(job)], plan) if keys else plan
+    return [_scaled(j.track, plans[id(j)], j.pose_factor, j.rotate) if id(j) in plans else False for j in jobs]
+
+
+def _plans(jobs: list[ScaleJob]) -> list[SimpleNamespace]:
+    """The plans of the jobs: their controls found one by one, their reference curves drawn together."""
+    pre = [_controls(j.track, j.reference, j.targeted, j.sphere, j.initial, j.turns) for j in jobs]
+    curves: list = [None] * len(jobs)
+    for sigma in {c.sigma for c in pre}:
+        on = [k for k, c in enumerate(pre) if c.sphere and c.sigma == sigma]
+        drawn = sphere_curves([(pre[k].cx, rot.quat_normalize(pre[k].cy), jobs[k].track.times) for k in on], sigma)
+        for k, r in zip(on, drawn):
+            curves[k] = r
+    return [_plan(j.track, c, curves[k]) for k, (j, c) in enumerate(zip(jobs, pre))]
+
+
+def _controls(track: Track, reference, targeted, sphere: bool, initial: bool, turns) -> SimpleNamespace:
+    """Everything of a plan but the reference curve: the region, the factors' controls, the curve's controls."""
     p = track.pose_keys
     times, old = track.times, track.values
     run, is_transition = runs(track)
@@ -256,21 +369,32 @@ def _plan(track: Track, reference, targeted, sphere: bool, initial: bool, turns)
             n = min(5, len(cx) - 1)
             cx = np.concatenate([cx[-1 - n:-1] - period, cx, cx[1:n + 1] + period])
             cy = np.concatenate([cy[-1 - n:-1], cy, cy[1:n + 1]])
-    if sphere:
-        r = sphere_curve(cx, rot.quat_normalize(cy), times, sigma)[idx]
-        # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
-        detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
-    else:
-        r = _smoothed(times, hermite(cx, cy, times), sigma, periodic=wrap)[idx]
-        detail = values[idx] - r
     is_pose = np.zeros(len(times), dtype=bool)
     is_pose[p] = True
     outside = np.flatnonzero(~in_region & ~is_pose)  # pose keys outside the region do not move
     seg = np.clip(np.searchsorted(p, outside, side="right") - 1, 0, len(p) - 2)
     return SimpleNamespace(
-        sphere=sphere, values=values if sphere else None, r=r, detail=detail, flicker=_flicker(track, idx, detail), idx=idx,
+        sphere=sphere, values=values, idx=idx, cx=cx, cy=cy, sigma=sigma, wrap=wrap,
         pose_in=pose_in, fixed=fixed, fx=fx, wrap_k=k, seam_ends=seam_ends, outside=outside, outside_seg=seg,
         closed=period is not None and bool(moves[0]) and bool(np.all(old[p[0]] == old[p[-1]])))
+
+
+def _plan(track: Track, c: SimpleNamespace, curve: np.ndarray | None) -> SimpleNamespace:
+    """A plan from its controls and (rotation tracks) its reference curve drawn at every key: each key's detail
+    about the reference, what the factors leave alone."""
+    idx, values = c.idx, c.values
+    if c.sphere:
+        r = curve[idx]
+        # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
+        detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
+    else:
+        r = _smoothed(track.times, hermite(c.cx, c.cy, track.times), c.sigma, periodic=c.wrap)[idx]
+        detail = values[idx] - r
+    return SimpleNamespace(
+        sphere=c.sphere, values=values if c.sphere else None, r=r, detail=detail,
+        flicker=_flicker(track, idx, detail), idx=idx, pose_in=c.pose_in, fixed=c.fixed, fx=c.fx, wrap_k=c.wrap_k,
+        seam_ends=c.seam_ends, outside=c.outside, outside_seg=c.outside_seg, closed=c.closed)
+
 
 
 def _scaled(track: Track, plan: SimpleNamespace, pose_factor: np.ndarray, rotate) -> bool:

@@ -24,7 +24,7 @@ from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script
 from ..tracks import Track
 from ._common import as_quaternions, clamp_to_limits, first_key_moves, runs, targeted
-from ._scale import run_endpoints, scale_about
+from ._scale import ScaleJob, run_endpoints, scale_many
 
 REST_VALUES = {"rotation_quaternion": (1.0, 0.0, 0.0, 0.0), "rotation_axis_angle": (0.0, 0.0, 1.0, 0.0),
                "rotation_euler": (0.0, 0.0, 0.0), "location": (0.0, 0.0, 0.0), "scale": (1.0, 1.0, 1.0)}
@@ -66,34 +66,39 @@ class Amplitude(MovementProperty):
                 if not named:
                     raise ValueError(f"no pose named '{reference}' in action '{action.name}' (name poses with pose "
                                      "markers)")
-            for i, mask in targeted(action, target):
-                track = action.tracks[i]
-                if not self.wants(track):
-                    continue
+            jobs, before = [], []
+            initial = first_key_moves(action, target)
+            chosen = [(action.tracks[i], mask) for i, mask in targeted(action, target) if self.wants(action.tracks[i])]
+            sphere = [t.dof.is_whole_rotation and t.dof.channel != "rotation_euler" for t, _ in chosen]
+            refs, turns = [None] * len(chosen), [None] * len(chosen)
+            if reference == "AVERAGE":  # the averages of all tracks at once (their slerps together)
+                refs = memo.cached_many("inter-pose averages", [(t, m, s) for (t, m), s in zip(chosen, sphere)],
+                                        lambda it: (it[0].values, it[0].pose_keys, it[0].segment_pose, it[1],
+                                                    it[0].seam, it[2], it[0].dof.rotation_mode),
+                                        inter_pose_averages_many)
+                dense = [k for k, (t, _) in enumerate(chosen) if t.dense]  # each joint's own swing's averages
+                for k, found in zip(dense, memo.cached_many(
+                        "turn averages", [(chosen[k][0], sphere[k]) for k in dense],
+                        lambda it: (it[0].values, it[0].times, it[0].seam, it[1], it[0].dof.channel,
+                                    it[0].dof.components, it[0].dof.rotation_mode), joint_turn_averages_many)):
+                    turns[k] = found
+            for (track, mask), sph, ref, turn in zip(chosen, sphere, refs, turns):
                 a = np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0)
                 seg_factor = np.where(mask, a, 1.0)
-                sphere = track.dof.is_whole_rotation and track.dof.channel != "rotation_euler"
-                turns = None
-                if reference == "AVERAGE":
-                    ref = memo.cached("inter-pose averages", lambda: inter_pose_averages(track, mask, sphere),
-                                      track.values, track.pose_keys, track.segment_pose, mask, track.seam, sphere,
-                                      track.dof.rotation_mode)
-                    if track.dense:  # the averages of the joint's own swing (see `joint_turn_averages`)
-                        turns = memo.cached("turn averages", lambda: joint_turn_averages(track, sphere),
-                                            track.values, track.times, track.seam, sphere, track.dof.channel,
-                                            track.dof.components, track.dof.rotation_mode)
-                else:
+                if reference != "AVERAGE":
                     value = track.value_at(named[0].time)[0] if named is not None else \
                         np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]
-                    if sphere:
+                    if sph:
                         value = rot.quat_from_rotation_mode(value[None], track.dof.rotation_mode)[0]
                     ref = np.broadcast_to(value, (len(track.pose_keys), len(value))).copy()
                 run, _ = runs(track)
                 _, run_factor = run_endpoints(track, mask, seg_factor)
-                before = track.values.copy()
-                if scale_about(track, ref, run_factor[run], mask, sphere, initial=first_key_moves(action, target),
-                               turns=turns):
-                    clamped += clamp_to_limits(track, action.representation.limits.get(track.dof.bone), before)
+                jobs.append(ScaleJob(track, ref, run_factor[run], mask, sph, initial=initial, turns=turn))
+                before.append(track.values.copy())
+            # All the action's tracks at once: their reference curves are drawn together (see `scale_many`).
+            for job, was, changed in zip(jobs, before, scale_many(jobs)):
+                if changed:
+                    clamped += clamp_to_limits(job.track, action.representation.limits.get(job.track.dof.bone), was)
                     report.tracks_changed += 1
         if clamped:
             report.notes.append(f"{clamped} key(s) held at the rig's joint limits")
@@ -104,30 +109,55 @@ def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool) -> np.ndar
     """Per pose key, the paper's reference: the average of the start and end values of each targeted transition it
     starts or ends; a pose between two such transitions gets the mean of both averages (so its two suggestions
     are averaged). Quaternion averages are slerps."""
-    p = track.pose_keys
-    run, is_transition = runs(track)
-    seg_ids = np.flatnonzero(is_transition)
-    values = as_quaternions(track) if sphere else track.values
-    head = np.zeros(run[-1] + 1, dtype=np.int64)
-    head[run[::-1]] = np.arange(len(p))[::-1]
-    u = values[p][head]  # one value per run
-    start, end = u[:-1], u[1:]  # transition k goes from run k to run k+1
-    mid = rot.quat_slerp(start, end, 0.5) if sphere else 0.5 * (start + end)
-    on = mask[seg_ids]
-    left = np.concatenate([[False], on])  # run r ends transition r-1
-    right = np.concatenate([on, [False]])  # run r starts transition r
-    mid_l = np.concatenate([u[:1], mid])
-    mid_r = np.concatenate([mid, u[-1:]])
-    seam = track.seam and len(u) > 1
-    if seam:  # a loop: its first and last pose are one, between its last transition and its first
-        left[0], mid_l[0] = left[-1], mid_l[-1]
-        right[-1], mid_r[-1] = right[0], mid_r[0]
-    ref = u.copy()
-    both = left & right
-    ref[both] = rot.quat_slerp(mid_l[both], mid_r[both], 0.5) if sphere else 0.5 * (mid_l[both] + mid_r[both])
-    ref[left & ~both] = mid_l[left & ~both]
-    ref[right & ~both] = mid_r[right & ~both]
-    return ref[run]
+    return inter_pose_averages_many([(track, mask, sphere)])[0]
+
+
+def _halfway(pairs: list[tuple[np.ndarray, np.ndarray, bool]]) -> list[np.ndarray]:
+    """The midpoints of many (a, b, sphere) pairs of value arrays: the sphere ones in one slerp for all."""
+    out: list = [0.5 * (a + b) if not sphere else None for a, b, sphere in pairs]
+    on = [k for k, (_, _, sphere) in enumerate(pairs) if sphere]
+    if on:
+        a = np.concatenate([pairs[k][0] for k in on])
+        b = np.concatenate([pairs[k][1] for k in on])
+        mids = np.split(rot.quat_slerp(a, b, 0.5), np.cumsum([len(pairs[k][0]) for k in on])[:-1])
+        for k, mid in zip(on, mids):
+            out[k] = mid
+    return out
+
+
+def inter_pose_averages_many(items: list[tuple[Track, np.ndarray, bool]]) -> list[np.ndarray]:
+    """`inter_pose_averages` of many (track, mask, sphere) items, their slerps done together."""
+    steps = []
+    for track, mask, sphere in items:
+        p = track.pose_keys
+        run, is_transition = runs(track)
+        values = as_quaternions(track) if sphere else track.values
+        head = np.zeros(run[-1] + 1, dtype=np.int64)
+        head[run[::-1]] = np.arange(len(p))[::-1]
+        u = values[p][head]  # one value per run
+        steps.append((run, is_transition, u))
+    mids = _halfway([(u[:-1], u[1:], sphere) for (_, _, u), (_, _, sphere) in zip(steps, items)])
+    sides = []
+    for (run, is_transition, u), (track, mask, _), mid in zip(steps, items, mids):
+        # transition k goes from run k to run k+1
+        on = mask[np.flatnonzero(is_transition)]
+        left = np.concatenate([[False], on])  # run r ends transition r-1
+        right = np.concatenate([on, [False]])  # run r starts transition r
+        mid_l = np.concatenate([u[:1], mid])
+        mid_r = np.concatenate([mid, u[-1:]])
+        if track.seam and len(u) > 1:  # a loop: its first and last pose are one, between its last and first
+            left[0], mid_l[0] = left[-1], mid_l[-1]
+            right[-1], mid_r[-1] = right[0], mid_r[0]
+        sides.append((left, right, left & right, mid_l, mid_r))
+    both = _halfway([(ml[b], mr[b], sphere) for (_, _, b, ml, mr), (_, _, sphere) in zip(sides, items)])
+    out = []
+    for (run, _, u), (left, right, b, mid_l, mid_r), avg in zip(steps, sides, both):
+        ref = u.copy()
+        ref[b] = avg
+        ref[left & ~b] = mid_l[left & ~b]
+        ref[right & ~b] = mid_r[right & ~b]
+        out.append(ref[run])
+    return out
 
 
 TURN_FLOOR = np.radians(1.0)  # radians: a rotation turns back only where it comes back by more than this
@@ -140,12 +170,22 @@ def joint_turn_averages(track: Track, sphere: bool) -> tuple[np.ndarray, np.ndar
     Found over the whole body, the key poses of dense motion fall mid-swing for limbs that move in antiphase (the
     arms and legs of a walk, a waving hand against the body's rhythm): averages there follow the swing itself and
     the range barely grows. At the joint's own turning points the averages are the centre of its swing."""
-    rotation = track.dof.is_rotation and track.dof.is_whole_rotation
-    if rotation:
-        path = rot.quat_make_continuous(rot.quat_normalize(as_quaternions(track)))
-    else:
-        path = np.asarray(track.values, dtype=np.float64)
-    turns = keyposes.turning_points(path, rotation, floor=TURN_FLOOR if rotation else 0.0)
-    view = SimpleNamespace(pose_keys=turns, segment_pose=np.zeros(len(turns) - 1, dtype=np.int64), seam=track.seam,
-                           values=track.values, dof=track.dof, times=track.times)
-    return turns, inter_pose_averages(view, np.ones(len(turns) - 1, dtype=bool), sphere)
+    return joint_turn_averages_many([(track, sphere)])[0]
+
+
+def joint_turn_averages_many(items: list[tuple[Track, bool]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """`joint_turn_averages` of many (track, sphere) items: turning points joint by joint (each joint's own search),
+    the averages at them all together."""
+    views = []
+    for track, sphere in items:
+        rotation = track.dof.is_rotation and track.dof.is_whole_rotation
+        if rotation:
+            path = rot.quat_make_continuous(rot.quat_normalize(as_quaternions(track)))
+        else:
+            path = np.asarray(track.values, dtype=np.float64)
+        turns = keyposes.turning_points(path, rotation, floor=TURN_FLOOR if rotation else 0.0)
+        views.append((SimpleNamespace(pose_keys=turns, segment_pose=np.zeros(len(turns) - 1, dtype=np.int64),
+                                      seam=track.seam, values=track.values, dof=track.dof, times=track.times),
+                      np.ones(len(turns) - 1, dtype=bool), sphere))
+    refs = inter_pose_averages_many(views)
+    return [(view.pose_keys, ref) for (view, _, _), ref in zip(views, refs)]
