@@ -9,6 +9,13 @@ orientation (and a toe its original local rotation). Outside a contact the solve
 the edit itself takes over without a pop. When a leg cannot reach, the hips (the root's location) come down just
 enough, eased in and out the same way. Rigify IK controls (`foot_ik.L`) are moved instead of FK bones.
 
+No joint pops (`_joint_rate`): the solve never turns a joint from one key to the next more than the original or the
+edit turns it there plus 3 degrees per frame. The knee's solved bend is limited like a soft IK (near full stretch
+a tiny change of reach straightens the knee fast; the ankle then stops a hair short on the line to its goal), and
+every solved local rotation is limited with the thigh's and shin's contact keys fixed, so the eases take the limit
+there, while a held foot's orientation gives way for the few frames where keeping it would counter-turn the ankle
+against a jolt of the hips (a capture glitch that a succession delays into the hips' frames).
+
 Only limbs whose contacts the edits disturbed are touched, so a neutral edit, or one on the arms only, leaves the
 legs bit-identical. Keys are moved where they are: on keyed motion the contact holds at the keys inside it, and
 Blender's interpolation between keys follows (not guaranteed between keys).
@@ -28,6 +35,7 @@ from ..skeleton import side_of
 from ..properties import EditReport, MovementProperty, Parameter
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
+from . import _joint_rate
 from ._common import rotations_into
 
 MAX_BLEND_SECONDS = 1.0  # the longest ease in or out of a contact
@@ -406,8 +414,11 @@ def _hold_chain(rep, original, limb: LimbChain, contacts, blend: float, report: 
         at = np.searchsorted(T, track.times[rows])
         keep = W[at] > 0
         rows, at = rows[keep], at[keep]
-        now = rot.quat_normalize(rot.quat_from_rotation_mode(track.values[rows], track.dof.rotation_mode))
-        q = rot.quat_slerp(now, rot.quat_match_sign(q[at], now), W[at])
+        now = rot.quat_normalize(rot.quat_from_rotation_mode(track.values, track.dof.rotation_mode))
+        q = rot.quat_slerp(now[rows], rot.quat_match_sign(q[at], now[rows]), W[at])
+        # Within contacts the thigh and shin hold the foot exactly; its orientation gives way to the rate limit.
+        q = _joint_rate.limit_track(track, original.rotation_track(bone), now, rows, q,
+                                    W[at] >= 1.0 if bone != limb.end else np.zeros(len(rows), dtype=bool))
         if _write_rotations(track, rows, q):
             moved.add(bone)
     if missed.any():
@@ -450,7 +461,12 @@ def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray):
     # The bend now, signed about that axis (negative: bent backwards), and the bend that reaches the goal.
     now = np.arctan2(np.einsum("ij,ij->i", np.cross(to_u, to_e), normal), np.einsum("ij,ij->i", to_u, to_e))
     cos_new = np.clip((a * a + b * b - d * d) / np.maximum(2 * a * b, 1e-12), -1, 1)
-    bend = rot.quat_to_matrix(rot.quat_exp(normal * (np.arccos(cos_new) - now)[:, None]))
+    # That bend changes from key to key no faster than the original's or the edit's plus the joint rate (soft IK's
+    # trade near full stretch: the ankle stops a hair short on the line to its goal instead of the knee popping).
+    was = fk(original, [limb.upper, limb.lower, limb.end], T)
+    H0, K0, A0 = (was[bone][:, :3, 3] for bone in (limb.upper, limb.lower, limb.end))
+    target = _joint_rate.limit_bend(np.arccos(cos_new), now, H0 - K0, A0 - K0, T)
+    bend = rot.quat_to_matrix(rot.quat_exp(normal * (target - now)[:, None]))
     A_bent = K + np.einsum("nij,nj->ni", bend, A - K)
     align = rot.quat_to_matrix(rot.quat_between(A_bent - H, goal_pos - H))
     new_world = {limb.upper: align @ R_u, limb.lower: align @ bend @ R_l, limb.end: goal_rot}
