@@ -131,17 +131,7 @@ def test_contacts_ease_in_and_out_without_pops(ext, blender, scene, name, edit):
     assert extra.max() <= 5.0
 
 
-# Joint turns pop where world turns do not. Bandai's 0.08 s succession delays the hips by 2 frames, so in the ease
-# before the left landing the knee must straighten faster than the original's to bring the foot down on time (the
-# solve follows the original foot's swing, and a nearly straight knee's bend is the most sensitive to reach). On
-# CMU, the take's first frame is a capture glitch (19.6 degrees in one frame); the succession delays it into
-# frames 1-3 of the hips, and the held left foot counter-turns against it (its world pose is right). Not fixed yet.
-JOINT_POPS = {(WALKS[0], "succession 0.08 s"): "6.7 degrees extra (LowerLeg_L, frame 21 to 22)",
-              (WALKS[1], "succession 0.08 s"): "15.0 degrees extra (LeftFoot, frame 3 to 4: the delayed glitch)"}
-
-
-@pytest.mark.parametrize("name,edit", [pytest.param(n, e, marks=pytest.mark.xfail(strict=True, reason=JOINT_POPS[
-    (n, e)])) if (n, e) in JOINT_POPS else (n, e) for n, e in PAIRS])
+@pytest.mark.parametrize("name,edit", PAIRS)
 def test_contacts_ease_in_and_out_without_joint_pops(ext, blender, scene, name, edit):
     """The same, turn by turn relative to the parent (what an animator sees of a knee in the Graph Editor, and what
     a fresh user measured from the pose bones' basis): a world turn can hide a knee's pop, since the thigh's own
