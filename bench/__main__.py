@@ -443,7 +443,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--no-contacts", action="store_true", help="skip section 4 (foot slide on the walks)")
     parser.add_argument("--targets-only", action="store_true", help="only issue 9's targets table")
     parser.add_argument("--no-targets", action="store_true", help="skip issue 9's targets table")
-    parser.add_argument("--before", default="b9948ac", help="the commit whose code the targets are also measured "
+    parser.add_argument("--before", default="93de4a4", help="the commit whose code the targets are also measured "
                         "on ('none' to skip)")
     parser.add_argument("--reps-live", type=int, default=5)
     parser.add_argument("--reps-operator", type=int, default=3)
