@@ -28,6 +28,23 @@ def basis(rep: UnderlyingRepresentation, bone: str, times: np.ndarray) -> np.nda
     return out
 
 
+_RELATIVE: dict[bytes, np.ndarray] = {}  # parent rest, rest (their bytes) -> parent_rest^-1 @ rest
+
+
+def relative_rest(parent_rest: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """parent_rest^-1 @ rest, found once per pair of rest matrices (keyed by their content, so a changed rest is
+    found again): forward kinematics asks for it per bone on every call, and a 4x4 inverse costs more than the
+    rest of a bone's step."""
+    key = parent_rest.tobytes() + rest.tobytes()
+    found = _RELATIVE.get(key)
+    if found is None:
+        if len(_RELATIVE) > 20000:
+            _RELATIVE.clear()
+        found = _RELATIVE[key] = np.linalg.inv(parent_rest) @ rest
+        found.flags.writeable = False
+    return found
+
+
 def pose_matrices(rep: UnderlyingRepresentation, bones: list[str], times: np.ndarray) -> dict[str, np.ndarray]:
     """(n, 4, 4) armature-space pose matrices of the bones (and, on the way, of their ancestors)."""
     sk = rep.skeleton
@@ -41,7 +58,7 @@ def pose_matrices(rep: UnderlyingRepresentation, bones: list[str], times: np.nda
             if parent is None:
                 out[bone] = rest @ basis(rep, bone, times)
             else:
-                rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ rest
+                rel = relative_rest(sk.rest[sk.index(parent)], rest)
                 out[bone] = solve(parent) @ rel @ basis(rep, bone, times)
         return out[bone]
 
