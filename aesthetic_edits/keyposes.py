@@ -110,6 +110,23 @@ def simplify(curve: PoseCurve, tolerance: float, preferred: np.ndarray | None = 
     if n <= 2:
         return np.arange(n)
     preferred = np.zeros(n, dtype=bool) if preferred is None else preferred
+
+    def cut(a: int, b: int) -> int | None:
+        dev = curve.deviation(a, b)
+        worst = int(np.argmax(dev))
+        if dev[worst] <= tolerance:
+            return None
+        liked = np.where(preferred[a + 1:b], dev, -1.0)
+        best = int(np.argmax(liked))
+        return a + 1 + (best if liked[best] > tolerance else worst)
+
+    return prune(curve, divide(n, cut), tolerance, preferred)
+
+
+def divide(n: int, cut) -> np.ndarray:
+    """The samples kept by cutting 0..n-1 in two again and again: `cut(a, b)` names the sample to keep strictly
+    between samples a and b (then both halves are cut in turn), or None when the span needs no more. The first and
+    last samples are always kept."""
     keep = np.zeros(n, dtype=bool)
     keep[[0, n - 1]] = True
     stack = [(0, n - 1)]
@@ -117,17 +134,13 @@ def simplify(curve: PoseCurve, tolerance: float, preferred: np.ndarray | None = 
         a, b = stack.pop()
         if b - a < 2:
             continue
-        dev = curve.deviation(a, b)
-        worst = int(np.argmax(dev))
-        if dev[worst] <= tolerance:
+        k = cut(a, b)
+        if k is None:
             continue
-        liked = np.where(preferred[a + 1:b], dev, -1.0)
-        best = int(np.argmax(liked))
-        k = a + 1 + (best if liked[best] > tolerance else worst)
         keep[k] = True
         stack.append((a, k))
         stack.append((k, b))
-    return prune(curve, np.flatnonzero(keep), tolerance, preferred)
+    return np.flatnonzero(keep)
 
 
 def prune(curve: PoseCurve, poses: np.ndarray, tolerance: float, preferred: np.ndarray) -> np.ndarray:
@@ -270,21 +283,15 @@ def turning_points(path: np.ndarray, sphere: bool, floor: float = 0.0, fraction:
     far = joint_distances(path, np.arange(n), 0, sphere)
     spread = max(float(far.max()), float(joint_distances(path, np.arange(n), int(np.argmax(far)), sphere).max()))
     threshold = max(min(fraction * spread, cap), floor)
-    keep = np.zeros(n, dtype=bool)
-    keep[[0, n - 1]] = True
-    stack = [(0, n - 1)]
-    while stack:
-        a, b = stack.pop()
-        if b - a < 2:
-            continue
+
+    def cut(a: int, b: int) -> int | None:
         back, k = _turn_back(path, a, b, sphere)
         if back <= threshold:
             if not sphere or joint_distances(path, np.array([b]), a, sphere)[0] <= max_turn:
-                continue
+                return None
             rows = np.arange(a + 1, b)  # a spin: split where it is half way
             d = joint_distances(path, rows, a, sphere)
             k = int(rows[int(np.argmin(np.abs(d - 0.5 * d.max())))])
-        keep[k] = True
-        stack.append((a, k))
-        stack.append((k, b))
-    return np.flatnonzero(keep)
+        return k
+
+    return divide(n, cut)

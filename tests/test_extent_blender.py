@@ -92,17 +92,22 @@ def evaluated_arm(bu, rig, frames):
     return names, bu.evaluated_matrices(rig, frames, names)
 
 
-@pytest.mark.parametrize("factor", [0.8, 1.15])
-def test_reach_on_a_rigify_ik_arm_moves_the_target_so_the_evaluated_arm_reaches(ext, rigify, blender, factor):
+def ik_arms_edited(blender, rigify, method: str, factor: float):
+    """The Rigify rig's arms keyed on their IK controls, edited by extent: (bone index by name, evaluated matrices
+    before, after) at RIGIFY_FRAMES."""
     import blendutil as bu
 
     bu.new_action(rigify, "IK")
     key_ik_arms(bu, rigify)
-    frames = RIGIFY_FRAMES
-    names, before = evaluated_arm(bu, rigify, frames)
-    i = {n: k for k, n in enumerate(names)}
-    call(blender, "extent", rigify, method="REACH", factor=factor)
-    _, after = evaluated_arm(bu, rigify, frames)
+    names, before = evaluated_arm(bu, rigify, RIGIFY_FRAMES)
+    call(blender, "extent", rigify, method=method, factor=factor)
+    _, after = evaluated_arm(bu, rigify, RIGIFY_FRAMES)
+    return {n: k for k, n in enumerate(names)}, before, after
+
+
+@pytest.mark.parametrize("factor", [0.8, 1.15])
+def test_reach_on_a_rigify_ik_arm_moves_the_target_so_the_evaluated_arm_reaches(ext, rigify, blender, factor):
+    i, before, after = ik_arms_edited(blender, rigify, "REACH", factor)
     for side in "LR":  # the deforming arm (ORG bones follow the IK chain with the IK/FK switch on IK)
         s, h = i[f"ORG-upper_arm.{side}"], i[f"ORG-hand.{side}"]
         d0, d1 = head_distance(before, s, h), head_distance(after, s, h)
@@ -130,15 +135,7 @@ def away_from_torso(m, i, upper, chest):
 
 @pytest.mark.parametrize("factor", [0.5, 1.4])
 def test_shoulder_extent_on_a_rigify_ik_arm_swings_the_evaluated_arm(ext, rigify, blender, factor):
-    import blendutil as bu
-
-    bu.new_action(rigify, "IK")
-    key_ik_arms(bu, rigify)
-    frames = RIGIFY_FRAMES
-    names, before = evaluated_arm(bu, rigify, frames)
-    i = {n: k for k, n in enumerate(names)}
-    call(blender, "extent", rigify, method="SHOULDER", factor=factor)
-    _, after = evaluated_arm(bu, rigify, frames)
+    i, before, after = ik_arms_edited(blender, rigify, "SHOULDER", factor)
     for side in "LR":
         a0 = away_from_torso(before, i, f"ORG-upper_arm.{side}", "ORG-spine.003")
         a1 = away_from_torso(after, i, f"ORG-upper_arm.{side}", "ORG-spine.003")

@@ -13,6 +13,7 @@ import pytest
 
 import rigs
 from test_edits_blender import RIGIFY_FRAMES, RIGIFY_POSES, key_controls
+from test_edits_blender import rigify_file  # noqa: F401  (the module's generated Rigify rig, saved)
 
 FPS = 24
 # (edit, first properties, second properties) for every edit type
@@ -247,18 +248,6 @@ def test_selected_bones_only_and_unselected_bones_stay_bit_identical(ext, scene,
     assert any('.R"]' in d for d in bu.differences(before, keys(bu, obj)))
     session.cancel()
     assert same(bu, before, keys(bu, obj)) == []
-
-
-@pytest.fixture(scope="module")
-def rigify_file(tmp_path_factory, ext):
-    import bpy
-
-    bpy.ops.wm.read_homefile(use_empty=True)
-    rig = rigs.make_rigify_rig()
-    rig.name = "rig"
-    path = tmp_path_factory.mktemp("rigify-live") / "rig.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return path
 
 
 @pytest.mark.slow

@@ -84,3 +84,28 @@ def test_a_live_store_is_bounded(monkeypatch):
     with pytest.raises(TypeError):
         with memo.session():
             memo.cached("bad", lambda: 1, object())
+
+
+def test_sphere_curves_of_many_joints_are_each_joints_own_curve():
+    """Drawn together, each joint's reference curve is what it is drawn alone (the flat arrays never mix joints),
+    passes through its controls, and is constant outside them; one control gives a constant curve."""
+    from aesthetic_edits.edits._scale import sphere_curves
+
+    rng = np.random.default_rng(11)
+    curves = []
+    for m in (1, 2, 3, 7, 12, 5):
+        x = np.sort(rng.choice(np.arange(-20, 220), m, replace=False)).astype(float)
+        q = rot.quat_normalize(rng.normal(size=(m, 4)))
+        t = np.concatenate([x, np.arange(-30.0, 240.0, 0.7)])
+        curves.append((x, q, t))
+    for sigma in (0.0, 3.0):
+        together = sphere_curves(curves, sigma)
+        for (x, q, t), curve in zip(curves, together):
+            alone = sphere_curves([(x, q, t)], sigma)[0]
+            assert np.array_equal(curve, alone)
+            if sigma == 0.0:  # through its controls (as rotations: q and -q are one)
+                at = curve[:len(x)]
+                assert np.allclose(np.abs(np.sum(at * q, axis=1)), 1.0, atol=1e-9)
+            first, last = curve[len(x):][t[len(x):] <= x[0]], curve[len(x):][t[len(x):] >= x[-1]]
+            assert np.allclose(first, first[:1]) and np.allclose(last, last[:1])
+    assert np.allclose(sphere_curves([curves[0]])[0], sphere_curves([curves[0]])[0][0])

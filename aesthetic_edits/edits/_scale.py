@@ -6,7 +6,7 @@ Keys inside the targeted transitions (and the holds that follow them) are scaled
 through those references: `v' = r(t) + a(t) (v - r(t))`, on the sphere `q' = r exp(a log(r^-1 q))`. At a pose key
 that is exactly the paper's rule; between pose keys (dense motion, handles) the detail scales with the factor and,
 because r(t) is smooth, no jitter is added (above 1, the frame-to-frame flicker of dense motion is not amplified
-either, see `scaled_detail`). On dense motion amplitude draws r(t) through each joint's own turning points instead
+either, see `_flicker`). On dense motion amplitude draws r(t) through each joint's own turning points instead
 (`turns`). Keys of untargeted transitions next to a moved pose follow it with an eased displacement; keys farther
 away are not touched at all (bit for bit).
 """
@@ -45,17 +45,6 @@ DENSE_SMOOTHING = 3.0  # frames (Gaussian sigma) of smoothing of the reference o
 FLICKER = 1.0  # frames (Gaussian sigma): on dense motion, what is left after this much smoothing is capture noise
 
 
-def scaled_detail(track: Track, idx: np.ndarray, detail: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """The detail (offsets from the reference) of keys `idx` scaled by their factors `a`. On dense motion its
-    frame-to-frame flicker (what FLICKER frames of smoothing removes: capture noise, periods of a few frames) is
-    scaled by at most 1: a larger motion does not shake more, a smaller one shakes less."""
-    out = a[:, None] * detail
-    flicker = _flicker(track, idx, detail)
-    if flicker is not None and np.any(a > 1.0):
-        out += (np.minimum(a, 1.0) - a)[:, None] * flicker
-    return out
-
-
 def _flicker(track: Track, idx: np.ndarray, detail: np.ndarray) -> np.ndarray | None:
     """The detail's frame-to-frame flicker on dense motion (the detail less its FLICKER-frame smoothing), or None."""
     if not (track.dense and len(idx) > 2):
@@ -85,40 +74,16 @@ def _smoothed(times: np.ndarray, values: np.ndarray, sigma: float, periodic: boo
     return np.stack([np.convolve(padded[:, c], kernel, mode="valid") for c in range(values.shape[1])], axis=1)
 
 
-def sphere_curve(x: np.ndarray, q: np.ndarray, t: np.ndarray, sigma: float = 0.0) -> np.ndarray:
-    """A smooth rotation curve through unit quaternions q at times x, evaluated at t (constant outside).
+def sphere_curves(curves: list[tuple[np.ndarray, np.ndarray, np.ndarray]], sigma: float = 0.0) -> list[np.ndarray]:
+    """Smooth rotation curves, many joints at once: `curves` is [(x, q, t), ...], unit quaternions q at times x to be
+    evaluated at t (constant outside [x0, x-1]), each joint with its own controls and times.
 
     Each segment is a Catmull-Rom curve in the tangent space of its first rotation, so it never wraps however far
     the rotations travel in all (a dancer's hips spin many turns). With `sigma` the control rotations are first
-    smoothed over that many frames, so poses found a few frames apart do not make the curve step.
-    """
-    q = smooth_rotations(x, q, sigma)
-    m = len(x)
-    if m == 1:
-        out = np.broadcast_to(q[0], (len(t), 4)).copy()
-    else:
-        q = rot.quat_make_continuous(q)
-        # Per segment (not per sample): its four control rotations seen from its first one, and the tangents.
-        seg = np.arange(m - 1)
-        nb = np.clip(seg[:, None] + np.arange(-1, 3), 0, m - 1)
-        logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(q[seg][:, None]), q[nb]))
-        xs = x[nb]
-        h = xs[:, 2] - xs[:, 1]
-        m1 = (logs[:, 2] - logs[:, 0]) / np.maximum(xs[:, 2] - xs[:, 0], 1e-12)[:, None] * h[:, None]
-        m2 = (logs[:, 3] - logs[:, 1]) / np.maximum(xs[:, 3] - xs[:, 1], 1e-12)[:, None] * h[:, None]
-        i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, m - 2)
-        u = np.clip((t - x[i]) / h[i], 0.0, 1.0)[:, None]
-        curve = ((-2 * u ** 3 + 3 * u ** 2) * logs[i, 2] + (u ** 3 - 2 * u ** 2 + u) * m1[i]
-                 + (u ** 3 - u ** 2) * m2[i])  # the first control rotation's own log is zero
-        out = rot.quat_mul(q[i], rot.quat_exp(curve))
-    return out
-
-
-def sphere_curves(curves: list[tuple[np.ndarray, np.ndarray, np.ndarray]], sigma: float = 0.0) -> list[np.ndarray]:
-    """`sphere_curve(x, q, t, sigma)` for many joints at once: `curves` is [(x, q, t), ...] (unit quaternions q at
-    times x, evaluated at t), each joint with its own controls and times. All joints' controls are concatenated into
-    flat arrays with each joint's bounds, so every step is a few numpy calls for all of them; the result of each is
-    the per-joint function's (same arithmetic, element by element)."""
+    smoothed over that many frames (each towards the weighted mean of its 4 neighbours each side, as seen from
+    itself), so poses found a few frames apart do not make the curve step. All joints' controls are concatenated into
+    flat arrays with each joint's bounds, so every step is a few numpy calls for all joints; a joint's curve does not
+    depend on which others it is drawn with."""
     if not curves:
         return []
     m = np.array([len(x) for x, _, _ in curves])
@@ -167,28 +132,13 @@ def sphere_curves(curves: list[tuple[np.ndarray, np.ndarray, np.ndarray]], sigma
 
 
 def _smooth_flat(x, q, sigma: float, lo, hi, reach: int = 4) -> np.ndarray:
-    """`smooth_rotations` over concatenated joints: neighbours are taken within each control's own joint."""
+    """The control rotations smoothed with a Gaussian of `sigma` frames over `reach` neighbours each side (taken
+    within each control's own joint), locally: each moves to the weighted mean of its neighbours as seen from it."""
     total = np.zeros((len(x), 3))
     norm = np.zeros((len(x), 1))
     own = np.arange(len(x))
     for k in range(-reach, reach + 1):  # the kernel's taps, not the joints
         j = np.clip(own + k, lo, hi)
-        w = np.exp(-0.5 * ((x[j] - x) / sigma) ** 2)[:, None]
-        total += w * rot.quat_log(rot.quat_mul(rot.quat_inverse(q), q[j]))
-        norm += w
-    return rot.quat_mul(q, rot.quat_exp(total / norm))
-
-
-def smooth_rotations(x: np.ndarray, q: np.ndarray, sigma: float, reach: int = 4) -> np.ndarray:
-    """Rotations at times x smoothed with a Gaussian of `sigma` frames over their `reach` neighbours each side,
-    locally: each moves to the weighted mean of its neighbours as seen from itself (no wrapping)."""
-    if sigma <= 0 or len(x) < 3:
-        return q
-    n = len(x)
-    total = np.zeros((n, 3))
-    norm = np.zeros((n, 1))
-    for k in range(-reach, reach + 1):
-        j = np.clip(np.arange(n) + k, 0, n - 1)
         w = np.exp(-0.5 * ((x[j] - x) / sigma) ** 2)[:, None]
         total += w * rot.quat_log(rot.quat_mul(rot.quat_inverse(q), q[j]))
         norm += w

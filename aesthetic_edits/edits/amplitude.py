@@ -8,7 +8,7 @@ a reference pose instead (the rest pose, or a pose named by a pose marker). Quat
 sphere (slerp about the average rotation), Euler and location channels component by component, like Blender's own
 Scale Average; the rig's joint limits are respected. In-between keys (dense motion) keep their detail, scaled by `a`.
 On dense motion the averages are taken at each joint's own turning points rather than at the whole body's key poses
-(`joint_turn_averages`), so what the animator sees, each joint's range, scales by `a`.
+(`joint_turn_averages_many`), so what the animator sees, each joint's range, scales by `a`.
 """
 
 from __future__ import annotations
@@ -105,13 +105,6 @@ class Amplitude(MovementProperty):
         return report
 
 
-def inter_pose_averages(track: Track, mask: np.ndarray, sphere: bool) -> np.ndarray:
-    """Per pose key, the paper's reference: the average of the start and end values of each targeted transition it
-    starts or ends; a pose between two such transitions gets the mean of both averages (so its two suggestions
-    are averaged). Quaternion averages are slerps."""
-    return inter_pose_averages_many([(track, mask, sphere)])[0]
-
-
 def _halfway(pairs: list[tuple[np.ndarray, np.ndarray, bool]]) -> list[np.ndarray]:
     """The midpoints of many (a, b, sphere) pairs of value arrays: the sphere ones in one slerp for all."""
     out: list = [0.5 * (a + b) if not sphere else None for a, b, sphere in pairs]
@@ -126,7 +119,9 @@ def _halfway(pairs: list[tuple[np.ndarray, np.ndarray, bool]]) -> list[np.ndarra
 
 
 def inter_pose_averages_many(items: list[tuple[Track, np.ndarray, bool]]) -> list[np.ndarray]:
-    """`inter_pose_averages` of many (track, mask, sphere) items, their slerps done together."""
+    """Per pose key of each (track, mask, sphere) item, the paper's reference: the average of the start and end
+    values of each targeted transition it starts or ends; a pose between two such transitions gets the mean of both
+    averages (so its two suggestions are averaged). Quaternion averages are slerps, done for all items together."""
     steps = []
     for track, mask, sphere in items:
         p = track.pose_keys
@@ -163,19 +158,14 @@ def inter_pose_averages_many(items: list[tuple[Track, np.ndarray, bool]]) -> lis
 TURN_FLOOR = np.radians(1.0)  # radians: a rotation turns back only where it comes back by more than this
 
 
-def joint_turn_averages(track: Track, sphere: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(key indices, references): a dense track's own turning points (`keyposes.turning_points`) and the paper's
-    inter-pose averages at them, as if they were the joint's key poses.
+def joint_turn_averages_many(items: list[tuple[Track, bool]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per (track, sphere) item, (key indices, references): a dense track's own turning points
+    (`keyposes.turning_points`, joint by joint) and the paper's inter-pose averages at them (all together), as if
+    they were the joint's key poses.
 
     Found over the whole body, the key poses of dense motion fall mid-swing for limbs that move in antiphase (the
     arms and legs of a walk, a waving hand against the body's rhythm): averages there follow the swing itself and
     the range barely grows. At the joint's own turning points the averages are the centre of its swing."""
-    return joint_turn_averages_many([(track, sphere)])[0]
-
-
-def joint_turn_averages_many(items: list[tuple[Track, bool]]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """`joint_turn_averages` of many (track, sphere) items: turning points joint by joint (each joint's own search),
-    the averages at them all together."""
     views = []
     for track, sphere in items:
         rotation = track.dof.is_rotation and track.dof.is_whole_rotation
