@@ -21,7 +21,9 @@ from contextlib import contextmanager
 import numpy as np
 
 _store: dict | None = None  # key digest -> result, while a session is open
+_SIZES = "sizes"  # the store's entry holding each result's bytes (a str: never a digest)
 LIMIT = 4096  # results kept at most (the oldest go first): results of edited keys change every update
+LIMIT_BYTES = 256 * 2 ** 20  # and at most this much of their arrays
 
 
 @contextmanager
@@ -64,6 +66,18 @@ def digest(*parts) -> bytes:
     return h.digest()
 
 
+def _nbytes(result) -> int:
+    if isinstance(result, np.ndarray):
+        return result.nbytes
+    if isinstance(result, (tuple, list)):
+        return sum(_nbytes(item) for item in result)
+    if isinstance(result, dict):
+        return sum(_nbytes(item) for item in result.values())
+    if hasattr(result, "__dict__"):
+        return sum(_nbytes(item) for item in vars(result).values())
+    return 0
+
+
 def _frozen(result):
     if isinstance(result, np.ndarray):
         result.flags.writeable = False
@@ -91,8 +105,15 @@ def put(key: bytes, result):
     if _store is None:
         return result
     _store[key] = _frozen(result)
-    while len(_store) > LIMIT:
-        del _store[next(iter(_store))]
+    sizes = _store.setdefault(_SIZES, {})
+    sizes[key] = _nbytes(result)
+    total = sum(sizes.values())
+    while len(_store) > LIMIT + 1 or total > LIMIT_BYTES:
+        oldest = next(k for k in _store if k != _SIZES)
+        if oldest == key:
+            break  # the newest result is kept whatever its size: it is about to be used
+        del _store[oldest]
+        total -= sizes.pop(oldest, 0)
     return result
 
 

@@ -73,7 +73,8 @@ def channelbag_of(obj) -> tuple[bpy.types.Action, object]:
     if obj is None:
         raise MappingError("No active object: select an armature")
     if obj.type != 'ARMATURE':
-        raise MappingError(f"'{obj.name}' is a {obj.type.lower()}, not an armature")
+        kind = obj.type.lower().replace("_", " ")
+        raise MappingError(f"'{obj.name}' is {'an' if kind[0] in 'aeiou' else 'a'} {kind}, not an armature")
     ad = obj.animation_data
     if ad is None:
         raise MappingError(f"'{obj.name}' has no animation data: key a pose first")

@@ -37,7 +37,7 @@ from ..aesthetic_edits import memo
 from . import compat, edit_ops
 from . import fcurve_adapter as fa
 from . import ik_arms, originals
-from .run import _end_notes, prepare
+from .run import _end_notes, nla_message, prepare
 
 EDITS = {
     "succession": edit_ops.AESTHETIC_OT_succession,
@@ -83,7 +83,11 @@ def _checked(edit: str, prop, value):
     if prop.type in ('FLOAT', 'INT'):
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise ValueError(f"{where} must be a number, not {value!r}")
-        value = float(value) if prop.type == 'FLOAT' else value
+        try:
+            value = float(value) if prop.type == 'FLOAT' else value
+        except OverflowError:
+            raise ValueError(f"{where} must be between {prop.hard_min:g} and {prop.hard_max:g}, not {value!r}") \
+                from None
         if prop.type == 'INT' and value != int(value):
             raise ValueError(f"{where} must be a whole number, not {value!r}")
         if not math.isfinite(value):
@@ -137,9 +141,17 @@ class LiveEdit:
         self._vocabulary = properties_of(edit)
         self._operator = EDITS[edit]
         self.obj = obj
+        message = nla_message(obj)
+        if message:
+            raise fa.MappingError(message)
         action, _ = fa.channelbag_of(obj)
+        # The session's own action and slot: confirm and cancel work on them even if the rig's assignment changes.
+        self._action, self._slot = action, obj.animation_data.action_slot
         self._action_props = {name: _plain(action.get(name)) for name in _ACTION_PROPS if name in action}
-        self._had_original = originals.original_of_action(action, obj.animation_data.action_slot) is not None
+        self._created: list[str] = []  # actions the session made (the kept original, a hand-edits copy)
+        self._keep_notes: list[str] = []  # what keeping the original said (hand edits kept before the session)
+        self._chosen = None  # the selected bones, taken at the start and when only_selected is switched on
+        self._co: dict = {}  # (data path, index) -> the curve's key co as this session last left it
         self._mapping = None
         self._read_key = None
         self._pristine: list = []  # the tracks as read, before any structure was laid over them
@@ -160,6 +172,7 @@ class LiveEdit:
         """Change any of the edit's properties and recompute it from the original keys; writes the curves that
         change. Raises ValueError for a bad value (then the keys stay as they were)."""
         self._alive()
+        self._check_rig(changing=True)
         values = dict(self.properties)
         for name, value in properties.items():
             prop = self._vocabulary.get(name)
@@ -174,14 +187,19 @@ class LiveEdit:
             raise ValueError(f"aesthetic.{self.edit}: {error}") from None
         bones = self._bones(values)
         options = edit_ops.edit_options(settings, bones)
+        if self._mapping is not None:
+            self._refuse_hand_edits()
         self._ensure_read(values, bones)
         rep = self._mapping.representation
         rep.tracks = [_clone(t) for t in self._pristine]
         edit = self._with_arms(edit, values)
         key = (options.key_poses, options.tolerance_deg, options.pose_window, options.loop)
-        with memo.session(self._memo):  # what the edit derives from the original keys, kept between updates
-            pending = prepare(self.obj, [edit], options, mapping=self._mapping,
-                              structure=self._structures.get(key), record=key not in self._structures)
+        try:
+            with memo.session(self._memo):  # what the edit derives from the original keys, kept between updates
+                pending = prepare(self.obj, [edit], options, mapping=self._mapping,
+                                  structure=self._structures.get(key), record=key not in self._structures)
+        except KeyError as error:  # a name the edit looks up (a root bone, a pose) that is not there
+            raise ValueError(f"aesthetic.{self.edit}: {error.args[0] if error.args else error}") from None
         if pending.built_structure is not None:
             self._structures[key] = pending.built_structure
         self._write(rep.tracks, pending.changed)
@@ -193,8 +211,11 @@ class LiveEdit:
         from an operator that makes its own step, such as a modal slider with the UNDO option). A result that
         changes nothing (the last update was neutral) leaves the action as it was, with no original kept."""
         self._alive()
+        self._check_rig(changing=False)
         mapping, pending = self._mapping, self.result
-        self.notes = list(pending.notes)
+        self.notes = list(pending.notes) + self._keep_notes
+        if self._hand_changed():
+            self.notes.append("keys changed by hand during the live edit are kept as they are now")
         if self._dirty or pending.tension_set:
             fa.write_structure(mapping.action, _recorded(pending), mapping.slot)
             originals.record(mapping)
@@ -205,30 +226,93 @@ class LiveEdit:
             self._put_back()
             self._forget()
         self.obj.update_tag(refresh={'OBJECT'})
-        self.finished = True
+        self._finish()
         if undo_push:
             bpy.ops.ed.undo_push(message=f"Aesthetic {self._operator.bl_label}")
 
     def cancel(self) -> None:
         """Put back every key (and the tension, the recorded structure, the kept original) exactly as before."""
         self._alive()
+        self._check_rig(changing=False)
+        changed = [k for k in self._hand_changed() if k[0] in self._dirty]  # what putting back would undo
+        if changed:  # never discarded without a word: kept as a copy before the keys go back
+            kept = originals.keep_copy(self._action, self._slot, "hand edits")
+            self.notes = [f"keys of {_names(changed)} were changed by hand during the live edit: they are kept as "
+                          f"they were in '{kept.name}'"]
         self._put_back()
         self._forget()
         self.obj.update_tag(refresh={'OBJECT'})
-        self.finished = True
+        self._finish()
 
     # -- inside ----------------------------------------------------------------------------------------------------
     def _alive(self) -> None:
         if self.finished:
             raise RuntimeError("this live edit is over (confirmed or cancelled): start a new LiveEdit")
 
+    def _finish(self) -> None:
+        self.finished = True
+        self._memo.clear()  # what the engine kept for the updates (it can be large)
+
+    def _check_rig(self, changing: bool) -> None:
+        """The rig, its action and the curves read are still there, and (for an update) the action is still the
+        one assigned; otherwise a RuntimeError, with nothing changed. After an undo or a file reload the data this
+        session holds is gone: the session ends rather than touch it."""
+        try:
+            self.obj.name, self._action.name
+        except ReferenceError:
+            self.finished = True
+            self._memo.clear()
+            raise RuntimeError("the armature or its action was removed or replaced while the live edit was open "
+                               "(undo, file reload): the live edit is over and changes nothing more") from None
+        mapping = self._mapping
+        if mapping is not None:
+            present = {(fc.data_path, fc.array_index) for fc in mapping.channelbag.fcurves}
+            gone = sorted(k for k in mapping.curves if k not in present)
+            if gone:
+                for k in gone:  # deleted by the user: never touched again
+                    del mapping.curves[k]
+                    self._co.pop(k, None)
+                    self._saved.pop(k, None)
+                if changing:
+                    raise RuntimeError(f"F-curves were deleted during the live edit ({gone[0][0]}[{gone[0][1]}]"
+                                       f"{' and more' if len(gone) > 1 else ''}): confirm or cancel it")
+        ad = self.obj.animation_data
+        if changing and (ad is None or ad.action != self._action or ad.action_slot != self._slot):
+            raise RuntimeError(f"'{self.obj.name}' no longer has action '{self._action.name}' (its slot "
+                               f"'{self._slot.name_display}') assigned as it had when the live edit began: confirm "
+                               "or cancel the live edit")
+
+    def _note_keys(self, keys=None) -> None:
+        """Remember how the session leaves these curves (all the mapping's curves if None)."""
+        curves = self._mapping.curves
+        for k in (curves if keys is None else keys):
+            if k in curves:
+                self._co[k] = _co(curves[k])
+
+    def _hand_changed(self) -> list:
+        """The curves whose keys differ from how this session last left them (moved or re-valued by hand)."""
+        if self._mapping is None or not self._co:
+            return []
+        return [k for k, fc in self._mapping.curves.items() if k in self._co and not np.array_equal(
+            _co(fc), self._co[k])]
+
+    def _refuse_hand_edits(self) -> None:
+        changed = self._hand_changed()
+        if changed:
+            raise RuntimeError(f"keys of {_names(changed)} were changed outside the live edit since its last update: "
+                               "confirm it (the keys stay as they are now) or cancel it (the keys go back to how "
+                               "they were before it, the changed ones kept as an '[hand edits]' copy)")
+
     def _bones(self, values: dict):
         if not values["only_selected"]:
+            self._chosen = None
             return None
-        chosen = frozenset(pb.name for pb in self.obj.pose.bones if compat.pose_bone_selected(pb))
-        if not chosen:
-            raise ValueError("No pose bones selected: select bones or use only_selected=False")
-        return chosen
+        if self._chosen is None:  # the selection when the session began, or when only_selected was switched on
+            chosen = frozenset(pb.name for pb in self.obj.pose.bones if compat.pose_bone_selected(pb))
+            if not chosen:
+                raise ValueError("No pose bones selected: select bones or use only_selected=False")
+            self._chosen = chosen
+        return self._chosen
 
     def _ensure_read(self, values: dict, bones) -> None:
         read_key = (bones, values["skip_unusable"])
@@ -236,7 +320,16 @@ class LiveEdit:
             return
         if self._mapping is not None:  # read again from the keys as they were
             self._put_back()
-        self._mapping = fa.read(self.obj, skip_unusable=values["skip_unusable"], bones=bones)
+        try:
+            mapping = fa.read(self.obj, skip_unusable=values["skip_unusable"], bones=bones)
+        except fa.MappingError as error:
+            if self._mapping is not None:  # back to the last good update's keys
+                self._chosen = self._read_key[0]
+                self.update(**self.properties)
+            raise ValueError(str(error)) from None
+        self._mapping = mapping
+        self._co.clear()
+        self._note_keys()
         self._read_key = read_key
         self._pristine = [_clone(t) for t in self._mapping.representation.tracks]
         self._structures.clear()
@@ -280,12 +373,16 @@ class LiveEdit:
             self._save(track)
             fa.write_track(mapping, track, fields | wrote)
             self._dirty[path] = (fields | wrote, resized)
+            self._note_keys([(path, index) for index in track.dof.components])
         fa.write_tension(mapping)
         self.obj.update_tag(refresh={'OBJECT'})
 
     def _keep_original(self) -> None:
         if not self._kept:
-            originals.keep(self._mapping)  # while the keys are still the action's own (before the first write)
+            known = set(bpy.data.actions)
+            # while the keys are still the action's own (before the first write)
+            originals.keep(self._mapping, self._keep_notes)
+            self._created += [a.name for a in bpy.data.actions if a not in known]
             self._kept = True
 
     def _save(self, track) -> None:
@@ -299,6 +396,7 @@ class LiveEdit:
             key = (track.dof.data_path, index)
             if key in self._saved:
                 fa.set_curve_keys(self._mapping.curves[key], self._saved[key])
+                self._note_keys([key])
         self._dirty.pop(track.dof.data_path, None)
 
     def _put_back(self) -> None:
@@ -306,6 +404,7 @@ class LiveEdit:
         for key, state in self._saved.items():
             if key[0] in self._dirty:
                 fa.set_curve_keys(self._mapping.curves[key], state)
+                self._note_keys([key])
         self._dirty.clear()
         if self._mapping is not None:
             self._restore_prop(self._mapping.action, fa.TENSION_PROP)
@@ -321,13 +420,27 @@ class LiveEdit:
 
     def _forget(self) -> None:
         """The action's properties as before the session, and no original kept by it."""
-        action, slot = self.obj.animation_data.action, self.obj.animation_data.action_slot
-        created = None if self._had_original else originals.original_of_action(action, slot)
         for name in _ACTION_PROPS:
-            self._restore_prop(action, name)
-        if created is not None:
-            bpy.data.actions.remove(created)
+            self._restore_prop(self._action, name)
+        for name in self._created:  # the original kept and any hand-edits copy: the keys are as before again
+            made = bpy.data.actions.get(name)
+            if made is not None:
+                bpy.data.actions.remove(made)
+        self._created.clear()
+        self._keep_notes.clear()
         self._kept = False
+
+
+def _co(fc) -> np.ndarray:
+    kp = fc.keyframe_points
+    buf = np.empty(2 * len(kp), dtype=np.float32)
+    kp.foreach_get("co", buf)
+    return buf
+
+
+def _names(keys) -> str:
+    paths = sorted({path for path, _ in keys})
+    return ", ".join(paths[:3]) + (f" and {len(paths) - 3} more" if len(paths) > 3 else "")
 
 
 def _recorded(pending) -> dict:

@@ -120,6 +120,11 @@ def original_of(obj):
     return _original_and_entry(obj.animation_data.action, obj.animation_data.action_slot)[0]
 
 
+def keep_copy(action, slot, what: str):
+    """A fake-user copy of the action as it is now, named `<action> [what]` (the hand-edits copies)."""
+    return _plain_copy(action, _suffixed(action, slot, what))
+
+
 def _plain_copy(action, name: str):
     copy = action.copy()
     copy.name = name
@@ -164,7 +169,7 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
         mapping._written.clear()
         if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag, keep=mapping._keys_read):
             entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
-            kept = _plain_copy(action, _suffixed(action, slot, "hand edits"))
+            kept = keep_copy(action, slot, "hand edits")
             notes.append(f"the keys were changed by hand since the last aesthetic edit: they are kept as they were "
                          f"in '{kept.name}'")
         return original

@@ -356,3 +356,171 @@ def test_keep_contacts_reaches_the_live_edit_as_it_reaches_the_operator(ext, sce
     ext.operators.originals.restore(obj)
     call_op(blender, obj, "amplitude", factor=1.5, contacts=not contacts)
     assert bu.differences(bu.snapshot(other), bu.snapshot(obj.animation_data.action), ignore_props=True)
+
+
+# -- what a fresh user did to a session (each failed before its fix) ---------------------------------------------
+def _set_key(obj, path, index, key, value):
+    fc = next(f for f in obj.animation_data.action.layers[0].strips[0].channelbag(
+        obj.animation_data.action_slot).fcurves if f.data_path == path and f.array_index == index)
+    fc.keyframe_points[key].co.y = value
+    return fc
+
+
+def test_undo_while_a_session_is_open_ends_it_cleanly(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    blender.ops.ed.undo_push(message="rig")
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.3)
+    blender.ops.ed.undo_push(message="during")
+    blender.ops.ed.undo()  # the data the session holds is replaced
+    with pytest.raises(RuntimeError, match="undo, file reload"):
+        session.update(factor=1.5)
+    with pytest.raises(RuntimeError):
+        session.cancel()  # over: it never touches the replaced data (this crashed Blender before)
+    assert blender.data.objects["Arms"].animation_data.action.name == "Gesture"
+
+
+def test_cancel_after_the_rig_changed_action_works_on_the_sessions_own_action(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    gesture = obj.animation_data.action
+    other = gesture.copy()
+    other.name = "Other"
+    obj.animation_data.action = other
+    call_op(blender, obj, "amplitude", factor=1.3)  # Other now has its own kept original
+    other_props = props(other)
+    obj.animation_data.action = gesture
+    obj.animation_data.action_slot = gesture.slots[0]
+    before, before_props = keys(bu, obj), props(gesture)
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.5)
+    obj.animation_data.action = other
+    with pytest.raises(RuntimeError, match="no longer has action 'Gesture'"):
+        session.update(factor=1.2)
+    session.cancel()
+    assert props(other) == other_props and "Other [original]" in blender.data.actions
+    assert "Gesture [original]" not in blender.data.actions
+    obj.animation_data.action = gesture
+    obj.animation_data.action_slot = gesture.slots[0]
+    assert same(bu, before, keys(bu, obj)) == [] and props(gesture) == before_props
+
+
+def test_cancel_after_leaving_tweak_mode_puts_the_strip_action_back(ext, scene, blender, live):
+    import blendutil as bu
+    from test_operator_options import to_strip, tweak
+
+    obj = arm_rig(bu)
+    action = obj.animation_data.action
+    strip = to_strip(bu, obj)
+    tweak(obj, strip)
+    before = bu.snapshot(action)
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.5)
+    obj.animation_data.use_tweak_mode = False
+    session.cancel()
+    assert session.finished
+    assert bu.differences(before, bu.snapshot(action)) == []
+    assert [a.name for a in blender.data.actions] == ["Gesture"]
+
+
+def test_keys_changed_by_hand_during_a_session_are_never_lost_without_a_word(ext, scene, blender, live):
+    import blendutil as bu
+
+    path = 'pose.bones["forearm.L"].rotation_euler'
+    for end in ("cancel", "confirm"):
+        blender.ops.wm.read_homefile(use_empty=True)
+        obj = arm_rig(bu)
+        session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.3)
+        fc = _set_key(obj, path, 0, 3, 1.0392)
+        by_hand = keys(bu, obj)
+        with pytest.raises(RuntimeError, match="changed outside the live edit"):
+            session.update(factor=1.5)
+        assert same(bu, by_hand, keys(bu, obj)) == []  # refused: nothing changed
+        if end == "cancel":
+            session.cancel()
+            kept = blender.data.actions.get("Gesture [hand edits]")
+            assert kept is not None and kept.use_fake_user and any("hand edits" in n for n in session.notes)
+            assert same(bu, by_hand, {k: v for k, v in bu.snapshot(kept).items() if k != "__props__"}) == []
+        else:
+            session.confirm(undo_push=False)
+            assert fc.keyframe_points[3].co.y == pytest.approx(1.0392)
+            assert any("changed by hand" in n for n in session.notes)
+
+
+def test_cancel_leaves_no_hand_edits_copy_of_keys_it_puts_back(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    call_op(blender, obj, "amplitude", factor=1.3)
+    _set_key(obj, 'pose.bones["hips"].location', 0, 2, 0.05)  # a hand edit after the edit, before any session
+    names = sorted(a.name for a in blender.data.actions)
+    for _ in range(3):
+        session = live.LiveEdit(obj, "succession", only_selected=False, offset=0.2)
+        session.cancel()
+        assert sorted(a.name for a in blender.data.actions) == names
+    session = live.LiveEdit(obj, "succession", only_selected=False, offset=0.2)
+    session.confirm(undo_push=False)  # the operator's note about the hand edits reaches the session's notes
+    assert "Gesture [hand edits]" in blender.data.actions
+    assert any("changed by hand since the last aesthetic edit" in n for n in session.notes)
+
+
+def test_a_failed_read_again_leaves_the_last_good_keys(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    cb = bu.channelbag(obj)
+    ghost = cb.fcurves.new('pose.bones["NoSuchBone"].location', index=0)
+    ghost.keyframe_points.insert(1, 0.0)
+    session = live.LiveEdit(obj, "amplitude", skip_unusable=True, only_selected=False, factor=1.3)
+    good = keys(bu, obj)
+    with pytest.raises(ValueError, match="NoSuchBone"):
+        session.update(skip_unusable=False)
+    assert same(bu, good, keys(bu, obj)) == [] and session.properties["skip_unusable"] is True
+    session.confirm(undo_push=False)
+    assert "Gesture [original]" in blender.data.actions
+
+
+def test_the_selection_is_taken_when_the_session_begins(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    compat = rigs.compat()
+    for pb in obj.pose.bones:
+        compat.select_pose_bone(pb, pb.name.endswith(".L"))
+    session = live.LiveEdit(obj, "amplitude", factor=1.3)
+    first = keys(bu, obj)
+    for pb in obj.pose.bones:
+        compat.select_pose_bone(pb, pb.name == "hips")
+    session.update(factor=1.6)
+    session.update(factor=1.3)
+    assert same(bu, first, keys(bu, obj)) == []  # still the left arm's bones
+    session.cancel()
+
+
+def test_huge_numbers_and_unknown_names_are_value_errors(ext, scene, blender, live):
+    import blendutil as bu
+
+    obj = arm_rig(bu)
+    session = live.LiveEdit(obj, "succession", only_selected=False, offset=0.1)
+    good = keys(bu, obj)
+    with pytest.raises(ValueError, match="between"):
+        session.update(offset=10 ** 400)
+    with pytest.raises(ValueError, match="NoSuchBone"):
+        session.update(root="NoSuchBone")
+    assert same(bu, good, keys(bu, obj)) == []
+    session.cancel()
+    assert not session._memo  # what the engine kept is let go with the session
+
+
+def test_a_rig_with_its_motion_in_strips_only_hears_how_to_edit_it(ext, scene, blender, live):
+    import blendutil as bu
+    from test_operator_options import to_strip
+
+    obj = arm_rig(bu)
+    to_strip(bu, obj)
+    with pytest.raises(ext.operators.fcurve_adapter.MappingError, match="Tab"):
+        live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.3)
+    empty = blender.data.objects.new("Empty", None)
+    blender.context.scene.collection.objects.link(empty)
+    with pytest.raises(ext.operators.fcurve_adapter.MappingError, match="'Empty' is an empty, not an armature"):
+        live.LiveEdit(empty, "amplitude", only_selected=False)

@@ -74,13 +74,27 @@ def test_kept_results_are_keyed_by_content_and_read_only():
     assert memo.cached("x", compute, a) is not first and len(calls) == 4  # no session: nothing is kept
 
 
-def test_a_live_store_is_bounded(monkeypatch):
+def test_a_live_store_is_bounded_in_results_and_bytes(monkeypatch):
+    def results(store):
+        return [v for k, v in store.items() if k != memo._SIZES]
+
     monkeypatch.setattr(memo, "LIMIT", 3)
     store: dict = {}
     with memo.session(store):
         for i in range(10):
             memo.cached("n", lambda: np.zeros(1), i)
-    assert len(store) == 3
+    assert len(results(store)) == 3
+    monkeypatch.setattr(memo, "LIMIT", 100)
+    monkeypatch.setattr(memo, "LIMIT_BYTES", 10_000)
+    store = {}
+    with memo.session(store):
+        for i in range(10):
+            newest = memo.cached("big", lambda: np.zeros(500), i)  # 4,000 bytes each
+        assert memo.cached("big", lambda: None, 9) is newest  # the newest is kept
+        huge = memo.cached("huge", lambda: np.zeros(5000), 0)  # alone over the bound: kept, all others go
+        assert memo.cached("huge", lambda: None, 0) is huge
+    kept = results(store)
+    assert len(kept) == 1 and kept[0] is huge
     with pytest.raises(TypeError):
         with memo.session():
             memo.cached("bad", lambda: 1, object())
