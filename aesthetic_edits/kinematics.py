@@ -10,19 +10,35 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import memo
 from . import rotations as rot
 from .representation import UnderlyingRepresentation
 
 
 def basis(rep: UnderlyingRepresentation, bone: str, times: np.ndarray) -> np.ndarray:
-    """(n, 4, 4) the bone's animated local transform (location and rotation) at the frames."""
+    """(n, 4, 4) the bone's animated local transform (location and rotation) at the frames. In a live edit's memo
+    session it is kept by the content of the bone's tracks and the frames: one update's edits ask for the same
+    bones at the same frames many times (the contacts' checks, goals and solves)."""
+    track, loc = rep.rotation_track(bone), rep.track_for(bone, "location")
+    if not memo.active():
+        return _basis(track, loc, times)
+    return memo.cached("basis", lambda: _basis(track, loc, times), _keys_of(track), _keys_of(loc),
+                       np.asarray(times, dtype=np.float64))
+
+
+def _keys_of(track) -> tuple | None:
+    if track is None:
+        return None
+    return (track.dof.rotation_mode, track.dof.components, track.times, track.values, track.handle_left,
+            track.handle_right, track.interpolation, track.easing)
+
+
+def _basis(track, loc, times: np.ndarray) -> np.ndarray:
     n = len(times)
     out = np.tile(np.eye(4), (n, 1, 1))
-    track = rep.rotation_track(bone)
     if track is not None:
         q = rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(times), track.dof.rotation_mode))
         out[:, :3, :3] = rot.quat_to_matrix(q)
-    loc = rep.track_for(bone, "location")
     if loc is not None and loc.dof.components == (0, 1, 2):
         out[:, :3, 3] = loc.value_at(times)
     return out
