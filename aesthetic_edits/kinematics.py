@@ -20,8 +20,9 @@ def basis(rep: UnderlyingRepresentation, bone: str, times: np.ndarray) -> np.nda
     session it is kept by the content of the bone's tracks and the frames: one update's edits ask for the same
     bones at the same frames many times (the contacts' checks, goals and solves)."""
     track, loc = rep.rotation_track(bone), rep.track_for(bone, "location")
-    if not memo.active():
-        return _basis(track, loc, times)
+    if not memo.active() or all(t is None or t._keys_at(np.asarray(times, np.float64)) is not None
+                                for t in (track, loc)):
+        return _basis(track, loc, times)  # on the keys (or no session) the keys are read at once
     return memo.cached("basis", lambda: _basis(track, loc, times), _keys_of(track), _keys_of(loc),
                        np.asarray(times, dtype=np.float64))
 

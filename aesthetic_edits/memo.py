@@ -16,6 +16,7 @@ corrupting the next update.
 from __future__ import annotations
 
 import hashlib
+import weakref
 from contextlib import contextmanager
 
 import numpy as np
@@ -45,10 +46,28 @@ def active() -> bool:
     return _store is not None
 
 
+_known: dict[int, tuple] = {}  # id -> (weak reference, digest) of read-only arrays that own their data
+
+
+def _array_digest(a: np.ndarray) -> bytes:
+    h = hashlib.blake2b(digest_size=20)
+    h.update(f"a{a.dtype.str}{a.shape}".encode())
+    h.update(np.ascontiguousarray(a).view(np.uint8).data)
+    return h.digest()
+
+
 def _feed(h, part) -> None:
     if isinstance(part, np.ndarray):
-        h.update(f"a{part.dtype.str}{part.shape}".encode())
-        h.update(np.ascontiguousarray(part).view(np.uint8).data)
+        if part.flags.writeable or part.base is not None:
+            h.update(_array_digest(part))
+            return
+        # A read-only array owning its data (the keys as read) cannot change: its digest is found once.
+        known = _known.get(id(part))
+        if known is None or known[0]() is not part:
+            if len(_known) > 100_000:
+                _known.clear()
+            known = _known[id(part)] = (weakref.ref(part), _array_digest(part))
+        h.update(known[1])
     elif isinstance(part, (tuple, list)):
         h.update(f"t{len(part)}".encode())
         for item in part:

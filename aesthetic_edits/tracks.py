@@ -97,9 +97,13 @@ class Track:
         return self.values.shape[1]
 
     def _snapshot(self) -> tuple:
-        return tuple(a.copy() for a in (self.times, self.values, self.handle_left, self.handle_right,
-                                        self.interpolation, self.easing, self.handle_left_type,
-                                        self.handle_right_type))
+        """The keys as read, read-only: never changed, so they can be shared by copies and known by identity."""
+        out = tuple(a.copy() for a in (self.times, self.values, self.handle_left, self.handle_right,
+                                       self.interpolation, self.easing, self.handle_left_type,
+                                       self.handle_right_type))
+        for a in out:
+            a.flags.writeable = False
+        return out
 
     _FIELDS = ("times", "values", "handle_left", "handle_right", "interpolation", "easing", "handle_left_type",
                "handle_right_type")

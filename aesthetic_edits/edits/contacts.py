@@ -66,7 +66,7 @@ class Contacts(MovementProperty):
                                                 rep.limits)
             # Never edited: its forward kinematics are computed once per bone and frames (in a live edit, once
             # for the whole session: the key is the unedited keys themselves).
-            original._memo_key = memo.digest(*_content(original)) if memo.active() else None
+            original._memo_key = memo.digest(*_content(rep)) if memo.active() else None
             original._fk_cache = memo.shelf("unedited fk", original._memo_key) if memo.active() else {}
             moved = _keep(rep, original, self, report)
             _close_seams(action, moved)
@@ -168,10 +168,10 @@ def _ik_contacts(original: UnderlyingRepresentation, controls: list[IkControl], 
 
 # -- holding the limbs ---------------------------------------------------------------------------------------
 def _content(rep: UnderlyingRepresentation) -> tuple:
-    """What the motion of a representation is made of, for the session memo's keys."""
-    return (rep.skeleton.rest, rep.fps, tuple((t.dof.data_path, t.dof.components, t.dof.rotation_mode, t.times,
-                                               t.values, t.handle_left, t.handle_right, t.interpolation, t.easing)
-                                              for t in rep.tracks))
+    """What the unedited motion of a representation is made of (its tracks' keys as read), for the session memo's
+    keys."""
+    return (rep.skeleton.rest, rep.fps, tuple((t.dof.data_path, t.dof.components, t.dof.rotation_mode)
+                                              + t._original[:6] for t in rep.tracks))
 
 
 def _found(rep, original, feet: bool, user) -> tuple[list, list[str]]:
@@ -247,8 +247,26 @@ def _goal(rep, original, bone: str, times: np.ndarray, w: np.ndarray):
 
 
 def _orthonormal(m: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(m)
-    return u @ vt
+    """The nearest rotations (the polar factor U V^T of the SVD) of 3x3 matrices. A pose matrix is nearly always a
+    rotation times a scale per axis (up to float32 rest matrices' noise): its columns made unit are then orthogonal
+    to within that noise, and a few Newton-Schulz steps (X <- X (3 I - X^T X) / 2, no inverse) make them so to
+    rounding, several times faster than an SVD. Matrices a parent's scale shears take the SVD."""
+    norms = np.linalg.norm(m, axis=-2, keepdims=True)
+    u = m / np.where(norms > 0, norms, 1.0)
+    off = np.abs(np.einsum("...ji,...jk->...ik", u, u) - np.eye(3)).max(axis=(-2, -1))
+    near = (off < NEAR_ORTHOGONAL) & np.all(norms[..., 0, :] > 0, axis=-1)
+    out = u.copy()
+    x = u[near]
+    for _ in range(2 if not np.any(off[near] > 1e-6) else 3):  # the error squares at each step
+        x = x @ (1.5 * np.eye(3) - 0.5 * (np.swapaxes(x, -1, -2) @ x))
+    out[near] = x
+    if not np.all(near):
+        left, _, right = np.linalg.svd(m[~near])
+        out[~near] = left @ right
+    return out
+
+
+NEAR_ORTHOGONAL = 1e-3  # unit columns this close to orthogonal converge by Newton-Schulz steps
 
 
 def _lower_hips(rep, original, legs, blend: float, report: EditReport) -> set[str]:
