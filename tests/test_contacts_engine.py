@@ -138,17 +138,3 @@ def test_malformed_user_contacts_are_refused_in_words(user):
     with pytest.raises(ValueError, match="contact"):
         C.parse_user_contacts(user)
 
-
-def test_nearest_rotations_are_the_polar_factor_with_or_without_shear():
-    """The contacts' orthonormalisation: unit columns where a matrix is a rotation times a scale per axis, an SVD
-    where a parent's scale shears it; the polar factor U V^T of the SVD either way."""
-    from aesthetic_edits import rotations as rot
-    from aesthetic_edits.edits.contacts import _orthonormal
-
-    rng = np.random.default_rng(4)
-    m = rot.quat_to_matrix(rot.quat_normalize(rng.normal(size=(200, 4)))) * rng.uniform(0.3, 3.0, size=(200, 1, 3))
-    m[:7] = m[:7] @ np.array([[1.0, 0.4, 0.0], [0.0, 1.0, 0.0], [0.2, 0.0, 1.0]])  # sheared
-    u, _, vt = np.linalg.svd(m)
-    np.testing.assert_allclose(_orthonormal(m), u @ vt, atol=1e-12)
-    np.testing.assert_allclose(_orthonormal(m[3]), (u @ vt)[3], atol=1e-12)
-    assert not np.allclose(m[:7] / np.linalg.norm(m[:7], axis=-2, keepdims=True), (u @ vt)[:7], atol=1e-3)

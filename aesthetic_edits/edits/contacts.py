@@ -247,26 +247,9 @@ def _goal(rep, original, bone: str, times: np.ndarray, w: np.ndarray):
 
 
 def _orthonormal(m: np.ndarray) -> np.ndarray:
-    """The nearest rotations (the polar factor U V^T of the SVD) of 3x3 matrices. A pose matrix is nearly always a
-    rotation times a scale per axis (up to float32 rest matrices' noise): its columns made unit are then orthogonal
-    to within that noise, and a few Newton-Schulz steps (X <- X (3 I - X^T X) / 2, no inverse) make them so to
-    rounding, several times faster than an SVD. Matrices a parent's scale shears take the SVD."""
-    norms = np.linalg.norm(m, axis=-2, keepdims=True)
-    u = m / np.where(norms > 0, norms, 1.0)
-    off = np.abs(np.einsum("...ji,...jk->...ik", u, u) - np.eye(3)).max(axis=(-2, -1))
-    near = (off < NEAR_ORTHOGONAL) & np.all(norms[..., 0, :] > 0, axis=-1)
-    out = u.copy()
-    x = u[near]
-    for _ in range(2 if not np.any(off[near] > 1e-6) else 3):  # the error squares at each step
-        x = x @ (1.5 * np.eye(3) - 0.5 * (np.swapaxes(x, -1, -2) @ x))
-    out[near] = x
-    if not np.all(near):
-        left, _, right = np.linalg.svd(m[~near])
-        out[~near] = left @ right
-    return out
-
-
-NEAR_ORTHOGONAL = 1e-3  # unit columns this close to orthogonal converge by Newton-Schulz steps
+    """The nearest rotations (the polar factor U V^T of the SVD) of 3x3 matrices."""
+    u, _, vt = np.linalg.svd(m)
+    return u @ vt
 
 
 def _lower_hips(rep, original, legs, blend: float, report: EditReport) -> set[str]:
