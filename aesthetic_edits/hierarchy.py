@@ -13,6 +13,8 @@ overridden below (`TransitionElement.get`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import fnmatch
 import re
 from dataclasses import dataclass, field
@@ -321,6 +323,8 @@ class Target:
     repetition: int | None = None
     bones: frozenset[str] | None = None
     pose_names: frozenset[str] | None = None
+    frames: tuple[float, float] | None = None  # only poses whose transitions end within these frames
+    key_frames: tuple[float, ...] | None = None  # only poses with a key at one of these frames (selected keys)
 
     @staticmethod
     def parse(label: str, action_names: list[str] | None = None, bones=None) -> "Target":
@@ -354,8 +358,25 @@ class Target:
         return self.action is None or fnmatch.fnmatchcase(name, self.action)
 
     def with_bones(self, bones) -> "Target":
-        return Target(self.action, self.cycle, self.pose, self.dof, self.repetition,
-                      frozenset(bones) if bones is not None else None, self.pose_names)
+        return dataclasses.replace(self, bones=frozenset(bones) if bones is not None else None)
+
+    def in_time(self, frames=None, key_frames=None) -> "Target":
+        """The target narrowed in time: to the poses whose transitions end within `frames` (first, last), and to
+        those with a key at one of `key_frames` (a pose found within a window spans the frames of its key columns).
+        """
+        return dataclasses.replace(self, frames=None if frames is None else (float(frames[0]), float(frames[1])),
+                                   key_frames=None if key_frames is None else tuple(sorted(map(float, key_frames))))
+
+    def _in_time(self, pose) -> bool:
+        eps = 1e-3
+        if self.frames is not None and not self.frames[0] - eps <= pose.time <= self.frames[1] + eps:
+            return False
+        if self.key_frames is not None:
+            first = pose.start if pose.start is not None else pose.time
+            keys = np.asarray(self.key_frames)
+            i = np.searchsorted(keys, first - eps)
+            return bool(i < len(keys) and keys[i] <= pose.time + eps)
+        return True
 
     def track_mask(self, action: Action) -> np.ndarray:
         """(tracks,) which tracks the target reaches."""
@@ -377,7 +398,7 @@ class Target:
             ok = (self.cycle is None or c.index == self.cycle) and (self.pose is None or pose.index == self.pose)
             ok = ok and (self.repetition is None or c.repetition == self.repetition)
             ok = ok and (self.pose_names is None or pose.name in self.pose_names)
-            out[pose.number] = ok
+            out[pose.number] = ok and self._in_time(pose)
         return out
 
     def segment_masks(self, action: Action) -> list[np.ndarray]:

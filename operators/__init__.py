@@ -3,9 +3,9 @@
 
 import bpy
 
-from . import contacts, edit_ops
+from . import contacts, edit_ops, modal_ops, preferences
 
-_modules = (edit_ops, contacts)
+_modules = (preferences, edit_ops, contacts, modal_ops)
 
 
 def _classes():
@@ -16,8 +16,12 @@ def _classes():
 def register() -> None:
     for cls in _classes():
         bpy.utils.register_class(cls)
+    modal_ops.register_menus()
+    preferences.register_keymaps()
 
 
 def unregister() -> None:
+    preferences.unregister_keymaps()
+    modal_ops.unregister_menus()
     for cls in reversed(list(_classes())):
         bpy.utils.unregister_class(cls)

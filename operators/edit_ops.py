@@ -20,7 +20,7 @@ from ..aesthetic_edits.properties import Ramp
 from ..aesthetic_edits.skeleton import side_of
 from . import compat
 from . import fcurve_adapter as fa
-from . import originals
+from . import originals, preferences
 from .run import EditOptions, nla_message, prepare, summarise
 
 _RAMP_ITEMS = (
@@ -39,6 +39,14 @@ _KEY_POSE_ITEMS = (
     ('AUTO', "Auto", "Every key is a pose, except on dense (baked, mocap) curves, where key poses are found"),
     ('KEYS', "Every Key", "Every key column is a pose"),
     ('DETECT', "Find Key Poses", "Find key poses within the tolerance, keep the rest as in-between detail"),
+)
+
+_TIME_ITEMS = (
+    ('ACTION', "Whole Action", "Every transition of the action (within the label target, if one is given)"),
+    ('PREVIEW', "Preview Range", "The transitions that end within the scene's preview range when it is on (the "
+                                 "whole action when it is off)"),
+    ('SELECTED_KEYS', "Selected Keys", "The transitions that end at a key selected in the Graph Editor or Dope "
+                                       "Sheet (on the edited bones' curves)"),
 )
 
 
@@ -68,11 +76,34 @@ def rigs_of(context, only_selected: bool = True) -> list[tuple[object, frozenset
     return [(rig, None) for rig in chosen]
 
 
-def edit_options(props, bones: frozenset[str] | None) -> EditOptions:
+def edit_options(props, bones: frozenset[str] | None, obj=None, scope: dict | None = None) -> EditOptions:
     """The run options from an edit operator's properties (the operator's own, or a live session's values with the
-    same names): the one place they are gathered, so every property reaches the edit the same way."""
+    same names): the one place they are gathered, so every property reaches the edit the same way. The time scope
+    is read from `obj` (its scene's preview range, its selected keys) unless given as `scope` (see `time_scope`)."""
+    if scope is None:
+        scope = time_scope(obj, props.time_scope, bones) if obj is not None else {}
     return EditOptions(props.target, bones, props.key_poses, props.tolerance, props.skip_unusable, loop=props.loop,
-                       pose_window=props.pose_window, contacts=props.contacts)
+                       pose_window=props.pose_window, contacts=props.contacts, **scope)
+
+
+def time_scope(obj, scope: str, bones: frozenset[str] | None) -> dict:
+    """The `EditOptions` fields that narrow an edit in time: {} for the whole action; the preview range in action
+    frames (through a tweaked NLA strip's mapping) when the scene has one on; the frames of the selected keys of the
+    edited bones. Raises fa.MappingError when Selected Keys finds none."""
+    if scope == 'PREVIEW':
+        scene = bpy.context.scene
+        if scene is None or not scene.use_preview_range:
+            return {}
+        first, last = fa.action_frames(obj, [scene.frame_preview_start, scene.frame_preview_end])
+        return {"frames": (float(first), float(last))}
+    if scope == 'SELECTED_KEYS':
+        keys = fa.selected_key_frames(obj, bones)
+        if not len(keys):
+            raise fa.MappingError(f"No keys of '{obj.name}' are selected"
+                                  f"{' on the selected bones' if bones is not None else ''}: select keys in the "
+                                  "Graph Editor or Dope Sheet, or edit the Whole Action")
+        return {"key_frames": tuple(float(k) for k in keys)}
+    return {}
 
 
 class _AestheticEdit:
@@ -98,6 +129,8 @@ class _AestheticEdit:
     skip_unusable: BoolProperty(name="Skip Unusable Channels", default=False,
                                 description="Leave F-curves of missing bones or inactive rotation modes alone "
                                             "instead of stopping")
+    time_scope: EnumProperty(name="Time", items=_TIME_ITEMS, default='ACTION',
+                             description="Which transitions in time the edit reaches")
     contacts: BoolProperty(name="Keep Contacts", default=True,
                            description="Keep planted feet (and contacts set on the action) where they were: moves "
                                        "the limbs an edit disturbed, and the hips where a leg cannot reach")
@@ -116,6 +149,11 @@ class _AestheticEdit:
             cls.poll_message_set("The armature has no action")
             return False
         return True
+
+    def invoke(self, context, event):
+        """From the interface (the panel, the F3 search): the preferences' defaults, then the edit."""
+        preferences.apply_defaults(self, preferences.get(context))
+        return self.execute(context)
 
     def make_edit(self):
         raise NotImplementedError
@@ -146,7 +184,7 @@ class _AestheticEdit:
         try:
             edit = self.make_edit()
             for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
-                options = edit_options(self, bones)
+                options = edit_options(self, bones, rig)
                 try:
                     pending.append(prepare(rig, [edit], options,
                                            progress=lambda f: wm.progress_update(100 * (n + f) / len(rigs))))

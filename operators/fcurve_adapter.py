@@ -127,6 +127,37 @@ def scene_frames(obj, action_frames: np.ndarray) -> np.ndarray:
     return strip.frame_start + (frames - strip.action_frame_start) * strip.scale
 
 
+def action_frames(obj, frames) -> np.ndarray:
+    """The inverse of `scene_frames`: the action frames the assigned action plays at these scene frames."""
+    strip = tweaked_strip(obj)
+    frames = np.asarray(frames, dtype=np.float64)
+    if strip is None or strip.scale == 0:
+        return frames
+    return strip.action_frame_start + (frames - strip.frame_start) / strip.scale
+
+
+def selected_key_frames(obj, bones=None) -> np.ndarray:
+    """The action frames of the keys selected (their control points) on the assigned slot's F-curves of these bones
+    (every curve with None), sorted and unique: read in bulk, one `foreach_get` per curve."""
+    _, cb = channelbag_of(obj)
+    found = []
+    for fc in cb.fcurves:
+        bone, _ = bone_of_path(fc.data_path)
+        if bones is not None and bone not in bones:
+            continue
+        kp = fc.keyframe_points
+        n = len(kp)
+        if not n:
+            continue
+        chosen = np.empty(n, dtype=bool)
+        kp.foreach_get("select_control_point", chosen)
+        if chosen.any():
+            co = np.empty(2 * n, dtype=np.float32)
+            kp.foreach_get("co", co)
+            found.append(co[0::2][chosen])
+    return np.unique(np.concatenate(found)).astype(np.float64) if found else np.empty(0)
+
+
 def read_skeleton(obj) -> Skeleton:
     bones = obj.data.bones
     n = len(bones)

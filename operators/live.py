@@ -151,6 +151,7 @@ class LiveEdit:
         self._created: list[str] = []  # actions the session made (the kept original, a hand-edits copy)
         self._keep_notes: list[str] = []  # what keeping the original said (hand edits kept before the session)
         self._chosen = None  # the selected bones, taken at the start and when only_selected is switched on
+        self._scopes: dict = {}  # (time scope, bones) -> its frames, taken when first used (see edit_ops.time_scope)
         self._co: dict = {}  # (data path, index) -> the curve's key co as this session last left it
         self._mapping = None
         self._read_key = None
@@ -186,7 +187,7 @@ class LiveEdit:
         except TypeError as error:
             raise ValueError(f"aesthetic.{self.edit}: {error}") from None
         bones = self._bones(values)
-        options = edit_ops.edit_options(settings, bones)
+        options = edit_ops.edit_options(settings, bones, scope=self._scope(values, bones))
         if self._mapping is not None:
             self._refuse_hand_edits()
         self._ensure_read(values, bones)
@@ -313,6 +314,17 @@ class LiveEdit:
                 raise ValueError("No pose bones selected: select bones or use only_selected=False")
             self._chosen = chosen
         return self._chosen
+
+    def _scope(self, values: dict, bones) -> dict:
+        """The time scope's frames, read once per scope and bone set: the preview range and the selected keys as they
+        were when the session first used them (its own writes never change what it edits)."""
+        key = (values["time_scope"], bones)
+        if key not in self._scopes:
+            try:
+                self._scopes[key] = edit_ops.time_scope(self.obj, values["time_scope"], bones)
+            except fa.MappingError as error:
+                raise ValueError(str(error)) from None
+        return self._scopes[key]
 
     def _ensure_read(self, values: dict, bones) -> None:
         read_key = (bones, values["skip_unusable"])

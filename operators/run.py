@@ -34,6 +34,8 @@ class EditOptions:
     loop: str = "AUTO"  # AUTO (a Cycles modifier, a cyclic action, or first and last poses equal), ON or OFF
     pose_window: float = 2.0  # frames: on keyed motion, key columns this close are one pose
     contacts: bool = True  # keep planted feet and the action's user-set contacts (edits/contacts.py)
+    frames: tuple[float, float] | None = None  # action frames: only the transitions that end within them
+    key_frames: tuple[float, ...] | None = None  # action frames of selected keys: the transitions ending there
 
     def __post_init__(self) -> None:
         """Scripts build these directly: check every field as the operators' properties are checked, so bad input
@@ -53,11 +55,26 @@ class EditOptions:
             raise ValueError(f"key_poses must be one of {', '.join(KEY_POSE_MODES)}, not {self.key_poses!r}")
         if self.loop not in LOOP_MODES:
             raise ValueError(f"loop must be one of {', '.join(LOOP_MODES)}, not {self.loop!r}")
+        if self.frames is not None:
+            frames = tuple(self.frames) if isinstance(self.frames, (tuple, list)) else ()
+            if len(frames) != 2 or not all(_finite(f) for f in frames) or frames[0] > frames[1]:
+                raise ValueError(f"frames must be (first, last) frame numbers, first <= last, not {self.frames!r}")
+            object.__setattr__(self, "frames", (float(frames[0]), float(frames[1])))
+        if self.key_frames is not None:
+            keys = tuple(self.key_frames) if not isinstance(self.key_frames, (str, bytes)) else (None,)
+            if not keys or not all(_finite(f) for f in keys):
+                raise ValueError(f"key_frames must be a non-empty list of frame numbers, not {self.key_frames!r}")
+            object.__setattr__(self, "key_frames", tuple(sorted(float(f) for f in keys)))
         for name, low, high in (("tolerance_deg", 0.1, 45.0), ("pose_window", 0.0, 24.0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or \
                     not low <= value <= high:
                 raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
+
+
+def _finite(value) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float, np.floating, np.integer)) and \
+        bool(np.isfinite(value))
 
 
 @dataclass
@@ -213,6 +230,14 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     if options.label and not target.pose_mask(action).any():
         raise ValueError(f"'{options.label}' matches no pose of '{action.name}' "
                          f"({len(action.poses)} poses, labels like {action.poses[0].label if action.poses else '-'})")
+    if options.frames is not None or options.key_frames is not None:
+        target = target.in_time(options.frames, options.key_frames)
+        if not target.pose_mask(action).any():
+            where = (f"within action frames {options.frames[0]:g}-{options.frames[1]:g}" if options.key_frames is None
+                     else "at the selected keys")
+            raise ValueError(f"no pose of '{action.name}' ends {where}: nothing to edit there "
+                             f"(its poses end at frames {', '.join(f'{p.time:g}' for p in action.poses[:8])}"
+                             f"{' ...' if len(action.poses) > 8 else ''})")
     for edit in edits:
         check_ramps(edit, action, target)
     old_end = max(float(t.times[-1]) for t in rep.tracks)

@@ -1,0 +1,223 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The live modal sliders (operators/modal_ops.py, issue 10) in real Blender. The bpy module has no window events
+(`INVOKE_DEFAULT` runs `execute`), so the object the operators' `invoke` and `modal` forward to, `SlideTool`, is
+driven with small event stand-ins on real actions: a drag changes the keys as the edit with that value does, Esc
+restores them bit for bit, Enter leaves one undo step and undo restores exactly, the redo panel's `execute` gives
+the keys the drag gave; the time scope (preview range, selected keys); registration of operators, menus, hotkey and
+preferences."""
+
+from __future__ import annotations
+
+import importlib
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from test_live import arm_rig, call_op, keys
+
+FPS = 24
+
+
+@pytest.fixture
+def modal(ext):
+    return importlib.import_module(ext.__name__ + ".operators.modal_ops")
+
+
+@pytest.fixture
+def bu(scene):
+    import blendutil
+
+    scene.render.fps = FPS
+    return blendutil
+
+
+def ev(kind, value="PRESS", x=0, shift=False, ctrl=False):
+    return SimpleNamespace(type=kind, value=value, mouse_x=x, shift=shift, ctrl=ctrl, unicode="")
+
+
+def drag(tool, *xs):
+    for x in xs:
+        assert tool.handle(ev("MOUSEMOVE", "NOTHING", x)) == 'RUNNING_MODAL'
+
+
+def tool_for(modal, obj, edit, x=0, **properties):
+    return modal.SlideTool(obj, edit, {"only_selected": False, **properties}, x, fps=FPS)
+
+
+def test_slide_operators_menus_hotkey_and_preferences_are_registered(ext, scene, blender, modal):
+    bpy = blender
+    for cls in modal.SLIDES:
+        assert cls.is_registered
+        assert {'REGISTER', 'UNDO', 'BLOCKING', 'GRAB_CURSOR_X'} <= cls.bl_options
+        rna = getattr(bpy.ops.aesthetic, cls.bl_idname.split(".")[1]).get_rna_type()
+        base = getattr(bpy.ops.aesthetic, cls.edit).get_rna_type()
+        assert {p.identifier for p in rna.properties} == {p.identifier for p in base.properties}
+    for name in modal.MENUS:
+        assert modal._menu_entry in getattr(bpy.types, name).draw._draw_funcs
+    assert modal.AESTHETIC_MT_slide.is_registered
+    prefs_mod = importlib.import_module(ext.__name__ + ".operators.preferences")
+    addon = bpy.context.preferences.addons.get(ext.__name__)
+    assert addon is not None and addon.preferences.offset_unit == 'SECONDS'
+    assert addon.preferences.tolerance == pytest.approx(4.0)
+    kc = bpy.context.window_manager.keyconfigs.addon
+    for name, _ in prefs_mod.KEYMAPS:
+        items = [i for i in kc.keymaps[name].keymap_items if i.idname == "wm.call_menu"]
+        assert any(i.properties.name == "AESTHETIC_MT_slide" and i.type == 'A' and i.shift and i.alt for i in items)
+
+
+@pytest.mark.parametrize("edit,x,expected", [("amplitude", 100, {"factor": 2.0}), ("extent", 30, {"factor": 1.2}),
+                                             ("succession", 60, {"offset": 0.1}), ("tension", 60, {"value": 0.7})])
+def test_a_drag_gives_the_edits_keys_esc_restores_every_bit(ext, scene, blender, bu, modal, edit, x, expected):
+    obj = arm_rig(bu)
+    before = keys(bu, obj)
+    names_before = sorted(a.name for a in blender.data.actions)
+    tool = tool_for(modal, obj, edit)
+    assert bu.differences(before, keys(bu, obj)) == [] or edit == "tension", "the neutral start changed keys"
+    drag(tool, x // 2, x)
+    for name, value in expected.items():
+        assert tool.values[name] == pytest.approx(value, abs=1e-6)
+    dragged = keys(bu, obj)
+    if edit != "tension":
+        assert bu.differences(before, dragged), "the drag changed no key"
+    assert tool.handle(ev("ESC")) == 'CANCELLED'
+    assert bu.differences(before, keys(bu, obj)) == [], "Esc must put back every key exactly"
+    assert sorted(a.name for a in blender.data.actions) == names_before
+    # the drag's keys are the edit's with that value (what the redo panel's execute runs)
+    call_op(blender, obj, edit, **{**{k: v for k, v in tool.values.items() if k != "only_selected"}})
+    assert bu.differences(dragged, keys(bu, obj)) == []
+
+
+def test_enter_confirms_as_one_undo_step_and_undo_restores_exactly(ext, scene, blender, bu, modal):
+    bpy = blender
+    obj = arm_rig(bu)
+    name = obj.name
+    bpy.ops.ed.undo_push(message="before the slider")
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "amplitude", x=500)
+    drag(tool, 560, 620)
+    tool.handle(ev("LEFT_SHIFT"))
+    assert tool.handle(ev("MOUSEMOVE", "NOTHING", 700, shift=True)) == 'RUNNING_MODAL'  # +80 px with Shift: 0.1
+    assert tool.values["factor"] == pytest.approx(1 + 120 / 300 * 3 + 80 / 300 * 3 / 8, abs=1e-6)
+    confirmed = keys(bu, bpy.data.objects[name])
+    assert tool.handle(ev("RET")) == 'FINISHED'
+    assert bu.differences(confirmed, keys(bu, bpy.data.objects[name])) == []
+    assert tool.live.finished
+    bpy.ops.ed.undo_push(message="Amplitude (Slide)")  # what the operator's UNDO option does when modal finishes
+    bpy.ops.ed.undo()  # one step back must be before the drag: confirm made no step of its own
+    assert bu.differences(before, keys(bu, bpy.data.objects[name])) == []
+    bpy.ops.ed.redo()
+    assert bu.differences(confirmed, keys(bu, bpy.data.objects[name])) == []
+
+
+def test_tab_switches_to_the_direction_and_typed_numbers_set_the_offset(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "succession")
+    for key in ("PERIOD", "TWO"):
+        assert tool.handle(ev(key)) == 'RUNNING_MODAL'
+    assert tool.live.properties["offset"] == pytest.approx(0.2)
+    assert tool.header_text() == "Succession Offset: .2 s  (typed)"
+    typed = keys(bu, obj)
+    tool.handle(ev("TAB"))
+    drag(tool, 1, 400)  # across both items: Reverse
+    assert tool.live.properties["direction"] == 'REVERSE'
+    assert bu.differences(typed, keys(bu, obj)), "reverse succession gave the forward keys"
+    # unhandled events pass through (view navigation, scrubbing the timeline) and change nothing
+    reverse = keys(bu, obj)
+    for kind in ("MIDDLEMOUSE", "WHEELUPMOUSE", "LEFT_ARROW"):
+        assert tool.handle(ev(kind)) == 'PASS_THROUGH'
+    scene.frame_set(30)
+    assert bu.differences(reverse, keys(bu, obj)) == []
+    assert tool.handle(ev("RIGHTMOUSE")) == 'CANCELLED'
+    assert bu.differences(before, keys(bu, obj)) == []
+
+
+def test_offsets_in_frames_when_the_preferences_say_so(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    tool = modal.SlideTool(obj, "succession", {"only_selected": False}, 0, fps=FPS, frames=True)
+    assert tool.slider.parameter.unit == "frames" and tool.slider.parameter.soft_max == pytest.approx(12.0)
+    tool.handle(ev("SIX"))
+    assert tool.live.properties["offset"] == pytest.approx(0.25)
+    assert "6 frames" in tool.header_text()
+    tool.handle(ev("BACK_SPACE"))
+    tool.handle(ev("MOUSEMOVE", "NOTHING", 52, ctrl=True))  # 52 px of 300 over 12 frames = 2.08: snapped to 2
+    assert tool.live.properties["offset"] * FPS == pytest.approx(2.0, abs=1e-4)
+    tool.handle(ev("ESC"))
+
+
+def test_preview_range_edits_only_the_transitions_ending_in_it(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)  # keys at 1, 12, 20, 30, 44, 52, 64
+    before = {k: v for k, v in keys(bu, obj).items()}
+    scene.use_preview_range = True
+    scene.frame_preview_start, scene.frame_preview_end = 18, 32
+    tool = tool_for(modal, obj, "amplitude", time_scope='PREVIEW')
+    drag(tool, 150)
+    after = keys(bu, obj)
+    moved = _moved_frames(before, after)
+    assert moved and moved <= {12.0, 20.0, 30.0, 44.0}, moved  # the poses at 20 and 30 (their neighbours' handles)
+    assert {20.0, 30.0} & moved
+    assert not moved & {1.0, 52.0, 64.0}
+    tool.handle(ev("ESC"))
+    scene.use_preview_range = False
+    tool = tool_for(modal, obj, "amplitude", time_scope='PREVIEW')  # off: the whole action
+    drag(tool, 150)
+    assert {1.0, 52.0, 64.0} & _moved_frames(before, keys(bu, obj))
+    tool.handle(ev("ESC"))
+
+
+def test_selected_keys_scope_and_its_message_when_none_are_selected(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    cb = bu.channelbag(obj)
+    for fc in cb.fcurves:
+        for kp in fc.keyframe_points:
+            kp.select_control_point = kp.co[0] == 44.0
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "amplitude", time_scope='SELECTED_KEYS')
+    drag(tool, 150)
+    moved = _moved_frames(before, keys(bu, obj))
+    assert 44.0 in moved and not moved & {1.0, 12.0, 20.0, 64.0}, moved
+    tool.handle(ev("ESC"))
+    assert bu.differences(before, keys(bu, obj)) == []
+    for fc in cb.fcurves:
+        fc.keyframe_points.foreach_set("select_control_point", np.zeros(len(fc.keyframe_points), bool))
+    with pytest.raises(ValueError, match="No keys of 'Arms' are selected"):
+        tool_for(modal, obj, "amplitude", time_scope='SELECTED_KEYS')
+    assert bu.differences(before, keys(bu, obj)) == []
+    obj_name = obj.name
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        with pytest.raises(RuntimeError, match="No keys of 'Arms' are selected"):  # the operator's error report
+            blender.ops.aesthetic.amplitude(only_selected=False, factor=1.5, time_scope='SELECTED_KEYS')
+    assert bu.differences(before, keys(bu, blender.data.objects[obj_name])) == []
+
+
+def test_the_default_time_scope_follows_the_editor_the_slider_starts_in(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    area = SimpleNamespace(type='GRAPH_EDITOR')
+    context = SimpleNamespace(area=area, scene=scene)
+    assert modal.default_time_scope(context, obj, None) == 'SELECTED_KEYS'  # new keys are selected
+    for fc in bu.channelbag(obj).fcurves:
+        fc.keyframe_points.foreach_set("select_control_point", np.zeros(len(fc.keyframe_points), bool))
+    assert modal.default_time_scope(context, obj, None) == 'ACTION'
+    scene.use_preview_range = True
+    assert modal.default_time_scope(context, obj, None) == 'PREVIEW'
+    assert modal.default_time_scope(SimpleNamespace(area=None, scene=scene), obj, None) == 'PREVIEW'
+
+
+def _moved_frames(before: dict, after: dict) -> set[float]:
+    """Frames of keys whose value or handles differ between two snapshots (blendutil.snapshot's key arrays)."""
+    moved = set()
+    for name, b in before.items():
+        if not isinstance(b, dict):  # the markers
+            continue
+        a = after[name]
+        co_b, co_a = np.asarray(b["co"]).reshape(-1, 2), np.asarray(a["co"]).reshape(-1, 2)
+        if co_b.shape != co_a.shape:
+            moved |= set(co_b[:, 0].tolist())
+            continue
+        changed = np.zeros(len(co_b), bool)
+        for field in ("co", "handle_left", "handle_right"):
+            fb, fa_ = np.asarray(b[field]).reshape(-1, 2), np.asarray(a[field]).reshape(-1, 2)
+            changed |= np.any(fb != fa_, axis=1)
+        moved |= set(co_b[changed, 0].tolist())
+    return moved
