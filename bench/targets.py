@@ -2,7 +2,8 @@
 """Issue 9's targets, measured side by side in one run: ours beside Blender's own C tools on the same keys.
 
 - one `LiveEdit.update` (amplitude, succession, reach extent) vs `graph.scale_average`, on the 48,000-key action
-  (60 bones x 4 quaternion channels x 200 keys, smooth motion) and the dance take: at most 2x;
+  (60 bones x 4 quaternion channels x 200 keys, smooth motion) and the dance take: at most 2x; and (issue 10) one
+  modal slider step, a mouse move through `SlideTool.handle` with its recompute and write: at most 2x;
 - a whole operator call per edit (read, edit, write, original kept) vs `graph.scale_average`, on the 48,000-key
   action, the 2 M-key action and the dance take: at most 3x;
 - tension (no key changes) vs a raw `foreach_get` of every key's `co`: at most 1.5x;
@@ -57,6 +58,13 @@ def _operator(bpy, obj, edit: str, props: dict) -> None:
         raise RuntimeError(f"aesthetic.{edit} returned {result}")
 
 
+class _Move:
+    """A mouse move (or a key) as the modal operator receives it."""
+
+    def __init__(self, x: float, type: str = "MOUSEMOVE", value: str = "NOTHING") -> None:
+        self.type, self.value, self.mouse_x, self.shift, self.ctrl, self.unicode = type, value, x, False, False, ""
+
+
 def _raw_get_co(fcurves) -> None:
     for fc in fcurves:
         kp = fc.keyframe_points
@@ -79,6 +87,10 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
         live = importlib.import_module(ext.__name__ + ".operators.live")
     except ImportError:  # an older commit, before the live edit
         live = None
+    try:
+        modal = importlib.import_module(ext.__name__ + ".operators.modal_ops")
+    except ImportError:  # an older commit, before the live sliders
+        modal = None
     editor = graph.GraphEditor()
     out = {}
     for name, (obj, source, live_too, op_reps) in actions.items():
@@ -97,6 +109,13 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                     add(f"live {_label(edit, first)}", _timed(lambda: session.update(**first)))
                     session.cancel()
                     add("scale_average", _scale_average(editor, rig, obj, source))
+                if modal is not None:  # one modal step: a mouse move, the recompute and the write
+                    rig.fresh_copy(obj, source)
+                    tool = modal.SlideTool(obj, "amplitude", dict(only_selected=False), 0)
+                    tool.handle(_Move(100))  # the first step reads nothing more; the next ones are the drag
+                    for x in (130, 100):
+                        add("modal amplitude drag", _timed(lambda: tool.handle(_Move(x))))
+                    tool.handle(_Move(0, "ESC", "PRESS"))
             if rep < op_reps:
                 for edit, props in OPERATOR_EDITS:
                     rig.fresh_copy(obj, source)
@@ -182,6 +201,9 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
             if case in cases:
                 row(f"{name} ({keys}): LiveEdit.update {_label(edit, first)} vs scale_average", cases[case],
                     cases["scale_average"], 2.0, old_cases.get(case))
+        if "modal amplitude drag" in cases:
+            row(f"{name}: modal drag step (amplitude) vs scale_average", cases["modal amplitude drag"],
+                cases["scale_average"], 2.0, old_cases.get("modal amplitude drag"))
         for edit, props in OPERATOR_EDITS:
             case = f"operator {_label(edit, props)}"
             row(f"{name}: operator {_label(edit, props)} vs scale_average", cases[case], cases["scale_average"],

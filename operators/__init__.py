@@ -3,7 +3,7 @@
 
 import bpy
 
-from . import contacts, edit_ops, modal_ops, preferences
+from . import contacts, edit_ops, modal_ops, preferences, profile
 
 _modules = (preferences, edit_ops, contacts, modal_ops)
 
@@ -16,6 +16,7 @@ def _classes():
 def register() -> None:
     for cls in _classes():
         bpy.utils.register_class(cls)
+    profile.register_properties()
     modal_ops.register_menus()
     preferences.register_keymaps()
 
@@ -23,5 +24,6 @@ def register() -> None:
 def unregister() -> None:
     preferences.unregister_keymaps()
     modal_ops.unregister_menus()
+    profile.unregister_properties()
     for cls in reversed(list(_classes())):
         bpy.utils.unregister_class(cls)

@@ -20,7 +20,7 @@ from ..aesthetic_edits.properties import Ramp
 from ..aesthetic_edits.skeleton import side_of
 from . import compat
 from . import fcurve_adapter as fa
-from . import originals, preferences
+from . import originals, preferences, profile
 from .run import EditOptions, nla_message, prepare, summarise
 
 _RAMP_ITEMS = (
@@ -148,6 +148,10 @@ class _AestheticEdit:
         if obj.animation_data is None or obj.animation_data.action is None:
             cls.poll_message_set("The armature has no action")
             return False
+        message = fa.read_only_message(obj, obj.animation_data.action)
+        if message:
+            cls.poll_message_set(message)
+            return False
         return True
 
     def invoke(self, context, event):
@@ -182,8 +186,8 @@ class _AestheticEdit:
         wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
         pending = []
         try:
-            edit = self.make_edit()
             for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
+                edit = edit_for(self, rig)
                 options = edit_options(self, bones, rig)
                 try:
                     pending.append(prepare(rig, [edit], options,
@@ -199,6 +203,26 @@ class _AestheticEdit:
             wm.progress_end()
         self.report({'INFO'}, summarise(self.bl_label, results))
         return {'FINISHED'}
+
+
+class _Overlay:
+    """An operator's values with some replaced: what `make_edit` reads."""
+
+    def __init__(self, op, values: dict) -> None:
+        self._op, self._values = op, values
+
+    def __getattr__(self, name):
+        return self._values[name] if name in self._values else getattr(self._op, name)
+
+
+def edit_for(op, obj):
+    """The engine edit an operator's values make on this rig: the rig's own root joint and arm chains
+    (operators/profile.py) where the operator names none."""
+    own = {name: getattr(op, name) for name in ("root", "arm_chains") if hasattr(op, name)}
+    values = profile.overrides(obj, own)
+    if values == own:
+        return op.make_edit()
+    return type(op).make_edit(_Overlay(op, values))
 
 
 def message_of(error: Exception) -> str:
@@ -326,16 +350,20 @@ class AESTHETIC_OT_extent(_AestheticEdit, bpy.types.Operator):
                                            "separated by ';' (hand optional), e.g. 'Arm.L, Elbow.L, Wrist.L'")
 
     def make_edit(self):
-        chains = None
-        if self.arm_chains.strip():
-            chains = []
-            for i, part in enumerate(p for p in self.arm_chains.split(";") if p.strip()):
-                names = [n.strip() for n in part.split(",") if n.strip()]
-                if len(names) not in (2, 3):
-                    raise ValueError(f"arm chain '{part.strip()}' needs 'upper, forearm[, hand]'")
-                chains.append(ArmChain(side=side_of(names[0]) or str(i), upper=names[0], fore=names[1],
-                                       hand=names[2] if len(names) == 3 else None))
+        chains = parse_arm_chains(self.arm_chains) if self.arm_chains.strip() else None
         return Extent(method=self.method, factor=self.intensity(self.factor, self.factor_to), chains=chains)
+
+
+def parse_arm_chains(text: str) -> list[ArmChain]:
+    """The Arm Chains field: 'upper, forearm[, hand]' per arm, arms separated by ';'."""
+    chains = []
+    for i, part in enumerate(p for p in text.split(";") if p.strip()):
+        names = [n.strip() for n in part.split(",") if n.strip()]
+        if len(names) not in (2, 3):
+            raise ValueError(f"arm chain '{part.strip()}' needs 'upper, forearm[, hand]'")
+        chains.append(ArmChain(side=side_of(names[0]) or str(i), upper=names[0], fore=names[1],
+                               hand=names[2] if len(names) == 3 else None))
+    return chains
 
 
 class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):

@@ -83,23 +83,30 @@ def channelbag_of(obj) -> tuple[bpy.types.Action, object]:
         raise MappingError(f"'{obj.name}' has no action assigned")
     if ad.action_slot is None:
         raise MappingError(f"Action '{action.name}' has no slot assigned to '{obj.name}' (Action Editor > Slot)")
-    if action.library is not None or not action.is_editable:
-        lib = action.library.filepath if action.library is not None else "a library"
-        if obj.override_library is not None:
-            raise MappingError(
-                f"'{obj.name}' is a library override and its action '{action.name}' is linked from {lib}, so its "
-                "keys cannot be edited here. Give the override a local action: make the action local (Outliner > "
-                "right-click the action > Make Local) or duplicate it in the Action Editor (the copy is local and "
-                "assigned), then edit again")
-        raise MappingError(f"Action '{action.name}' is linked from {lib} and read-only; make it local first")
-    if action.override_library is not None:  # checked in bpy 5.0: key edits in an action override are lost on reload
-        raise MappingError(f"Action '{action.name}' is a library override, and Blender does not save edited keys "
-                           "of an override (they would be lost on reload); make the action local first (Outliner > "
-                           "right-click the action > Make Local)")
+    message = read_only_message(obj, action)
+    if message:
+        raise MappingError(message)
     cb = anim_utils.action_get_channelbag_for_slot(action, ad.action_slot)
     if cb is None or len(cb.fcurves) == 0:
         raise MappingError(f"Action '{action.name}' has no F-curves for '{obj.name}'")
     return action, cb
+
+
+def read_only_message(obj, action) -> str | None:
+    """Why the action's keys cannot be edited here (linked from a library, a library override), or None."""
+    if action.library is not None or not action.is_editable:
+        lib = action.library.filepath if action.library is not None else "a library"
+        if obj.override_library is not None:
+            return (f"'{obj.name}' is a library override and its action '{action.name}' is linked from {lib}, so its "
+                    "keys cannot be edited here. Give the override a local action: make the action local (Outliner > "
+                    "right-click the action > Make Local) or duplicate it in the Action Editor (the copy is local and "
+                    "assigned), then edit again")
+        return f"Action '{action.name}' is linked from {lib} and read-only; make it local first"
+    if action.override_library is not None:  # checked in bpy 5.0: key edits in an action override are lost on reload
+        return (f"Action '{action.name}' is a library override, and Blender does not save edited keys of an override "
+                "(they would be lost on reload); make the action local first (Outliner > right-click the action > "
+                "Make Local)")
+    return None
 
 
 def tweaked_strip(obj):

@@ -36,7 +36,7 @@ import numpy as np
 from ..aesthetic_edits import memo
 from . import compat, edit_ops
 from . import fcurve_adapter as fa
-from . import ik_arms, originals
+from . import ik_arms, originals, profile
 from .run import _end_notes, nla_message, prepare
 
 EDITS = {
@@ -181,7 +181,7 @@ class LiveEdit:
                 raise ValueError(f"aesthetic.{self.edit} has no property '{name}' (it has "
                                  f"{', '.join(sorted(self._vocabulary))})")
             values[name] = _checked(self.edit, prop, value)
-        settings = _Settings(values)
+        settings = _Settings(profile.overrides(self.obj, values))  # the rig's own root and arm chains, if set
         try:
             edit = self._operator.make_edit(settings)
         except TypeError as error:

@@ -253,3 +253,48 @@ class Slider:
             return HANDLED
         self.typed, self.negative = None, False
         return self._refresh()
+
+
+OVERSHOOT_MARGIN = 0.2  # of the range drawn either side of the handle when overshooting, as Blender draws it
+
+
+def bar(slider: Slider, width: float, height: float, ui_scale: float = 1.0) -> list[tuple]:
+    """The slider bar in a header `width` x `height` pixels, as Blender draws its own: a list of rectangles
+    (role, x0, y0, x1, y1), the role one of "backdrop", "line", "line_dim" (past the soft range), "tick",
+    "tick_dim", "handle", with ("text", x, y) last for the value and name. Pure geometry, so it is tested and
+    pictured without a GPU; `slider_draw` fills it in with the theme's colours."""
+    span = PIXELS * ui_scale
+    mid = height / 2
+    x0 = width / 2 - span / 2
+    line, tick_h = 1.5 * ui_scale, 12.0 * ui_scale
+    start = 0.0  # the fraction at the line's left end
+    if slider.overshoot:
+        start = slider.fraction - 0.5 - OVERSHOOT_MARGIN
+        x0 -= span * OVERSHOOT_MARGIN
+        length = span * (1 + 2 * OVERSHOOT_MARGIN)
+        handle = width / 2
+    else:
+        length = span
+        handle = x0 + span * min(max(slider.fraction, 0.0), 1.0)
+    pad = (height - tick_h) / 2
+    label = 150.0 * ui_scale  # room for the value and the name, left of the line
+    out = [("backdrop", x0 - label - pad, 2 * ui_scale, x0 + length + pad, height - 2 * ui_scale)]
+    if slider.overshoot:  # the soft range bright, the rest dimmed
+        zero = x0 - start * span
+        left, right = max(x0, min(zero, x0 + length)), max(x0, min(zero + span, x0 + length))
+        out += [("line_dim", x0, mid - line / 2, left, mid + line / 2),
+                ("line", left, mid - line / 2, right, mid + line / 2),
+                ("line_dim", right, mid - line / 2, x0 + length, mid + line / 2)]
+    else:
+        out.append(("line", x0, mid - line / 2, x0 + length, mid + line / 2))
+    end = start + length / span
+    tick = int(math.ceil(round(start * 100, 6) / 10) * 10)  # the first multiple of 10% on the line
+    while tick <= round(end * 100, 6):
+        h = tick_h if tick % 100 == 0 else tick_h * (0.8 if tick % 50 == 0 else 0.5)
+        x = x0 + (tick / 100 - start) * span
+        out.append(("tick_dim" if tick < 0 or tick > 100 else "tick", x - line / 2, mid - h / 2, x + line / 2,
+                    mid + h / 2))
+        tick += 10
+    out.append(("handle", handle - line, mid - tick_h / 2, handle + line, mid + tick_h / 2))
+    out.append(("text", x0 - label, mid))
+    return out

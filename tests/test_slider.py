@@ -176,3 +176,24 @@ def test_the_status_bar_lists_the_keys_and_what_they_do_now():
     s.handle(ev("E"))
     keys = dict(s.status())
     assert keys["Shift"] == "Precision active" and keys["E"] == "Disable overshoot"
+
+
+def test_the_bar_has_ticks_every_ten_percent_taller_at_half_and_whole_and_the_handle_at_the_value():
+    s = factor_slider(1.5)  # half of 0..3
+    shapes = slider.bar(s, width=1000, height=26)
+    ticks = [r for r in shapes if r[0] == "tick"]
+    assert len(ticks) == 11
+    heights = [round(r[4] - r[2], 3) for r in ticks]
+    assert heights[0] == heights[10] == 12.0 and heights[5] == pytest.approx(9.6) and heights[1] == 6.0
+    line = next(r for r in shapes if r[0] == "line")
+    assert line[3] - line[1] == pytest.approx(300)
+    handle = next(r for r in shapes if r[0] == "handle")
+    assert (handle[1] + handle[3]) / 2 == pytest.approx(500)  # the middle of the line
+    assert shapes[0][0] == "backdrop" and shapes[-1][0] == "text"
+    s.handle(ev("E"))
+    move(s, 1500)  # overshooting: the handle stays centred, the line runs past 100% dimmed
+    over = slider.bar(s, width=1000, height=26)
+    handle = next(r for r in over if r[0] == "handle")
+    assert (handle[1] + handle[3]) / 2 == pytest.approx(500)
+    assert any(r[0] == "tick_dim" for r in over) and any(r[0] == "line_dim" for r in over)
+    assert not any(r[0] == "tick_dim" for r in shapes)

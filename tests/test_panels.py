@@ -1,0 +1,156 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The sidebar (panels/, issue 10): one tab "Aesthetic" in the 3D View, Graph Editor and Dope Sheet with the same
+content; the rig profile and its overrides; every button's operator polls sensibly with no armature, no action, an
+NLA-only rig and a linked action.
+
+Panels cannot be drawn in the bpy module (no window), so the sidebar's draw function is run on a recording stand-in
+for `UILayout` that keeps what was drawn; every operator and property it names is then checked against the real,
+registered ones."""
+
+from __future__ import annotations
+
+import importlib
+
+import pytest
+
+from test_keeping_work import linked_override
+from test_live import arm_rig
+
+
+class Layout:
+    """Records a draw: labels, operators, props and nested rows/columns/panels, in order."""
+
+    def __init__(self, log=None):
+        self.log = [] if log is None else log
+        self.enabled = True
+        self.operator_context = 'EXEC_DEFAULT'
+        self.use_property_split = False
+
+    def label(self, text="", icon='NONE'):
+        self.log.append(("label", text, icon))
+
+    def operator(self, idname, text="", icon='NONE', **_):
+        self.log.append(("operator", idname, self.operator_context, self.enabled))
+        return type("Props", (), {})()
+
+    def prop(self, data, name, **_):
+        assert hasattr(data, name), f"{data!r} has no property {name}"
+        self.log.append(("prop", name))
+
+    def row(self, align=False):
+        return Layout(self.log)
+
+    column = row
+
+    def separator(self):
+        pass
+
+    def panel(self, idname, default_closed=False):
+        return Layout(self.log), Layout(self.log)
+
+
+@pytest.fixture
+def panels(ext):
+    return importlib.import_module(ext.__name__ + ".panels")
+
+
+@pytest.fixture
+def bu(scene):
+    import blendutil
+
+    return blendutil
+
+
+def drawn(panels, blender, obj):
+    layout = Layout()
+    with blender.context.temp_override(active_object=obj, object=obj):
+        panels.draw_sidebar(layout, blender.context)
+    return layout.log
+
+
+def test_one_aesthetic_tab_in_three_editors(ext, scene, blender, panels):
+    spaces = {cls.bl_space_type for cls in panels.classes}
+    assert spaces == {'VIEW_3D', 'GRAPH_EDITOR', 'DOPESHEET_EDITOR'}
+    for cls in panels.classes:
+        assert cls.is_registered and cls.bl_region_type == 'UI' and cls.bl_category == "Aesthetic"
+        assert cls.draw is panels._Sidebar.draw  # the same content in each
+
+
+def test_the_sidebar_shows_the_edits_the_profile_and_the_placeholder(ext, scene, blender, panels, bu):
+    obj = arm_rig(bu)
+    log = drawn(panels, blender, obj)
+    ops = [entry[1] for entry in log if entry[0] == "operator"]
+    for edit in ("tension", "amplitude", "extent", "succession"):
+        assert f"aesthetic.{edit}_slide" in ops and f"aesthetic.{edit}" in ops
+    assert all(e[2] == 'INVOKE_DEFAULT' for e in log if e[0] == "operator" and e[1].endswith("_slide"))
+    assert {"aesthetic.restore_original", "aesthetic.add_contact"} <= set(ops)
+    for idname in ops:  # every button names a registered operator
+        group, name = idname.split(".")
+        getattr(getattr(blender.ops, group), name).get_rna_type()
+    labels = [entry[1] for entry in log if entry[0] == "label"]
+    assert "Gesture" in labels
+    assert "Root: hips" in labels
+    assert any(t.startswith("Arm L: shoulder.L > upper_arm.L > forearm.L > hand.L") for t in labels), labels
+    assert "Simulate Pass (to come)" in labels
+    assert ("prop", "aesthetic_arm_chains") in log
+
+
+def test_without_arms_the_profile_warns_and_an_override_is_used_by_extent(ext, scene, blender, panels, bu):
+    obj = arm_rig(bu)
+    for old, new in (("shoulder", "Yoke"), ("upper_arm", "Bicep"), ("forearm", "Lower"), ("hand", "Paw")):
+        for side in "LR":
+            obj.data.bones[f"{old}.{side}"].name = f"{new}.{side}"
+    labels = [e[1] for e in drawn(panels, blender, obj) if e[0] == "label"]
+    assert any(t.startswith("No arm chains found by name") for t in labels), labels
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        with pytest.raises(RuntimeError, match="no arm chains found"):
+            blender.ops.aesthetic.extent(only_selected=False, factor=1.5)
+    obj.aesthetic_arm_chains = "Bicep.L, Lower.L, Paw.L; Bicep.R, Lower.R, Paw.R"
+    labels = [e[1] for e in drawn(panels, blender, obj) if e[0] == "label"]
+    assert "Arm L: Bicep.L > Lower.L > Paw.L (set)" in labels
+    assert not any(t.startswith("No arm chains") for t in labels)
+    before = obj.animation_data.action.copy()
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        assert blender.ops.aesthetic.extent(only_selected=False, factor=1.5) == {'FINISHED'}
+    assert bu.differences(bu.snapshot(before), bu.snapshot(obj.animation_data.action), ignore_props=True)
+    obj.aesthetic_root = "nope"
+    labels = [e[1] for e in drawn(panels, blender, obj) if e[0] == "label"]
+    assert "The root joint 'nope' is not a bone of 'Arms'" in labels
+
+
+@pytest.mark.parametrize("case", ["no armature", "no action", "nla only", "linked"])
+def test_every_button_polls_with_a_reason(ext, scene, blender, panels, bu, tmp_path, case):
+    bpy = blender
+    if case == "no armature":
+        obj = bpy.data.objects.new("Empty", None)
+        scene.collection.objects.link(obj)
+        expected = "Select an armature"
+    else:
+        obj = arm_rig(bu) if case != "linked" else linked_override(bu, bpy, tmp_path)
+        if case == "no action":
+            obj.animation_data.action = None
+            expected = "no action"
+        elif case == "nla only":
+            track = obj.animation_data.nla_tracks.new()
+            track.strips.new("Gesture", 1, obj.animation_data.action)
+            obj.animation_data.action = None
+            expected = "NLA strips only"
+        else:
+            expected = "library override and its action"
+    log = drawn(panels, bpy, obj)
+    ops = sorted({e[1] for e in log if e[0] == "operator"})
+    if case != "linked":
+        labels = " ".join(e[1] for e in log if e[0] == "label")
+        assert ops == [] and ("Select an armature" in labels or "no action" in labels or "NLA" in labels), labels
+        ops = [f"aesthetic.{n}" for n in ("tension", "amplitude", "extent", "succession")]
+        ops += [o + "_slide" for o in ops]
+    with bpy.context.temp_override(active_object=obj, object=obj, selected_pose_bones=[]):
+        for idname in ops:
+            if idname in ("aesthetic.clear_contacts", "aesthetic.add_contact"):
+                continue
+            group, name = idname.split(".")
+            op = getattr(getattr(bpy.ops, group), name)
+            assert not op.poll(), f"{idname} polls True with {case}"
+        for name in ("amplitude", "amplitude_slide"):
+            with pytest.raises(RuntimeError, match=expected):
+                getattr(bpy.ops.aesthetic, name)()
