@@ -324,6 +324,16 @@ def main(argv: list[str] | None = None) -> int:
     if r_on > 1.2:
         problems.append(f"walk: feet slide {r_on:.2f}x the original's with contacts (target 1.2x)")
 
+    # -- 3c: a live slider ----------------------------------------------------------------------------------------
+    header("3c. A live slider: amplitude dragged on the walk, as the modal tool drives it")
+    from . import live
+
+    edited_copy(obj, walk_src, f"{walk_src.name} live slider")
+    states = live.drag_slider(ext, obj, step, problems)
+    path = live.slider_picture(states, out / "live_slider.png")
+    picture(path)
+    summary.append("Live slider: a drag, Shift, typing, Esc (keys back bit for bit), E, Ctrl and Enter")
+
     # -- 4: save -------------------------------------------------------------------------------------------------
     header("4. Saving")
     assign(obj, bow_edit)
