@@ -221,3 +221,39 @@ def _moved_frames(before: dict, after: dict) -> set[float]:
             changed |= np.any(fb != fa_, axis=1)
         moved |= set(co_b[changed, 0].tolist())
     return moved
+
+
+def test_the_status_bar_lists_each_key_with_its_icon(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    tool = tool_for(modal, obj, "succession")
+    drawing = object.__new__(modal._Drawing)  # its drawing parts need a window; the status callable does not
+    drawing.tool = tool
+    drawn = []
+    header = SimpleNamespace(label=lambda text="", icon='NONE': drawn.append((text, icon)))
+    drawing._status(header, blender.context)
+    icons = dict((icon, text) for text, icon in drawn)
+    assert icons['EVENT_RETURN'] == "Confirm" and icons['EVENT_ESC'] == "Cancel"
+    assert icons['EVENT_TAB'].startswith("Next parameter") and icons['EVENT_E'] == "Enable overshoot"
+    valid = blender.types.UILayout.bl_rna.functions['label'].parameters['icon'].enum_items.keys()
+    assert all(icon in valid for _, icon in drawn)
+    tool.handle(ev("ESC"))
+
+
+def test_interface_edits_take_the_preferred_tolerance_scripts_keep_theirs(ext, scene, blender, modal):
+    prefs_mod = importlib.import_module(ext.__name__ + ".operators.preferences")
+    prefs = prefs_mod.get(blender.context)
+    prefs.tolerance = 9.0
+    try:
+        class Op(SimpleNamespace):
+            pass
+
+        unset = Op(tolerance=4.0, properties=SimpleNamespace(is_property_set=lambda name: False))
+        prefs_mod.apply_defaults(unset, prefs)
+        assert unset.tolerance == 9.0
+        given = Op(tolerance=2.0, properties=SimpleNamespace(is_property_set=lambda name: name == "tolerance"))
+        prefs_mod.apply_defaults(given, prefs)
+        assert given.tolerance == 2.0  # set by the caller: kept
+        rna = blender.ops.aesthetic.amplitude.get_rna_type()
+        assert rna.properties["tolerance"].default == pytest.approx(4.0)  # what scripts get, whatever the prefs
+    finally:
+        prefs.tolerance = 4.0
