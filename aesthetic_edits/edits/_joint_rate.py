@@ -20,6 +20,8 @@ bit for bit. The Python loop runs only over the keys it limits, never over a who
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import rotations as rot
@@ -81,15 +83,33 @@ def _forward(q: np.ndarray, fixed: np.ndarray, budget: np.ndarray) -> np.ndarray
         if len(over) == 0:
             break
         k = i + int(over[0]) + 1  # the first key past its budget, then on while the limit bites
-        while k < n and not fixed[k]:
-            prev, here = q[k - 1], rot.quat_match_sign(q[k], q[k - 1])
-            angle = 2 * np.arccos(np.clip(abs(float(np.dot(prev, here))), 0.0, 1.0))
-            if angle <= budget[k - 1] + _SLACK:
+        prev = q[k - 1].tolist()
+        while k < n and not fixed[k]:  # plain floats: a key at a time, numpy's per-call cost would dominate
+            here = q[k].tolist()
+            dot = sum(a * b for a, b in zip(prev, here))
+            if dot < 0.0:  # the same hemisphere as its neighbour: the short arc
+                here, dot = [-c for c in here], -dot
+            angle = 2.0 * math.acos(min(dot, 1.0))
+            step = float(budget[k - 1])
+            if angle <= step + _SLACK:
                 break
-            q[k] = rot.quat_normalize(rot.quat_slerp(prev, here, budget[k - 1] / angle))
+            prev = _turned(prev, here, angle, step)
+            q[k] = prev
             k += 1
         i = k
     return q
+
+
+def _turned(prev: list, here: list, angle: float, step: float) -> list:
+    """The unit quaternion `step` radians from `prev` towards `here` (`angle` apart, same hemisphere), on the
+    great arc between them: the slerp at step / angle."""
+    half = 0.5 * angle
+    s = math.sin(half)
+    t = step / angle
+    a, b = math.sin((1.0 - t) * half) / s, math.sin(t * half) / s
+    out = [a * p + b * h for p, h in zip(prev, here)]
+    norm = math.sqrt(sum(c * c for c in out))
+    return [c / norm for c in out]
 
 
 def rate_limited_angles(x: np.ndarray, budget: np.ndarray) -> np.ndarray:
