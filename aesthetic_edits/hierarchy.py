@@ -323,8 +323,9 @@ class Target:
     repetition: int | None = None
     bones: frozenset[str] | None = None
     pose_names: frozenset[str] | None = None
-    frames: tuple[float, float] | None = None  # only poses whose transitions end within these frames
-    key_frames: tuple[float, ...] | None = None  # only poses with a key at one of these frames (selected keys)
+    frames: tuple[tuple[float, float], ...] | None = None  # only transitions ending within one of these ranges
+    key_frames: tuple[tuple[str, tuple[float, ...]], ...] | None = None  # (data path, frames): only the transitions
+    # of a DOF's track that end at one of its own frames (the keys selected on its curves)
 
     @staticmethod
     def parse(label: str, action_names: list[str] | None = None, bones=None) -> "Target":
@@ -361,30 +362,46 @@ class Target:
         return dataclasses.replace(self, bones=frozenset(bones) if bones is not None else None)
 
     def in_time(self, frames=None, key_frames=None) -> "Target":
-        """The target narrowed in time: to the poses whose transitions end within `frames` (first, last), and to
-        those with a key at one of `key_frames` (a pose found within a window spans the frames of its key columns).
-        """
-        return dataclasses.replace(self, frames=None if frames is None else (float(frames[0]), float(frames[1])),
-                                   key_frames=None if key_frames is None else tuple(sorted(map(float, key_frames))))
+        """The target narrowed in time: to the transitions that end within one of the `frames` ranges ((first,
+        last) pairs), and to those ending at a key of their own DOF's `key_frames` ({data path: frames}: the keys
+        selected on its curves). A pose found within a window ends at any of the frames of its key columns."""
+        return dataclasses.replace(
+            self, frames=None if frames is None else tuple((float(a), float(b)) for a, b in frames),
+            key_frames=None if key_frames is None else tuple(sorted(
+                (path, tuple(sorted(map(float, f)))) for path, f in dict(key_frames).items())))
+
+    def _within(self, pose) -> bool:
+        if self.frames is None:
+            return True
+        eps = 1e-3
+        return any(a - eps <= pose.time <= b + eps for a, b in self.frames)
+
+    @staticmethod
+    def _keyed(pose, frames) -> bool:
+        """Whether one of the sorted `frames` lies on the pose (its first key column to its last)."""
+        eps = 1e-3
+        first = pose.start if pose.start is not None else pose.time
+        keys = np.asarray(frames)
+        i = np.searchsorted(keys, first - eps)
+        return bool(i < len(keys) and keys[i] <= pose.time + eps)
 
     def _in_time(self, pose) -> bool:
-        eps = 1e-3
-        if self.frames is not None and not self.frames[0] - eps <= pose.time <= self.frames[1] + eps:
+        if not self._within(pose):
             return False
         if self.key_frames is not None:
-            first = pose.start if pose.start is not None else pose.time
-            keys = np.asarray(self.key_frames)
-            i = np.searchsorted(keys, first - eps)
-            return bool(i < len(keys) and keys[i] <= pose.time + eps)
+            return any(self._keyed(pose, f) for _, f in self.key_frames)
         return True
 
     def track_mask(self, action: Action) -> np.ndarray:
         """(tracks,) which tracks the target reaches."""
         out = np.ones(len(action.tracks), dtype=bool)
+        keyed = dict(self.key_frames) if self.key_frames is not None else None
         for i, track in enumerate(action.tracks):
             if self.dof is not None and track.dof.index != self.dof:
                 out[i] = False
             elif self.bones is not None and track.dof.bone not in self.bones:
+                out[i] = False
+            elif keyed is not None and track.dof.data_path not in keyed:
                 out[i] = False
         return out
 
@@ -406,10 +423,15 @@ class Target:
         tracks_on = self.track_mask(action)
         poses_on = self.pose_mask(action)
         out = []
+        keyed = dict(self.key_frames) if self.key_frames is not None else None
         for i, track in enumerate(action.tracks):
             seg = action.segment_poses(track)
             if not tracks_on[i] or not len(poses_on):
                 out.append(np.zeros(len(seg), dtype=bool))
-            else:
-                out.append((seg >= 0) & poses_on[np.clip(seg, 0, None)])
+                continue
+            on = poses_on
+            if keyed is not None:  # this DOF's own selected keys
+                frames = keyed[track.dof.data_path]
+                on = poses_on & np.array([self._keyed(p, frames) for p in action.poses], dtype=bool)
+            out.append((seg >= 0) & on[np.clip(seg, 0, None)])
         return out

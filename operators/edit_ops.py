@@ -88,21 +88,26 @@ def edit_options(props, bones: frozenset[str] | None, obj=None, scope: dict | No
 
 def time_scope(obj, scope: str, bones: frozenset[str] | None) -> dict:
     """The `EditOptions` fields that narrow an edit in time: {} for the whole action; the preview range in action
-    frames (through a tweaked NLA strip's mapping) when the scene has one on; the frames of the selected keys of the
-    edited bones. Raises fa.MappingError when Selected Keys finds none."""
+    frames (through a tweaked NLA strip's mapping: one range per repetition, reversal followed) when the scene has
+    one on; per F-curve path, the frames of the keys selected on the edited bones' curves. Raises fa.MappingError
+    when Selected Keys finds none, or the preview range misses the tweaked strip."""
     if scope == 'PREVIEW':
         scene = bpy.context.scene
         if scene is None or not scene.use_preview_range:
             return {}
-        first, last = fa.action_frames(obj, [scene.frame_preview_start, scene.frame_preview_end])
-        return {"frames": (float(first), float(last))}
+        ranges = fa.action_intervals(obj, scene.frame_preview_start, scene.frame_preview_end)
+        if not ranges:
+            raise fa.MappingError(f"The preview range (frames {scene.frame_preview_start}-"
+                                  f"{scene.frame_preview_end}) misses the NLA strip '{fa.tweaked_strip(obj).name}' "
+                                  "being edited: nothing of it plays there")
+        return {"frames": tuple(ranges)}
     if scope == 'SELECTED_KEYS':
         keys = fa.selected_key_frames(obj, bones)
-        if not len(keys):
+        if not keys:
             raise fa.MappingError(f"No keys of '{obj.name}' are selected"
                                   f"{' on the selected bones' if bones is not None else ''}: select keys in the "
                                   "Graph Editor or Dope Sheet, or edit the Whole Action")
-        return {"key_frames": tuple(float(k) for k in keys)}
+        return {"key_frames": {path: tuple(float(f) for f in frames) for path, frames in keys.items()}}
     return {}
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -134,23 +135,37 @@ def scene_frames(obj, action_frames: np.ndarray) -> np.ndarray:
     return strip.frame_start + (frames - strip.action_frame_start) * strip.scale
 
 
-def action_frames(obj, frames) -> np.ndarray:
-    """The inverse of `scene_frames`: the action frames the assigned action plays at these scene frames."""
+def action_intervals(obj, first: float, last: float) -> list[tuple[float, float]]:
+    """The action frames the assigned action plays during scene frames `first`..`last`: the same range, except in
+    NLA tweak mode, where the tweaked strip maps it (its start, action range, scale, repeats and reversal), as one
+    interval per repetition the range overlaps (none when it misses the strip)."""
     strip = tweaked_strip(obj)
-    frames = np.asarray(frames, dtype=np.float64)
-    if strip is None or strip.scale == 0:
-        return frames
-    return strip.action_frame_start + (frames - strip.frame_start) / strip.scale
+    if strip is None:
+        return [(float(first), float(last))]
+    a0, a1, scale = strip.action_frame_start, strip.action_frame_end, strip.scale
+    length = a1 - a0
+    if length <= 0 or scale <= 0:
+        return [(a0, a0)] if strip.frame_start <= last and first <= strip.frame_end else []
+    span, out = length * scale, []
+    for k in range(max(1, math.ceil(strip.repeat - 1e-9))):
+        s0 = strip.frame_start + k * span
+        lo, hi = max(first, s0), min(last, s0 + span, strip.frame_end)
+        if lo > hi:
+            continue
+        u0, u1 = (lo - s0) / scale, (hi - s0) / scale
+        out.append((a1 - u1, a1 - u0) if strip.use_reverse else (a0 + u0, a0 + u1))
+    return out
 
 
-def selected_key_frames(obj, bones=None) -> np.ndarray:
-    """The action frames of the keys selected (their control points) on the assigned slot's F-curves of these bones
-    (every curve with None), sorted and unique: read in bulk, one `foreach_get` per curve."""
+def selected_key_frames(obj, bones=None) -> dict[str, np.ndarray]:
+    """Per data path of the assigned slot's F-curves of these bones (every bone with None), the action frames of its
+    selected keys (their control points), sorted and unique; paths with none are left out. Read in bulk, one
+    `foreach_get` per curve."""
     _, cb = channelbag_of(obj)
-    found = []
+    found: dict[str, list] = {}
     for fc in cb.fcurves:
         bone, _ = bone_of_path(fc.data_path)
-        if bones is not None and bone not in bones:
+        if bone is None or (bones is not None and bone not in bones):
             continue
         kp = fc.keyframe_points
         n = len(kp)
@@ -161,8 +176,8 @@ def selected_key_frames(obj, bones=None) -> np.ndarray:
         if chosen.any():
             co = np.empty(2 * n, dtype=np.float32)
             kp.foreach_get("co", co)
-            found.append(co[0::2][chosen])
-    return np.unique(np.concatenate(found)).astype(np.float64) if found else np.empty(0)
+            found.setdefault(fc.data_path, []).append(co[0::2][chosen])
+    return {path: np.unique(np.concatenate(parts)).astype(np.float64) for path, parts in found.items()}
 
 
 def read_skeleton(obj) -> Skeleton:

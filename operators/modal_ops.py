@@ -64,6 +64,8 @@ class SlideTool:
                  frames: bool = False) -> None:
         self.edit = edit
         starts = {name: start for name, start in SLID[edit] if start is not None}
+        if edit == "succession":  # per-pose offsets would override the offset the slider drags
+            starts["offsets"] = ""
         values = {**properties, **starts}
         self.live = LiveEdit(obj, edit, **values)
         self.slider = Slider(parameters_of(edit, fps, frames), {name: self.live.properties[name]
@@ -95,6 +97,13 @@ class SlideTool:
             except ValueError as error:  # the keys stay as the last good value left them
                 self.message = str(error)
                 self.slider.values[name] = self.live.properties[name]
+            except RuntimeError as error:  # keys changed under the slider, or the rig went away (undo, reload)
+                self.message = str(error).split(":")[0]
+                if not self.live.finished:
+                    self.live.cancel()  # back as before the slider; keys changed by hand kept as a copy
+                    self.message = "; ".join([f"the slider stopped: {self.message}"] + self.live.notes)
+                return 'CANCELLED'
+
         if self.on_change is not None:
             self.on_change()
         return 'RUNNING_MODAL'
@@ -120,7 +129,7 @@ def default_time_scope(context, obj, bones) -> str:
     area = getattr(context, "area", None)
     if area is not None and area.type in ('GRAPH_EDITOR', 'DOPESHEET_EDITOR'):
         try:
-            if len(fa.selected_key_frames(obj, bones)):
+            if fa.selected_key_frames(obj, bones):
                 return 'SELECTED_KEYS'
         except fa.MappingError:
             pass
@@ -134,11 +143,19 @@ class _Slide:
     bl_options = {'REGISTER', 'UNDO', 'BLOCKING', 'GRAB_CURSOR_X'}
     edit = ""
 
+    def rigs(self, context):
+        """The active armature only: a slider (and its redo) edits one rig."""
+        obj = edit_ops._armature(context)
+        return [(rig, bones) for rig, bones in edit_ops.rigs_of(context, self.only_selected) if rig == obj]
+
     def invoke(self, context, event):
         obj = edit_ops._armature(context)
         rigs = self.rigs(context)
         if obj is None or not rigs:
-            self.report({'ERROR'}, "No pose bones selected: select bones or turn off Only Selected")
+            others = [rig.name for rig, _ in edit_ops.rigs_of(context, True) if rig != obj]
+            self.report({'ERROR'}, f"The slider edits the active armature '{obj.name}': select some of its pose "
+                                   f"bones (bones are selected on {', '.join(others)})" if obj is not None and others
+                        else "No pose bones selected: select the bones to edit (in Pose mode)")
             return {'CANCELLED'}
         prefs = preferences.get(context)
         preferences.apply_defaults(self, prefs)
@@ -154,7 +171,7 @@ class _Slide:
         except (fa.MappingError, ValueError, RuntimeError) as error:
             self.report({'ERROR'}, edit_ops.message_of(error))
             return {'CANCELLED'}
-        if len(rigs) > 1:
+        if len(edit_ops.rigs_of(context, self.only_selected)) > 1:
             self.report({'WARNING'}, f"The slider edits '{obj.name}' only; other rigs with selected bones are left")
         self._tool = tool
         self._ui = _Drawing(context, tool)
@@ -172,6 +189,9 @@ class _Slide:
             return {'CANCELLED'}
         if answer in ('FINISHED', 'CANCELLED'):
             self._ui.end()
+            if answer == 'CANCELLED' and tool.message:
+                self.report({'WARNING'}, tool.message)
+                return {answer}
             if answer == 'FINISHED':
                 for name, value in tool.values.items():  # the redo panel (F9) re-runs execute with these
                     setattr(self, name, value)

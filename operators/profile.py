@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import bpy
 from bpy.props import StringProperty
 
-from ..aesthetic_edits.limbs import LOOKED_FOR, ArmChain, find_arm_chains
+from ..aesthetic_edits.limbs import LOOKED_FOR, ArmChain, check_chains, find_arm_chains
 from . import fcurve_adapter as fa
 
 
@@ -34,9 +34,9 @@ def overrides(obj, values: dict) -> dict:
     """An edit's values with the rig's overrides filled in where the edit's own fields are empty."""
     out = dict(values)
     for name, prop in (("root", "aesthetic_root"), ("arm_chains", "aesthetic_arm_chains")):
-        own = getattr(obj, prop, "") if obj is not None else ""
-        if name in out and not str(out[name]).strip() and own.strip():
-            out[name] = own
+        own = getattr(obj, prop, "").strip() if obj is not None else ""
+        if name in out and not str(out[name]).strip() and own:
+            out[name] = own  # stripped, as the panel shows it
     return out
 
 
@@ -49,7 +49,8 @@ def _key(obj):
             count = len(fa.channelbag_of(obj)[1].fcurves)
         except fa.MappingError:
             count = -1
-    return (obj.as_pointer(), obj.data.as_pointer(), len(obj.data.bones), action.as_pointer() if action else 0,
+    names = hash(tuple((b.name, b.parent.name if b.parent else "") for b in obj.data.bones))  # renames, reparents
+    return (obj.as_pointer(), obj.data.as_pointer(), names, action.as_pointer() if action else 0,
             count, obj.aesthetic_root, obj.aesthetic_arm_chains)
 
 
@@ -81,11 +82,9 @@ def rig_profile(obj) -> Profile:
     arms: tuple = ()
     try:
         arms = tuple(parse_arm_chains(obj.aesthetic_arm_chains) if arms_over else find_arm_chains(skeleton))
-        missing = [b for a in arms for b in a.bones if b not in skeleton]
-        if missing:
-            warning = warning or f"Arm Chains name bones '{obj.name}' does not have: {', '.join(missing[:3])}"
-    except ValueError as error:
-        warning = warning or str(error)
+        check_chains(skeleton, list(arms), set(animated))  # as Extent checks them
+    except (ValueError, KeyError) as error:
+        warning = warning or f"Arm Chains: {error.args[0] if error.args else error}"
     if not arms and warning is None:
         warning = (f"No arm chains found by name (looked for {LOOKED_FOR}): Extent needs them. Name them in "
                    "Arm Chains below")

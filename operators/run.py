@@ -34,8 +34,11 @@ class EditOptions:
     loop: str = "AUTO"  # AUTO (a Cycles modifier, a cyclic action, or first and last poses equal), ON or OFF
     pose_window: float = 2.0  # frames: on keyed motion, key columns this close are one pose
     contacts: bool = True  # keep planted feet and the action's user-set contacts (edits/contacts.py)
-    frames: tuple[float, float] | None = None  # action frames: only the transitions that end within them
-    key_frames: tuple[float, ...] | None = None  # action frames of selected keys: the transitions ending there
+    # Time scope (edit_ops.time_scope): only the transitions that end within these action frame ranges, (first,
+    # last) or several such pairs (a repeated NLA strip), and/or only those of each DOF that end at a frame of its
+    # own `key_frames` ({data path: action frames}, the keys selected on its curves).
+    frames: tuple | None = None
+    key_frames: dict | None = None
 
     def __post_init__(self) -> None:
         """Scripts build these directly: check every field as the operators' properties are checked, so bad input
@@ -56,20 +59,38 @@ class EditOptions:
         if self.loop not in LOOP_MODES:
             raise ValueError(f"loop must be one of {', '.join(LOOP_MODES)}, not {self.loop!r}")
         if self.frames is not None:
-            frames = tuple(self.frames) if isinstance(self.frames, (tuple, list)) else ()
-            if len(frames) != 2 or not all(_finite(f) for f in frames) or frames[0] > frames[1]:
-                raise ValueError(f"frames must be (first, last) frame numbers, first <= last, not {self.frames!r}")
-            object.__setattr__(self, "frames", (float(frames[0]), float(frames[1])))
+            object.__setattr__(self, "frames", _ranges(self.frames))
         if self.key_frames is not None:
-            keys = tuple(self.key_frames) if not isinstance(self.key_frames, (str, bytes)) else (None,)
-            if not keys or not all(_finite(f) for f in keys):
-                raise ValueError(f"key_frames must be a non-empty list of frame numbers, not {self.key_frames!r}")
-            object.__setattr__(self, "key_frames", tuple(sorted(float(f) for f in keys)))
+            keyed = self.key_frames
+            if not isinstance(keyed, dict) or not all(isinstance(k, str) for k in keyed):
+                raise ValueError(f"key_frames must map F-curve data paths to frame numbers, not {keyed!r}")
+            checked = {}
+            for path, frames in keyed.items():
+                frames = tuple(frames) if not isinstance(frames, (str, bytes)) else (None,)
+                if not frames or not all(_finite(f) for f in frames):
+                    raise ValueError(f"key_frames['{path}'] must be a non-empty list of frame numbers, not "
+                                     f"{keyed[path]!r}")
+                checked[path] = tuple(sorted(float(f) for f in frames))
+            object.__setattr__(self, "key_frames", checked)
         for name, low, high in (("tolerance_deg", 0.1, 45.0), ("pose_window", 0.0, 24.0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or \
                     not low <= value <= high:
                 raise ValueError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}")
+
+
+def _ranges(frames) -> tuple:
+    """((first, last), ...) from one (first, last) pair or a list of them; a ValueError saying what is wrong."""
+    pairs = [frames] if isinstance(frames, (tuple, list)) and len(frames) == 2 and all(_finite(f) for f in frames) \
+        else frames
+    try:
+        pairs = [tuple(p) for p in pairs]
+    except TypeError:
+        pairs = None
+    if pairs is None or not all(len(p) == 2 and all(_finite(f) for f in p) and p[0] <= p[1] for p in pairs):
+        raise ValueError(f"frames must be a (first, last) pair of frame numbers, first <= last, or a list of them, "
+                         f"not {frames!r}")
+    return tuple((float(a), float(b)) for a, b in pairs)
 
 
 def _finite(value) -> bool:
@@ -233,7 +254,8 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     if options.frames is not None or options.key_frames is not None:
         target = target.in_time(options.frames, options.key_frames)
         if not target.pose_mask(action).any():
-            where = (f"within action frames {options.frames[0]:g}-{options.frames[1]:g}" if options.key_frames is None
+            where = ("within action frames " + ", ".join(f"{a:g}-{b:g}" for a, b in options.frames)
+                     if options.frames else "within the chosen frames" if options.frames is not None
                      else "at the selected keys")
             raise ValueError(f"no pose of '{action.name}' ends {where}: nothing to edit there "
                              f"(its poses end at frames {', '.join(f'{p.time:g}' for p in action.poses[:8])}"

@@ -31,6 +31,17 @@ _DIGITS = {**{name: str(i) for i, name in enumerate(
     ("ZERO", "ONE", "TWO", "THREE", "FOUR", "FIVE", "SIX", "SEVEN", "EIGHT", "NINE"))},
     **{f"NUMPAD_{i}": str(i) for i in range(10)}, "PERIOD": ".", "NUMPAD_PERIOD": "."}
 _MINUS = {"MINUS", "NUMPAD_MINUS"}
+# Events Blender keeps while a slider runs: view navigation, the frame (arrows, playback) and the system's own.
+# Anything else is swallowed, so no other tool changes the keys under a live edit.
+_NAVIGATION = {"MIDDLEMOUSE", "WHEELUPMOUSE", "WHEELDOWNMOUSE", "WHEELINMOUSE", "WHEELOUTMOUSE", "TRACKPADPAN",
+               "TRACKPADZOOM", "MOUSEROTATE", "MOUSESMARTZOOM", "LEFT_ARROW", "RIGHT_ARROW", "UP_ARROW",
+               "DOWN_ARROW", "SPACE", "HOME", "LEFT_ALT", "RIGHT_ALT", "OSKEY", "INBETWEEN_MOUSEMOVE"}
+_NAVIGATION_PREFIXES = ("NDOF_", "TIMER", "WINDOW_", "XR_", "ACTIONZONE_")
+
+
+def passes(kind: str) -> bool:
+    """Whether Blender should have this event (view navigation, changing the frame) rather than the slider."""
+    return kind in _NAVIGATION or kind.startswith(_NAVIGATION_PREFIXES)
 _TYPED = re.compile(r"[0-9]*\.?[0-9]*")
 
 
@@ -132,7 +143,11 @@ class Slider:
         """The value as the header shows it: typed digits while typing."""
         p = self.parameter
         if self.typed is not None:
-            return f"{'-' if self.negative else ''}{self.typed or '0'}{' ' + p.unit if p.unit else ''}  (typed)"
+            typed = f"{'-' if self.negative else ''}{self.typed}"
+            text = f"{typed or '0'}{' ' + p.unit if p.unit else ''}  (typed)"
+            if self.typed.strip(".") and float(typed) != round(p.shown(self.value), 9):
+                text += f": limited to {p.text(self.value)}"  # past the hard limits
+            return text
         return p.text(self.value)
 
     def status(self) -> list[tuple[str, str]]:
@@ -141,7 +156,7 @@ class Slider:
         out = [("Enter", "Confirm"), ("Esc", "Cancel")]
         if len(self.parameters) > 1:
             out.append(("Tab", f"Next parameter (now {p.label})"))
-        if p.overshoots:
+        if p.overshoots and self.typed is None:
             out.append(("E", "Disable overshoot" if self.overshoot else "Enable overshoot"))
         out.append(("Shift", "Precision active" if self.precision else "Hold for precision"))
         out.append(("Ctrl", "Snapping active" if self.snapping else f"Hold to snap to {p.text(p.stored(p.step)) if not p.items else 'items'}"))
@@ -163,14 +178,18 @@ class Slider:
             return self._refresh()
         if kind == "MOUSEMOVE":
             return self._move(event)
+        if passes(kind):
+            return PASS
         if value != "PRESS":
-            return HANDLED if kind in _CONFIRM_KEYS | _CANCEL_KEYS | {"TAB", "E", "BACK_SPACE"} else PASS
+            return HANDLED
         if kind in _CONFIRM_KEYS:
             return CONFIRM
         if kind in _CANCEL_KEYS:
             return CANCEL
         if kind == "TAB":
-            self._end_typing()
+            if self.typed is not None:  # the typed value stands: the mouse goes on from it
+                self._raw[self.parameter.name] = self.parameter.shown(self.value)
+                self.typed, self.negative = None, False
             self.active = (self.active + 1) % len(self.parameters)
             self._raw[self.parameter.name] = self.parameter.shown(self.value)
             return HANDLED
@@ -203,8 +222,9 @@ class Slider:
         shown = self._raw[p.name]
         low, high = (p.hard_min, p.hard_max) if self.overshoot else (p.soft_min, p.soft_max)
         shown = min(max(shown, low), high)
-        if self.snapping or p.items:
-            shown = min(max(round(shown / p.step) * p.step, low), high)
+        if self.snapping or p.items:  # to a whole step, the nearest one within the limits
+            shown = min(max(round(shown / p.step), math.ceil(low / p.step - 1e-9)),
+                        math.floor(high / p.step + 1e-9)) * p.step
         return self._set(p.stored(shown))
 
     def _set(self, value) -> str:
@@ -217,7 +237,7 @@ class Slider:
     def _type(self, event, kind: str) -> str:
         p = self.parameter
         if p.items:
-            return PASS
+            return HANDLED
         if kind in _MINUS:
             if self.typed is None:
                 self.typed = ""
@@ -234,14 +254,16 @@ class Slider:
             return self._typed_value()
         char = _DIGITS.get(kind) or (getattr(event, "unicode", "") if kind == "TEXTINPUT" else "")
         if not char or not _TYPED.fullmatch((self.typed or "") + char):
-            return PASS if char == "" else HANDLED
+            return HANDLED
         self.typed = (self.typed or "") + char
         return self._typed_value()
 
     def _typed_value(self) -> str:
         p = self.parameter
+        if not self.typed.strip("."):  # only a sign or a point so far: the value waits for a digit
+            return HANDLED
         try:
-            shown = float(self.typed) if self.typed.strip(".") else 0.0
+            shown = float(self.typed)
         except ValueError:
             return HANDLED
         shown = -shown if self.negative else shown

@@ -257,3 +257,109 @@ def test_interface_edits_take_the_preferred_tolerance_scripts_keep_theirs(ext, s
         assert rna.properties["tolerance"].default == pytest.approx(4.0)  # what scripts get, whatever the prefs
     finally:
         prefs.tolerance = 4.0
+
+
+def test_selected_keys_are_per_curve_only_the_bones_whose_keys_are_selected_change(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    for fc in bu.channelbag(obj).fcurves:
+        chosen = np.array([fc.data_path == 'pose.bones["upper_arm.L"].rotation_quaternion' and kp.co[0] == 44.0
+                           for kp in fc.keyframe_points])
+        fc.keyframe_points.foreach_set("select_control_point", chosen)
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "amplitude", time_scope='SELECTED_KEYS')
+    drag(tool, 150)
+    after = keys(bu, obj)
+    changed = {key[1] for key, k in before.items() if isinstance(k, dict) and
+               bu.differences({0: k}, {0: after[key]})}
+    assert changed == {'pose.bones["upper_arm.L"].rotation_quaternion'}, changed
+    tool.handle(ev("ESC"))
+
+
+def nla_strip(obj, start=101, scale=1.0, repeat=1.0, reverse=False):
+    """Put the rig's action in an NLA strip and tweak it."""
+    ad = obj.animation_data
+    action = ad.action
+    track = ad.nla_tracks.new()
+    strip = track.strips.new("Strip", start, action)
+    strip.scale, strip.repeat, strip.use_reverse = scale, repeat, reverse
+    ad.action = None
+    ad.nla_tracks.active = track
+    strip.select = True
+    ad.use_tweak_mode = True
+    assert ad.action == action
+    return strip
+
+
+@pytest.mark.parametrize("kw,preview", [(dict(scale=2.0), (135, 162)), (dict(repeat=2.0), (182, 195)),
+                                        (dict(reverse=True), (134, 147))])
+def test_the_preview_range_follows_a_tweaked_strips_scale_repeats_and_reversal(ext, scene, blender, bu, modal, kw,
+                                                                               preview):
+    obj = arm_rig(bu)  # keys at 1, 12, 20, 30, 44, 52, 64; each preview range covers action frames 18-31
+    nla_strip(obj, **kw)
+    scene.use_preview_range = True
+    scene.frame_preview_start, scene.frame_preview_end = preview
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "amplitude", time_scope='PREVIEW')
+    drag(tool, 150)
+    moved = _moved_frames(before, keys(bu, obj))
+    assert {20.0, 30.0} & moved and not moved & {1.0, 52.0, 64.0}, moved
+    tool.handle(ev("ESC"))
+    scene.frame_preview_start, scene.frame_preview_end = 1, 50  # before the strip starts at 101
+    with pytest.raises(ValueError, match="misses the NLA strip"):
+        tool_for(modal, obj, "amplitude", time_scope='PREVIEW')
+
+
+def test_a_slider_and_its_redo_edit_the_active_rig_only(ext, scene, blender, bu, modal):
+    bpy = blender
+    a, b = arm_rig(bu), arm_rig(bu)
+    for rig in (a, b):
+        for pb in rig.pose.bones:
+            bu.compat.select_pose_bone(pb, True)
+    bpy.context.view_layer.objects.active = a
+    before_b = keys(bu, b)
+    with bpy.context.temp_override(object=a, active_object=a, selected_pose_bones=list(a.pose.bones) +
+                                   list(b.pose.bones)):
+        assert bpy.ops.aesthetic.amplitude_slide('EXEC_DEFAULT', factor=1.6) == {'FINISHED'}  # what F9 runs
+    assert bu.differences(before_b, keys(bu, b)) == []
+    assert bu.channelbag(a) is not None and originals_of(bpy, a)
+
+
+def originals_of(bpy, obj):
+    return [x.name for x in bpy.data.actions if x.name.startswith(obj.animation_data.action.name + " [original")]
+
+
+def test_keys_changed_under_a_running_slider_stop_it_and_are_kept(ext, scene, blender, bu, modal):
+    obj = arm_rig(bu)
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "amplitude")
+    drag(tool, 100)
+    fc = next(f for f in bu.channelbag(obj).fcurves if f.data_path.endswith('["spine"].rotation_quaternion'))
+    fc.keyframe_points[2].co[1] += 0.3  # a script, a driver: something outside the slider
+    assert tool.handle(ev("MOUSEMOVE", "NOTHING", 160)) == 'CANCELLED'
+    assert tool.live.finished and "the slider stopped" in tool.message and "[hand edits]" in tool.message
+    assert bu.differences(before, keys(bu, obj)) == [], "the keys go back as they were before the slider"
+    kept = blender.data.actions["Gesture [hand edits]"]
+    assert kept.use_fake_user
+
+
+def test_a_succession_slider_drags_the_offset_even_when_per_pose_offsets_were_remembered(ext, scene, blender, bu,
+                                                                                        modal):
+    obj = arm_rig(bu)
+    tool = tool_for(modal, obj, "succession", offsets="0.2, 0.3, 0.1, 0.2, 0.3, 0.1")
+    assert tool.live.properties["offsets"] == ""
+    before = keys(bu, obj)
+    drag(tool, 120)
+    assert bu.differences(before, keys(bu, obj)), "dragging the offset changed nothing"
+    tool.handle(ev("ESC"))
+
+
+@pytest.mark.parametrize("fps,base", [(30, 1.0), (24000, 1001.0)])
+def test_whole_frame_offsets_give_keys_on_whole_frames(ext, scene, blender, bu, modal, fps, base):
+    scene.render.fps, scene.render.fps_base = fps, base
+    obj = arm_rig(bu)  # keys on whole frames
+    tool = modal.SlideTool(obj, "succession", {"only_selected": False}, 0, fps=fps / base, frames=True)
+    tool.handle(ev("TWO"))
+    frames = np.concatenate([np.asarray(k["co"]).reshape(-1, 2)[:, 0] for k in keys(bu, obj).values()
+                             if isinstance(k, dict)])
+    assert np.all(frames == np.round(frames)), sorted(set(frames[frames != np.round(frames)].tolist()))
+    tool.handle(ev("ESC"))

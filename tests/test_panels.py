@@ -154,3 +154,25 @@ def test_every_button_polls_with_a_reason(ext, scene, blender, panels, bu, tmp_p
         for name in ("amplitude", "amplitude_slide"):
             with pytest.raises(RuntimeError, match=expected):
                 getattr(bpy.ops.aesthetic, name)()
+
+
+def test_the_profile_follows_renames_and_checks_overrides_as_the_edits_do(ext, scene, blender, panels, bu):
+    obj = arm_rig(bu)
+
+    def labels():
+        return [e[1] for e in drawn(panels, blender, obj) if e[0] == "label"]
+
+    assert "Root: hips" in labels()
+    obj.data.bones["hips"].name = "pelvis"  # the same bone count: the profile must still see the rename
+    assert "Root: pelvis" in labels()
+    obj.aesthetic_root = " pelvis "  # stripped, and used so by the edits
+    assert "Root: pelvis (set)" in labels()
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        assert blender.ops.aesthetic.succession(only_selected=False, offset=0.1) == {'FINISHED'}
+    for bad in ("forearm.L, upper_arm.L", "upper_arm.L, upper_arm.L", "upper_arm.L, hand.L"):
+        obj.aesthetic_arm_chains = bad
+        warnings = [t for t in labels() if t.startswith("Arm Chains:")]
+        assert warnings, bad
+        with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+            with pytest.raises(RuntimeError):
+                blender.ops.aesthetic.extent(only_selected=False, factor=1.3)

@@ -94,7 +94,7 @@ def test_typed_numbers_set_the_value_exactly_in_the_parameters_unit():
     s.handle(ev("BACK_SPACE"))
     assert s.value == pytest.approx(1.2)
     s.handle(ev("MINUS"))  # minus flips the sign: clamped to the hard minimum 0 for a factor
-    assert s.value == 0.0 and "-1.2" in s.text()
+    assert s.value == 0.0 and s.text() == "-1.2  (typed): limited to 0.00"
     s.handle(ev("MINUS"))
     assert s.value == pytest.approx(1.2)
     for _ in range(4):
@@ -130,7 +130,7 @@ def test_tab_cycles_through_the_parameters_and_an_enum_is_picked_by_travel():
     assert move(s, 100) == slider.HANDLED  # a third of the way: still nearer the first item
     assert move(s, 200) == slider.CHANGED and s.value == "REVERSE"
     assert s.text() == "Reverse"
-    assert s.handle(ev("ONE")) == slider.PASS  # no typed numbers for an enum
+    assert s.handle(ev("ONE")) == slider.HANDLED and s.value == "REVERSE"  # no typed numbers for an enum
     s.handle(ev("TAB"))
     assert s.parameter.name == "offset" and s.values == {"offset": pytest.approx(0.1), "direction": "REVERSE"}
     move(s, 260)
@@ -145,11 +145,61 @@ def test_enter_and_left_click_confirm_esc_and_right_click_cancel(kind, expected)
 
 
 @pytest.mark.parametrize("kind", ["MIDDLEMOUSE", "WHEELUPMOUSE", "WHEELDOWNMOUSE", "LEFT_ALT", "SPACE", "NDOF_MOTION",
-                                  "TRACKPADPAN", "A"])
-def test_other_events_pass_through_so_the_view_and_the_timeline_still_work(kind):
+                                  "TRACKPADPAN", "LEFT_ARROW", "UP_ARROW", "TIMER", "WINDOW_DEACTIVATE"])
+def test_navigation_and_frame_events_pass_through_so_the_view_and_the_timeline_still_work(kind):
     s = factor_slider(1.0)
     assert s.handle(ev(kind)) == slider.PASS
+    assert s.handle(ev(kind, "RELEASE")) == slider.PASS
     assert s.value == 1.0
+
+
+@pytest.mark.parametrize("kind", ["I", "G", "X", "A", "DEL", "Z", "F3"])
+def test_keys_of_other_tools_are_swallowed_so_nothing_edits_the_keys_under_the_slider(kind):
+    s = factor_slider(1.0)
+    assert s.handle(ev(kind)) == slider.HANDLED
+    assert s.value == 1.0 and s.typed is None
+
+
+def test_tab_keeps_a_typed_value_and_the_mouse_goes_on_from_it():
+    offset = slider.Parameter("factor", "Factor", soft_min=0.0, soft_max=2.0, hard_min=0, hard_max=5, step=0.1)
+    method = slider.Parameter("method", "Method", items=(("SHOULDER", "Shoulder"), ("REACH", "Reach")))
+    s = slider.Slider([offset, method], {"factor": 1.0, "method": "SHOULDER"})
+    s.start(0)
+    for key in ("ONE", "PERIOD", "FIVE"):
+        s.handle(ev(key))
+    assert s.handle(ev("TAB")) == slider.HANDLED  # nothing to recompute: the typed value was applied already
+    assert s.values["factor"] == pytest.approx(1.5) and s.typed is None
+    s.handle(ev("TAB"))
+    assert s.text() == "1.50"
+    move(s, 30)
+    assert s.value == pytest.approx(1.7)
+
+
+def test_typing_past_the_limits_says_so_and_a_lone_minus_changes_nothing():
+    s = factor_slider(1.0)
+    assert s.handle(ev("MINUS")) == slider.HANDLED and s.value == 1.0  # a sign alone waits for a digit
+    s.handle(ev("MINUS"))
+    for key in ("FIVE", "ZERO"):
+        s.handle(ev(key))
+    assert s.value == 10.0 and s.text() == "50  (typed): limited to 10.00"
+    s.handle(ev("MINUS"))
+    assert s.value == 0.0 and s.text() == "-50  (typed): limited to 0.00"
+    for _ in range(2):
+        s.handle(ev("BACK_SPACE"))
+    assert s.typed is None and s.value == 1.0
+
+
+def test_snapping_stays_on_whole_steps_inside_the_limits():
+    fps = 23.976
+    p = slider.Parameter("offset", "Offset", soft_min=0.0, soft_max=0.5 * fps, hard_min=-2 * fps, hard_max=2 * fps,
+                         step=1.0, unit="frames", scale=fps, digits=1)
+    s = slider.Slider([p], {"offset": 0.1})
+    s.start(0)
+    move(s, 5000, ctrl=True)  # past the soft maximum of 11.988 frames: the last whole frame in it
+    assert s.value * fps == pytest.approx(11.0)
+    s.handle(ev("E"))
+    move(s, 100000, ctrl=True)
+    assert s.value * fps == pytest.approx(47.0)  # the hard maximum is 47.952 frames
 
 
 def test_release_of_the_confirm_click_is_not_a_second_confirm():

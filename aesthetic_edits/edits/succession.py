@@ -104,7 +104,7 @@ class Succession(MovementProperty):
                 track = action.tracks[i]
                 seg = np.clip(track.segment_pose, 0, None)
                 depth = np.array([steps[p].get(track.dof.bone, 0) if track.dof.bone else 0 for p in seg], float)
-                delay = np.where(mask, depth * offset[seg] * rep.fps - lowest[seg], 0.0)
+                delay = _whole_frames(np.where(mask, depth * offset[seg] * rep.fps - lowest[seg], 0.0))
                 outcome: dict = {}
                 wrapped = retime_loop(track, delay, float(track.times[0]), float(track.times[-1])) \
                     if loop is not None and track.seam else None
@@ -130,3 +130,10 @@ class Succession(MovementProperty):
                     report.notes.append("its first and last poses are equal: if it loops, set Loop to On (or give "
                                         "it a Cycles modifier) and a succession keeps its length")
         return report
+
+
+def _whole_frames(delay: np.ndarray) -> np.ndarray:
+    """Delays a hair from a whole number of frames made whole: an offset given in frames reaches the edit as float32
+    seconds (1/30 s is 0.033333335), and `depth x offset x fps` would put keys a float32 step off the frame."""
+    whole = np.round(delay)
+    return np.where(np.abs(delay - whole) < 1e-5, whole, delay)
