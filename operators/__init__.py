@@ -3,9 +3,9 @@
 
 import bpy
 
-from . import contacts, edit_ops
+from . import contacts, edit_ops, stack, stack_ops
 
-_modules = (edit_ops, contacts)
+_modules = (edit_ops, contacts, stack, stack_ops)
 
 
 def _classes():
@@ -16,8 +16,14 @@ def _classes():
 def register() -> None:
     for cls in _classes():
         bpy.utils.register_class(cls)
+    for module in _modules:  # properties on Blender's own types (the edit stack on Action)
+        if hasattr(module, "register_properties"):
+            module.register_properties()
 
 
 def unregister() -> None:
+    for module in reversed(_modules):
+        if hasattr(module, "unregister_properties"):
+            module.unregister_properties()
     for cls in reversed(list(_classes())):
         bpy.utils.unregister_class(cls)

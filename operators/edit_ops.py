@@ -140,9 +140,12 @@ class _AestheticEdit:
                                        f"'{ad.action.name}': select bones on only one of them")
                 return {'CANCELLED'}
             shared[key] = rig.name
+        from . import stack as edit_stack  # (stack imports this module)
+
         wm = context.window_manager
         wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
         pending = []
+        recorders = [edit_stack.Recorder(rig) for rig, _ in rigs]  # before any write: the stacks' bases
         try:
             edit = self.make_edit()
             for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
@@ -155,10 +158,16 @@ class _AestheticEdit:
                     raise
             results = [p.commit() for p in pending]
         except (fa.MappingError, ValueError, KeyError) as error:
+            for recorder in recorders:
+                recorder.discard()
             self.report({'ERROR'}, message_of(error))
             return {'CANCELLED'}
         finally:
             wm.progress_end()
+        edit = edit_stack.edit_of(self)
+        values = {name: getattr(self, name) for name in edit_stack.parameter_names(edit)}
+        for recorder, (_, bones), result in zip(recorders, rigs, results):  # each rig's action gets its entry
+            result.notes += recorder.commit(edit, values, bones, changed=bool(result.changed))
         self.report({'INFO'}, summarise(self.bl_label, results))
         return {'FINISHED'}
 
@@ -314,8 +323,8 @@ class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):
 
 
 class AESTHETIC_OT_restore_original(bpy.types.Operator):
-    """Put back the action slot's keys exactly as they were before its first aesthetic edit, on every rig an edit
-    would edit (the active one and those with selected pose bones)"""
+    """Put back the action slot's keys exactly as they were before its first aesthetic edit and clear its edit
+    stack (Revert), on every rig an edit would edit (the active one and those with selected pose bones)"""
 
     bl_idname = "aesthetic.restore_original"
     bl_label = "Restore Original"
@@ -356,6 +365,10 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
         if not plans:
             self.report({'ERROR'}, "; ".join(f"{rig.name}: {why}" if len(rigs) > 1 else why for rig, why in skipped))
             return {'CANCELLED'}
+        from . import stack as edit_stack
+
+        for rig, plan in plans:  # Revert: the edit stack goes with the edits
+            edit_stack.forget(plan.action, plan.slot)
         done = [(rig, plan.action, plan.commit()) for rig, plan in plans]
         warn = any(notes for *_, notes in done) or bool(skipped)
         if len(rigs) == 1:

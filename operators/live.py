@@ -165,7 +165,14 @@ class LiveEdit:
         self.result = None  # the last update's PendingEdit (its notes, changed tracks, tension set)
         self.notes: list[str] = []  # after confirm: what the user should know (as an operator reports it)
         self.properties = defaults_of(edit)
-        self.update(**properties)
+        from . import stack  # (stack imports this module)
+
+        self._recorder = stack.Recorder(obj)  # before the first write: the edit stack's base
+        try:
+            self.update(**properties)
+        except BaseException:
+            self._recorder.discard()
+            raise
 
     # -- the session ---------------------------------------------------------------------------------------------
     def update(self, **properties) -> None:
@@ -216,7 +223,8 @@ class LiveEdit:
         self.notes = list(pending.notes) + self._keep_notes
         if self._hand_changed():
             self.notes.append("keys changed by hand during the live edit are kept as they are now")
-        if self._dirty or pending.tension_set:
+        changed = bool(self._dirty or pending.tension_set)
+        if changed:
             fa.write_structure(mapping.action, _recorded(pending), mapping.slot)
             originals.record(mapping)
             end = max((float(t.times[-1]) for t in mapping.representation.tracks), default=pending.old_end)
@@ -225,6 +233,9 @@ class LiveEdit:
         else:
             self._put_back()
             self._forget()
+        # the edit stack's entry (the modal slider, scripts): the same record as the operator's
+        self.notes += self._recorder.commit(self.edit, self.properties, self._chosen if self.properties[
+            "only_selected"] else None, changed)
         self.obj.update_tag(refresh={'OBJECT'})
         self._finish()
         if undo_push:
@@ -241,6 +252,7 @@ class LiveEdit:
                           f"they were in '{kept.name}'"]
         self._put_back()
         self._forget()
+        self._recorder.discard()
         self.obj.update_tag(refresh={'OBJECT'})
         self._finish()
 

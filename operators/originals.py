@@ -132,6 +132,9 @@ def _plain_copy(action, name: str):
     for prop in _PROPS_NOT_COPIED:
         if prop in copy:
             del copy[prop]
+    stacks = getattr(copy, "aesthetic_stack", None)  # the edit stack's records belong to the edited action only
+    if stacks is not None:
+        stacks.stacks.clear()
     return copy
 
 
@@ -179,6 +182,48 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
     original = _plain_copy(action, _suffixed(action, slot, "original"))
     _claim(action, slot, original)
     return original
+
+
+def keep_now(action, slot):
+    """The slot's kept original, taking one now (a fake-user copy of the keys as they are) if it has none: for the
+    edit stack, which needs an original before it first writes (a preset applied to an unedited action)."""
+    original, entry = _original_and_entry(action, slot)
+    if entry is not None:
+        return original
+    if original is not None:  # the older format, really this action's
+        _claim(action, slot, original, hand_edited=_UNKNOWN)
+        return original
+    original = _plain_copy(action, _suffixed(action, slot, "original"))
+    _claim(action, slot, original)
+    return original
+
+
+def adopt(action, slot, original, fingerprint: str = "") -> None:
+    """Make `original` (an action holding the slot's keys) this slot's kept original: the edit stack's copy of a
+    copied action's original, or the current keys kept as the new original."""
+    _claim(action, slot, original, fingerprint=fingerprint)
+
+
+def set_fingerprint(action, slot, fingerprint: str) -> None:
+    """Record the slot's keys as written by the aesthetic edits (the edit stack after a recompute)."""
+    entry = _own_entry(action, slot)
+    if entry is not None:
+        entry["fingerprint"] = fingerprint
+
+
+def suffixed(action, slot, what: str) -> str:
+    """`<action> [what]`, or `<action> [what <slot>]` when the action has several slots."""
+    return _suffixed(action, slot, what)
+
+
+def plain_copy(action, name: str):
+    """A fake-user copy of the action as it is now, without the kept-original records."""
+    return _plain_copy(action, name)
+
+
+def release(action, slot, original) -> None:
+    """Forget the slot's kept original and remove its copy unless something else uses it (see `_release`)."""
+    _release(action, slot, original)
 
 
 def record(mapping) -> None:

@@ -115,18 +115,22 @@ class PendingEdit:
     tolerance: float
     built_structure: dict | None = None  # with prepare(record=True): the pose structure before the edits ran
 
-    def commit(self) -> EditResult:
+    def commit(self, keep: bool = True) -> EditResult:
+        """Write the edit. With `keep` off (the edit stack recomputing from its own original) no original is kept
+        and no fingerprint recorded: the stack does both once, after its last entry."""
         obj, mapping, action = self.obj, self.mapping, self.action
         poses = len(action.poses)
         if not self.changed and not self.tension_set:
             return EditResult(0, [], self.notes, poses, rig=obj.name)
         notes = list(self.notes)
-        originals.keep(mapping, notes)
+        if keep:
+            originals.keep(mapping, notes)
         written = fa.write(mapping)
         fa.write_structure(mapping.action, recorded_structure(action, self.options.key_poses, self.tolerance,
                                                               self.options.pose_window, mapping.markers),
                            mapping.slot)
-        originals.record(mapping)
+        if keep:
+            originals.record(mapping)
         obj.update_tag(refresh={'OBJECT'})
         end = max((float(t.times[-1]) for t in mapping.representation.tracks), default=self.old_end)
         if end > self.old_end + 1e-6:

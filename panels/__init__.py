@@ -35,7 +35,7 @@ class VIEW3D_PT_aesthetic_edits(bpy.types.Panel):
         row.operator("aesthetic.restore_original", icon='LOOP_BACK')
 
 
-classes = (VIEW3D_PT_aesthetic_edits,)
+classes = (VIEW3D_PT_aesthetic_edits, *__import__(f"{__package__}.stack_ui", fromlist=['classes']).classes)
 
 
 def register() -> None:

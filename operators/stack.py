@@ -1,0 +1,565 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The non-destructive edit stack: every aesthetic edit of an action slot, recorded, so it can be changed later.
+
+What is stored (registered properties, so they survive save and reload, undo and redo):
+- `Action.aesthetic_stack.stacks`: one `AESTHETIC_PG_stack` per edited slot (`slot_handle`), holding its `entries`
+  (edit, target label, bones, enabled, and the edit's parameters as the operator's own property names, one pointer
+  group per edit kind), `base` (the keys the entries run on, a fake-user action), `original` (the slot's kept original,
+  `operators/originals.py`, for Revert), `fingerprint` (the keys the stack last produced: hand edits are told by it)
+  and `user_ordered` (the user moved an entry: new ones go to the end).
+- Names and datablock pointers only, never Python references (undo and reload replace every Python object).
+
+The action is always the base run through the enabled entries top to bottom, each on the result of the ones above,
+through the operators' own path (`run.prepare`, then a write that keeps no new original). For a fresh stack `base`
+*is* the original. It is another action when the keys at the stack's start were not the original's (a file from the
+release before the stack, or an applied stack, or hand edits baked): then those keys are the base ("baked edits
+before the stack"), and Revert still goes back to the original. Nothing else writes these properties.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import re
+import sys
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty,
+                       StringProperty)
+
+from ..aesthetic_edits import script
+from . import edit_ops
+from . import fcurve_adapter as fa
+from . import originals
+from .live import EDITS, _Settings
+from .run import prepare
+
+STAGES = ("tension", "amplitude", "extent", "succession")  # the documented stage order (see README)
+BASE_OF = "aesthetic_stack_base_of"  # on a stack's base action: the action whose stack it is (copies detect it)
+_NOT_PARAMETERS = ("only_selected",)  # an entry records its bones instead
+_quiet = [0]  # > 0 while the stack sets its own properties: no recompute from the update callbacks
+
+
+class HandEdited(fa.MappingError):
+    """The keys differ from what the stack produced: they were edited by hand."""
+
+
+# -- the registered properties -------------------------------------------------------------------------------------
+def _on_change(self, context) -> None:
+    """A parameter or `enabled` changed in the panel (or from a script): recompute the stack from its base."""
+    if _quiet[0]:
+        return
+    action = self.id_data
+    found = re.search(r"stacks\[(\d+)\]", self.path_from_id())
+    if not isinstance(action, bpy.types.Action) or found is None:
+        return
+    stack = action.aesthetic_stack.stacks[int(found.group(1))]
+    obj = rig_playing(context, action, stack.slot_handle)
+    if obj is None:
+        stack.message = "No rig plays this action slot: the keys are recomputed when one does and you edit again"
+        return
+    try:
+        recompute(obj)
+    except (fa.MappingError, ValueError, KeyError) as error:
+        stack.message = edit_ops.message_of(error)
+
+
+@functools.cache
+def _annotations(cls) -> dict:
+    """The operator's property definitions (bpy.props deferred calls) by name, its base class's first. Under
+    `from __future__ import annotations` they are text, evaluated as Blender does at registration."""
+    out = {}
+    for klass in reversed(cls.__mro__):
+        scope = vars(sys.modules[klass.__module__])
+        for name, p in (vars(klass).get("__annotations__") or {}).items():
+            out[name] = eval(p, scope) if isinstance(p, str) else p  # noqa: S307 (the operator's own source)
+    return {name: p for name, p in out.items() if hasattr(p, "function") and name not in _NOT_PARAMETERS}
+
+
+def _parameter_group(edit: str):
+    """A PropertyGroup whose properties are the edit operator's own (names, limits, items), each recomputing the
+    stack when it changes, so the panel draws real sliders with the operator's vocabulary."""
+    props = {}
+    for name, deferred in _annotations(EDITS[edit]).items():
+        keywords = dict(deferred.keywords)
+        keywords["update"] = _on_change
+        props[name] = deferred.function(**keywords)
+    return type(f"AESTHETIC_PG_stack_{edit}", (bpy.types.PropertyGroup,), {"__annotations__": props})
+
+
+PARAMETER_GROUPS = {edit: _parameter_group(edit) for edit in EDITS}
+
+
+def edit_of(operator) -> str:
+    """The edit name ("amplitude", ...) of an edit operator instance."""
+    return next(name for name, cls in EDITS.items() if isinstance(operator, cls))
+
+
+def parameter_names(edit: str) -> list[str]:
+    return list(_annotations(EDITS[edit]))
+
+
+class AESTHETIC_PG_stack_entry(bpy.types.PropertyGroup):
+    __annotations__ = {
+        "edit": EnumProperty(name="Edit", items=[(e, e.title(), "") for e in EDITS]),
+        "enabled": BoolProperty(name="Enabled", default=True, update=_on_change,
+                                description="Run this edit (off: the stack runs as if it were not there)"),
+        "all_bones": BoolProperty(name="Every Bone", default=True),
+        "bones": StringProperty(name="Bones", default="[]", description="The bones it edits (JSON list)"),
+        **{edit: PointerProperty(type=group) for edit, group in PARAMETER_GROUPS.items()},
+    }
+
+
+class AESTHETIC_PG_stack(bpy.types.PropertyGroup):
+    slot_handle: IntProperty(name="Slot")
+    entries: CollectionProperty(type=AESTHETIC_PG_stack_entry)
+    active: IntProperty(name="Active Entry", default=0)
+    base: PointerProperty(type=bpy.types.Action, name="Base",
+                          description="The keys the entries run on (the original, or keys baked before the stack)")
+    original: PointerProperty(type=bpy.types.Action, name="Original",
+                              description="The slot's kept original, for Revert")
+    fingerprint: StringProperty(name="Fingerprint", description="Digest of the keys the stack last produced")
+    user_ordered: BoolProperty(name="User Ordered", default=False)
+    message: StringProperty(name="Message", description="Why the last change could not be recomputed")
+
+
+class AESTHETIC_PG_stacks(bpy.types.PropertyGroup):
+    stacks: CollectionProperty(type=AESTHETIC_PG_stack)
+    outcome: StringProperty(name="Outcome", description="What the last stack action did (shown in the panel)")
+
+
+classes = (*PARAMETER_GROUPS.values(), AESTHETIC_PG_stack_entry, AESTHETIC_PG_stack, AESTHETIC_PG_stacks)
+
+
+def register_properties() -> None:
+    bpy.types.Action.aesthetic_stack = PointerProperty(type=AESTHETIC_PG_stacks)
+
+
+def unregister_properties() -> None:
+    del bpy.types.Action.aesthetic_stack
+
+
+# -- reading an entry ---------------------------------------------------------------------------------------------
+def values_of(entry) -> dict:
+    """The entry's parameters by the operator's property names (plus only_selected, from its bones)."""
+    group = getattr(entry, entry.edit)
+    values = {name: getattr(group, name) for name in parameter_names(entry.edit)}
+    values["only_selected"] = not entry.all_bones
+    return values
+
+
+def bones_of(entry) -> frozenset[str] | None:
+    return None if entry.all_bones else frozenset(json.loads(entry.bones or "[]"))
+
+
+def describe(entry) -> str:
+    """A short label for the list: the edit and its main value."""
+    values = values_of(entry)
+    main = {"succession": "offset", "amplitude": "factor", "extent": "factor", "tension": "value"}[entry.edit]
+    text = f"{entry.edit.title()}"
+    if entry.edit == "extent":
+        text += f" {values['method'].title()}"
+    text += f" {values[main]:.3g}"
+    if values.get("target"):
+        text += f" @ {values['target']}"
+    if not entry.all_bones:
+        text += f" ({len(bones_of(entry))} bones)"
+    return text
+
+
+def vocabulary() -> dict[str, dict[str, script.Property]]:
+    """The operators' properties as the script format checks them."""
+    out = {}
+    for edit in EDITS:
+        props = {}
+        for name, deferred in _annotations(EDITS[edit]).items():
+            kind = deferred.function.__name__.replace("Property", "").upper()
+            kind = {"BOOL": "BOOLEAN"}.get(kind, kind)
+            kw = deferred.keywords
+            items = tuple(i[0] for i in kw.get("items", ())) if kind == "ENUM" else ()
+            props[name] = script.Property(kind, kw.get("min", float("-inf")), kw.get("max", float("inf")), items)
+        out[edit] = props
+    return out
+
+
+def as_script_entry(entry, action_name: str, with_bones: bool) -> script.ScriptEntry:
+    values = values_of(entry)
+    del values["only_selected"]
+    target = script.relative_target(values.pop("target"), action_name)
+    bones = sorted(bones_of(entry)) if with_bones and not entry.all_bones else None
+    return script.ScriptEntry(entry.edit, target, bones, entry.enabled, values)
+
+
+# -- finding the stack -------------------------------------------------------------------------------------------
+def _slot_by_handle(action, handle: int):
+    return next((s for s in action.slots if s.handle == handle), None)
+
+
+def rig_playing(context, action, handle: int):
+    """A rig playing this action slot: the active object if it does, else any object that does."""
+    def plays(obj):
+        ad = getattr(obj, "animation_data", None)
+        return obj is not None and obj.type == 'ARMATURE' and ad is not None and ad.action == action and \
+            ad.action_slot_handle == handle
+
+    active = getattr(context, "active_object", None) if context is not None else None
+    if plays(active):
+        return active
+    return next((o for o in bpy.data.objects if plays(o)), None)
+
+
+def stack_of(action, slot):
+    """The slot's stack as stored (it may be a copied action's, inherited: see `is_own`), or None. Read only."""
+    if action is None or slot is None:
+        return None
+    return next((s for s in action.aesthetic_stack.stacks if s.slot_handle == slot.handle), None)
+
+
+def is_own(action, stack) -> bool:
+    return stack.base is not None and stack.base.get(BASE_OF) == action
+
+
+def _remove(action, stack) -> None:
+    stacks = action.aesthetic_stack.stacks
+    for i, s in enumerate(stacks):
+        if s == stack:
+            stacks.remove(i)
+            return
+
+
+def _mark_base(action, base) -> None:
+    base[BASE_OF] = action
+
+
+def own_stack(action, slot):
+    """The slot's own stack, or None. A copied action's inherited stack becomes its own here (first use): the copy
+    gets its own copy of the original and of the base, so the two actions never share them."""
+    stack = stack_of(action, slot)
+    if stack is None or is_own(action, stack):
+        return stack
+    if stack.base is None or stack.original is None:  # the datablocks were deleted: nothing to run on
+        _remove(action, stack)
+        return None
+    source_base, source_original = stack.base, stack.original
+    original = originals.plain_copy(source_original, originals.suffixed(action, slot, "original"))
+    originals.adopt(action, slot, original, stack.fingerprint)
+    if source_base == source_original:
+        base = original
+    else:
+        base = originals.plain_copy(source_base, originals.suffixed(action, slot, "before the stack"))
+    _mark_base(action, base)
+    stack.original, stack.base = original, base
+    return stack
+
+
+def _start(obj, base_copy=None):
+    """A new stack for the rig's slot, on the kept original (taken now if there is none). Its base is the original
+    when the keys are the original's, else `base_copy` (the keys before this edit, taken by `Recorder`)."""
+    action, slot = obj.animation_data.action, obj.animation_data.action_slot
+    original = originals.keep_now(action, slot)
+    stack = action.aesthetic_stack.stacks.add()
+    stack.slot_handle = slot.handle
+    stack.original = original
+    stack.base = base_copy if base_copy is not None else original
+    _mark_base(action, stack.base)
+    return stack
+
+
+def _keys_equal(action, slot, other) -> bool:
+    cb = fa.channelbag_for_slot(action, slot)
+    return fa.fingerprint(cb) == fa.fingerprint(fa.channelbag_for_slot(other, slot))
+
+
+def _fresh_base(obj) -> object | None:
+    """Before an edit on a slot with no stack: a copy of the keys as they are, when they are not the kept original's
+    (edited by the release before the stack, or after Apply): they become the new stack's base. None otherwise."""
+    action, slot = obj.animation_data.action, obj.animation_data.action_slot
+    original = originals.original_of_action(action, slot)
+    if original is None or fa.channelbag_for_slot(original, slot) is None or _keys_equal(action, slot, original):
+        return None
+    return originals.plain_copy(action, originals.suffixed(action, slot, "before the stack"))
+
+
+def hand_edited(obj, stack) -> bool:
+    """Whether the keys differ from what the stack last produced."""
+    if not stack.fingerprint:
+        return False
+    return fa.fingerprint(fa.channelbag_of(obj)[1]) != stack.fingerprint
+
+
+def _record_keys(obj, stack) -> None:
+    action, cb = fa.channelbag_of(obj)
+    stack.fingerprint = fa.fingerprint(cb)
+    originals.set_fingerprint(action, obj.animation_data.action_slot, stack.fingerprint)
+
+
+# -- recording an edit: the one path for operators, live edits and scripts -----------------------------------------
+class Recorder:
+    """Made before an edit writes a rig's action (`_AestheticEdit.execute`, `LiveEdit`), committed after it: adds the
+    edit as a stack entry. Before the edit it makes the slot's stack its own (a copied action), and keeps the keys
+    as they are when they will be the new stack's base (hand edits on a stack, or keys not the original's)."""
+
+    def __init__(self, obj) -> None:
+        self.obj, self.base_copy, self.hand = obj, None, False
+        ad = getattr(obj, "animation_data", None)
+        if ad is None or ad.action is None or ad.action_slot is None or ad.action.library is not None:
+            self.obj = None
+            return
+        stack = own_stack(ad.action, ad.action_slot)
+        try:
+            if stack is not None:
+                self.hand = hand_edited(obj, stack)
+                if self.hand:  # the stack so far is baked with the hand edits: they are the next stack's base
+                    self.base_copy = originals.plain_copy(ad.action, originals.suffixed(
+                        ad.action, ad.action_slot, "before the stack"))
+            else:
+                self.base_copy = _fresh_base(obj)
+        except fa.MappingError:
+            self.obj = None
+
+    def discard(self) -> None:
+        """The edit failed or was cancelled: nothing is recorded and the copy taken is removed."""
+        if self.base_copy is not None:
+            bpy.data.actions.remove(self.base_copy)
+            self.base_copy = None
+        self.obj = None
+
+    def commit(self, edit: str, values: dict, bones, changed: bool) -> list[str]:
+        """Add the entry (the edit as run, with its values by property name). Returns notes for the user."""
+        obj, self.obj = self.obj, None
+        if obj is None:
+            return []
+        action, slot = obj.animation_data.action, obj.animation_data.action_slot
+        stack = stack_of(action, slot)
+        notes = []
+        if stack is None and not changed:  # a neutral edit on an action with no stack keeps nothing, as before
+            self.discard()
+            return []
+        if stack is None:
+            stack = _start(obj, self.base_copy)
+        elif self.hand:
+            stack.entries.clear()
+            stack.base = self.base_copy
+            _mark_base(action, stack.base)
+            stack.user_ordered = False
+            notes.append(f"the keys were changed by hand since the edit stack last ran: the stack was applied with "
+                         f"them (kept in '{self.base_copy.name}'), and this edit starts the stack again")
+        self.base_copy = None
+        at = insert(stack, edit, values, bones)
+        if at < len(stack.entries) - 1:  # a stage before entries already there: the stack runs again in order
+            try:
+                notes += recompute(obj, check=False)
+            except (fa.MappingError, ValueError, KeyError) as error:  # the keys are the edit's, run last
+                stack.entries.move(at, len(stack.entries) - 1)
+                stack.active = len(stack.entries) - 1
+                _record_keys(obj, stack)
+                notes.append(f"the edit stack could not run it at its stage ({edit_ops.message_of(error)}): it "
+                             "stays last, where it ran")
+        else:
+            _record_keys(obj, stack)
+        stack.message = ""
+        return notes
+
+
+def insert(stack, edit: str, values: dict, bones, at: int | None = None) -> int:
+    """Add an entry with these values; where the stage order puts it (unless the user ordered the stack, then at
+    the end), or at `at`. Returns its index."""
+    entries = stack.entries
+    if at is None:
+        at = len(entries)
+        if not stack.user_ordered:
+            rank = STAGES.index(edit)
+            while at > 0 and STAGES.index(entries[at - 1].edit) > rank:
+                at -= 1
+    _quiet[0] += 1
+    try:
+        entry = entries.add()
+        entry.edit = edit
+        entry.all_bones = bones is None
+        entry.bones = json.dumps(sorted(bones) if bones is not None else [])
+        group = getattr(entry, edit)
+        for name in parameter_names(edit):
+            if name in values:
+                setattr(group, name, values[name])
+        entry.name = describe(entry)
+        entries.move(len(entries) - 1, at)
+    finally:
+        _quiet[0] -= 1
+    stack.active = at
+    return at
+
+
+def quiet():
+    """`with quiet():` set entry properties without recomputing (the stack's operators recompute once after)."""
+    class _Quiet:
+        def __enter__(self):
+            _quiet[0] += 1
+
+        def __exit__(self, *exc):
+            _quiet[0] -= 1
+    return _Quiet()
+
+
+# -- recompute ---------------------------------------------------------------------------------------------------
+def recompute(obj, check: bool = True) -> list[str]:
+    """Put the base's keys back and run the enabled entries in order; returns the notes. Raises HandEdited (keys
+    changed by hand since the stack last ran, with `check`), fa.MappingError or ValueError; then the keys are as
+    they were before the call."""
+    action, cb = fa.channelbag_of(obj)
+    slot = obj.animation_data.action_slot
+    stack = own_stack(action, slot)
+    if stack is None:
+        raise fa.MappingError(f"Action '{action.name}' has no edit stack")
+    if check and hand_edited(obj, stack):
+        raise HandEdited(f"The keys of '{action.name}' were changed by hand since the edit stack last ran: keep your "
+                         "edits as the new original, or apply the stack, before changing the stack")
+    source = fa.channelbag_for_slot(stack.base, slot) if stack.base is not None else None
+    if source is None:
+        raise fa.MappingError(f"The edit stack's base keys of '{action.name}' are missing (the action "
+                              f"'{stack.base.name if stack.base else '?'}' was deleted or has no such slot)")
+    before = originals.plain_copy(action, "aesthetic stack: before recompute")
+    props = {name: action.get(name) for name in (fa.TENSION_PROP, fa.STRUCTURE_PROP)}
+    props = {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in props.items()}
+    notes = []
+    try:
+        fa.copy_channelbag(source, cb)
+        fa.set_tension_entries(action, slot, fa.tension_entries(stack.base, slot))
+        fa.write_structure(action, fa.read_structure(stack.base, slot), slot)
+        for entry in stack.entries:
+            if not entry.enabled:
+                continue
+            settings = _Settings(values_of(entry))
+            edit = EDITS[entry.edit].make_edit(settings)
+            pending = prepare(obj, [edit], edit_ops.edit_options(settings, bones_of(entry)))
+            notes += pending.commit(keep=False).notes
+    except (fa.MappingError, ValueError, KeyError):
+        fa.copy_channelbag(fa.channelbag_for_slot(before, slot), cb)
+        for name, value in props.items():
+            if value is None:
+                if name in action:
+                    del action[name]
+            else:
+                action[name] = value
+        raise
+    finally:
+        bpy.data.actions.remove(before)
+    _record_keys(obj, stack)
+    stack.message = ""
+    obj.update_tag(refresh={'OBJECT'})
+    return notes
+
+
+# -- apply, revert, hand edits -------------------------------------------------------------------------------------
+def apply(obj) -> str:
+    """Bake: the keys stay as they are, the stack is cleared (the kept original stays, for Revert)."""
+    action, slot = obj.animation_data.action, obj.animation_data.action_slot
+    stack = own_stack(action, slot)
+    if stack is None:
+        raise fa.MappingError(f"Action '{action.name}' has no edit stack to apply")
+    n = len(stack.entries)
+    hand = hand_edited(obj, stack)
+    if stack.base is not None and stack.base != stack.original and BASE_OF in stack.base:
+        del stack.base[BASE_OF]  # baked keys from before the stack: kept as a plain fake-user action
+    _remove(action, stack)
+    _record_keys_plain(obj)
+    text = f"Applied the edit stack of '{action.name}' ({n} edit{'s' if n != 1 else ''}): its keys are plain keys now"
+    if hand:
+        text += ", your hand edits included"
+    action.aesthetic_stack.outcome = text + "; Revert still goes back to the original"
+    return action.aesthetic_stack.outcome
+
+
+def _record_keys_plain(obj) -> None:
+    action, cb = fa.channelbag_of(obj)
+    originals.set_fingerprint(action, obj.animation_data.action_slot, fa.fingerprint(cb))
+
+
+def forget(action, slot) -> None:
+    """Revert: the slot's stack goes (its base copy too when it is not the original; the original is left for the
+    restore to release)."""
+    stack = stack_of(action, slot)
+    if stack is None:
+        return
+    _remove(action, stack)
+    action.aesthetic_stack.outcome = "Reverted: the original keys are back and the edit stack is cleared"
+
+
+def keep_hand_edits(obj) -> str:
+    """"Keep my edits as the new original": the keys as they are become the original and the base, and the stack
+    runs again on top of them. The old original (and base) stay as fake-user actions, renamed."""
+    action, slot = obj.animation_data.action, obj.animation_data.action_slot
+    stack = own_stack(action, slot)
+    if stack is None:
+        raise fa.MappingError(f"Action '{action.name}' has no edit stack")
+    old = [a for a in (stack.original, stack.base) if a is not None]
+    kept = []
+    for a in old if old[0] != old[-1] else old[:1]:
+        for name in (originals.OWNER_PROP, BASE_OF):
+            if name in a:
+                del a[name]
+        a.name = originals.suffixed(action, slot, "previous original")
+        a.use_fake_user = True
+        kept.append(a.name)
+    new = originals.plain_copy(action, originals.suffixed(action, slot, "original"))
+    originals.adopt(action, slot, new)
+    stack.original = stack.base = new
+    _mark_base(action, new)
+    _record_keys(obj, stack)
+    notes = recompute(obj, check=False)
+    text = (f"Kept your edits of '{action.name}' as its new original and ran the edit stack on top; the previous "
+            f"original is kept as {', '.join(repr(k) for k in kept)}")
+    action.aesthetic_stack.outcome = text + (f" ({'; '.join(notes)})" if notes else "")
+    return action.aesthetic_stack.outcome
+
+
+# -- entries added by the stack's own operators (add, duplicate, presets) ----------------------------------------
+def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None) -> list[str]:
+    """Add script entries (a preset, a new or duplicated entry) to the rig's stack at `at` (default: the end),
+    bones mapped by name (missing ones said; an entry left with no bone is skipped), and run the stack. Raises
+    HandEdited, fa.MappingError or ValueError; then the stack and the keys are as they were."""
+    action, cb = fa.channelbag_of(obj)
+    slot = obj.animation_data.action_slot
+    stack = own_stack(action, slot)
+    had_original = originals.original_of_action(action, slot) is not None
+    created = stack is None
+    if created:
+        stack = _start(obj, _fresh_base(obj))
+        _record_keys(obj, stack)
+    elif hand_edited(obj, stack):
+        raise HandEdited(f"The keys of '{action.name}' were changed by hand since the edit stack last ran: keep your "
+                         "edits as the new original, or apply the stack, before changing the stack")
+    bones_here = {b.name for b in obj.data.bones}
+    notes, added = [], 0
+    at = len(stack.entries) if at is None else at
+    for e in entries:
+        bones = None
+        if e.bones is not None:
+            present = sorted(b for b in e.bones if b in bones_here)
+            missing = sorted(set(e.bones) - bones_here)
+            if not present:
+                notes.append(f"{e.edit} skipped: none of its bones is on '{obj.name}' ({', '.join(missing[:4])})")
+                continue
+            if missing:
+                notes.append(f"{e.edit}: no bones {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''} on "
+                             f"'{obj.name}', edited the other {len(present)}")
+            bones = frozenset(present)
+        values = dict(e.properties, target=script.absolute_target(e.target, action.name))
+        index = insert(stack, e.edit, values, bones, at=at + added)
+        with quiet():
+            stack.entries[index].enabled = e.enabled
+        added += 1
+    try:
+        notes += recompute(obj, check=False)
+    except (fa.MappingError, ValueError, KeyError):
+        for _ in range(added):
+            stack.entries.remove(at)
+        stack.active = min(stack.active, max(len(stack.entries) - 1, 0))
+        if created:
+            base, original = stack.base, stack.original
+            _remove(action, stack)
+            if base is not None and base != original:
+                bpy.data.actions.remove(base)
+            if not had_original and original is not None:
+                originals.release(action, slot, original)
+        raise
+    return notes
