@@ -166,8 +166,8 @@ class _AestheticEdit:
             wm.progress_end()
         edit = edit_stack.edit_of(self)
         values = {name: getattr(self, name) for name in edit_stack.parameter_names(edit)}
-        for recorder, (_, bones), result in zip(recorders, rigs, results):  # each rig's action gets its entry
-            result.notes += recorder.commit(edit, values, bones, changed=bool(result.changed))
+        for recorder, (_, bones), p, result in zip(recorders, rigs, pending, results):  # each rig's own entry
+            result.notes += recorder.commit(edit, values, bones, bool(result.changed), p.mapping)
         self.report({'INFO'}, summarise(self.bl_label, results))
         return {'FINISHED'}
 
@@ -336,7 +336,9 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
         if not rigs:
             cls.poll_message_set("Select an armature with an action")
             return False
-        reasons = [originals.nothing_to_restore(rig) for rig in rigs]
+        from . import stack as edit_stack
+
+        reasons = [None if edit_stack.inherited_original(rig) else originals.nothing_to_restore(rig) for rig in rigs]
         if any(reason is None for reason in reasons):
             return True
         cls.poll_message_set(reasons[0] if len(rigs) == 1 else
@@ -344,7 +346,12 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
         return False
 
     def execute(self, context):
+        from . import stack as edit_stack
+
         rigs = [rig for rig, _ in rigs_of(context, only_selected=False)]
+        for rig in rigs:  # a copied action's stack takes its own copy of the original first
+            if edit_stack.inherited_original(rig):
+                edit_stack.own_stack(rig.animation_data.action, rig.animation_data.action_slot)
         plans, skipped, seen = [], [], set()
         try:  # every rig is checked before any is written
             for rig in rigs:
@@ -365,10 +372,6 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
         if not plans:
             self.report({'ERROR'}, "; ".join(f"{rig.name}: {why}" if len(rigs) > 1 else why for rig, why in skipped))
             return {'CANCELLED'}
-        from . import stack as edit_stack
-
-        for rig, plan in plans:  # Revert: the edit stack goes with the edits
-            edit_stack.forget(plan.action, plan.slot)
         done = [(rig, plan.action, plan.commit()) for rig, plan in plans]
         warn = any(notes for *_, notes in done) or bool(skipped)
         if len(rigs) == 1:

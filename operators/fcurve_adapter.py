@@ -61,6 +61,7 @@ class Mapping:
     _tension_read: dict = field(default_factory=dict)
     _keys_read: dict = field(default_factory=dict)  # curve -> its key arrays, as `fingerprint` read them before a write
     _written: set = field(default_factory=set)  # curves written since (data_path, index)
+    kept_hand_edits: object = None  # the `[hand edits]` copy keeping the original made (operators/originals.py)
 
     @property
     def slot(self):

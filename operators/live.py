@@ -235,7 +235,7 @@ class LiveEdit:
             self._forget()
         # the edit stack's entry (the modal slider, scripts): the same record as the operator's
         self.notes += self._recorder.commit(self.edit, self.properties, self._chosen if self.properties[
-            "only_selected"] else None, changed)
+            "only_selected"] else None, changed, mapping)
         self.obj.update_tag(refresh={'OBJECT'})
         self._finish()
         if undo_push:

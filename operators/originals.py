@@ -173,6 +173,7 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
         if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag, keep=mapping._keys_read):
             entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
             kept = keep_copy(action, slot, "hand edits")
+            mapping.kept_hand_edits = kept  # the edit stack's base when the slot has a stack
             notes.append(f"the keys were changed by hand since the last aesthetic edit: they are kept as they were "
                          f"in '{kept.name}'")
         return original
@@ -202,6 +203,12 @@ def adopt(action, slot, original, fingerprint: str = "") -> None:
     """Make `original` (an action holding the slot's keys) this slot's kept original: the edit stack's copy of a
     copied action's original, or the current keys kept as the new original."""
     _claim(action, slot, original, fingerprint=fingerprint)
+
+
+def fingerprint_of(action, slot) -> str | None:
+    """The fingerprint recorded after the slot's last edit, or None."""
+    entry = _own_entry(action, slot)
+    return entry.get("fingerprint") if entry is not None else None
 
 
 def set_fingerprint(action, slot, fingerprint: str) -> None:
@@ -378,9 +385,21 @@ class Restore:
         fa.set_tension_entries(action, slot, fa.tension_entries(original, slot))
         fa.write_structure(action, fa.read_structure(original, slot), slot)  # only this slot's record changes
         notes += _put_strips_back(self.obj, action, entry)
+        _drop_stack(action, slot)
         _release(action, slot, original)
         self.obj.update_tag(refresh={'OBJECT'})
         return notes
+
+
+def _drop_stack(action, slot) -> None:
+    """The slot's edit stack (operators/stack.py) goes with the edits it recorded: Revert is this restore."""
+    stacks = getattr(action, "aesthetic_stack", None)
+    if stacks is None:
+        return
+    for i in reversed(range(len(stacks.stacks))):
+        if stacks.stacks[i].slot_handle == slot.handle:
+            stacks.stacks.remove(i)
+    stacks.outcome = "Reverted: the original keys are back and the edit stack is cleared"
 
 
 def plan_restore(obj) -> Restore:

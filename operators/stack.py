@@ -296,23 +296,19 @@ def _record_keys(obj, stack) -> None:
 # -- recording an edit: the one path for operators, live edits and scripts -----------------------------------------
 class Recorder:
     """Made before an edit writes a rig's action (`_AestheticEdit.execute`, `LiveEdit`), committed after it: adds the
-    edit as a stack entry. Before the edit it makes the slot's stack its own (a copied action), and keeps the keys
-    as they are when they will be the new stack's base (hand edits on a stack, or keys not the original's)."""
+    edit as a stack entry. Before the edit it makes the slot's stack its own (a copied action) and, on a slot with no
+    stack whose keys are not the kept original's, keeps them: they will be the new stack's base. Hand edits on a
+    stack are found by keeping the original (`originals.keep` compares the keys with the fingerprint the stack
+    recorded, and keeps them as `[hand edits]`): that copy becomes the base, the stack so far baked into it."""
 
     def __init__(self, obj) -> None:
-        self.obj, self.base_copy, self.hand = obj, None, False
+        self.obj, self.base_copy = obj, None
         ad = getattr(obj, "animation_data", None)
         if ad is None or ad.action is None or ad.action_slot is None or ad.action.library is not None:
             self.obj = None
             return
-        stack = own_stack(ad.action, ad.action_slot)
         try:
-            if stack is not None:
-                self.hand = hand_edited(obj, stack)
-                if self.hand:  # the stack so far is baked with the hand edits: they are the next stack's base
-                    self.base_copy = originals.plain_copy(ad.action, originals.suffixed(
-                        ad.action, ad.action_slot, "before the stack"))
-            else:
+            if own_stack(ad.action, ad.action_slot) is None:
                 self.base_copy = _fresh_base(obj)
         except fa.MappingError:
             self.obj = None
@@ -324,8 +320,9 @@ class Recorder:
             self.base_copy = None
         self.obj = None
 
-    def commit(self, edit: str, values: dict, bones, changed: bool) -> list[str]:
-        """Add the entry (the edit as run, with its values by property name). Returns notes for the user."""
+    def commit(self, edit: str, values: dict, bones, changed: bool, mapping=None) -> list[str]:
+        """Add the entry (the edit as run, with its values by property name; `mapping` the edit's, to tell hand
+        edits). Returns notes for the user."""
         obj, self.obj = self.obj, None
         if obj is None:
             return []
@@ -335,15 +332,16 @@ class Recorder:
         if stack is None and not changed:  # a neutral edit on an action with no stack keeps nothing, as before
             self.discard()
             return []
+        hand = getattr(mapping, "kept_hand_edits", None) if stack is not None else None
         if stack is None:
             stack = _start(obj, self.base_copy)
-        elif self.hand:
+        elif hand is not None:
             stack.entries.clear()
-            stack.base = self.base_copy
-            _mark_base(action, stack.base)
+            stack.base = hand
+            _mark_base(action, hand)
             stack.user_ordered = False
-            notes.append(f"the keys were changed by hand since the edit stack last ran: the stack was applied with "
-                         f"them (kept in '{self.base_copy.name}'), and this edit starts the stack again")
+            notes.append("the edit stack was applied with your hand edits (its base is now "
+                         f"'{hand.name}'), and this edit starts the stack again")
         self.base_copy = None
         at = insert(stack, edit, values, bones)
         if at < len(stack.entries) - 1:  # a stage before entries already there: the stack runs again in order
@@ -356,7 +354,11 @@ class Recorder:
                 notes.append(f"the edit stack could not run it at its stage ({edit_ops.message_of(error)}): it "
                              "stays last, where it ran")
         else:
-            _record_keys(obj, stack)
+            recorded = originals.fingerprint_of(action, slot) if changed else None
+            if recorded:  # the edit's write recorded it (reading only the curves it wrote)
+                stack.fingerprint = recorded
+            else:
+                _record_keys(obj, stack)
         stack.message = ""
         return notes
 
@@ -474,14 +476,14 @@ def _record_keys_plain(obj) -> None:
     originals.set_fingerprint(action, obj.animation_data.action_slot, fa.fingerprint(cb))
 
 
-def forget(action, slot) -> None:
-    """Revert: the slot's stack goes (its base copy too when it is not the original; the original is left for the
-    restore to release)."""
-    stack = stack_of(action, slot)
-    if stack is None:
-        return
-    _remove(action, stack)
-    action.aesthetic_stack.outcome = "Reverted: the original keys are back and the edit stack is cleared"
+def inherited_original(obj) -> bool:
+    """Whether the rig's slot has a stack inherited through a copy of the action, with an original to revert to
+    (read only: the copy takes its own copy of it at first use)."""
+    ad = getattr(obj, "animation_data", None)
+    if ad is None or ad.action is None or ad.action_slot is None:
+        return False
+    stack = stack_of(ad.action, ad.action_slot)
+    return stack is not None and not is_own(ad.action, stack) and stack.original is not None
 
 
 def keep_hand_edits(obj) -> str:

@@ -531,7 +531,8 @@ STACK_CASES = [(n, s) for n in WALKS for s in STACKS]
 
 @pytest.mark.parametrize("name,stack", STACK_CASES)
 def test_stacked_edits_keep_the_feet_planted(ext, blender, scene, name, stack):
-    """Two calls, each with contacts (the operator's defaults): after each, the feet slide at most 1.2x during the
+    """Two calls, each with contacts (the operator's defaults) and each applied (the edit stack would otherwise run
+    amplitude before succession, its stage order): after each, the feet slide at most 1.2x during the
     unedited take's contacts, and during the contacts of the result the call started from (found on it as the
     call finds them). A succession's delayed joints hold the action's end for several frames, which used to make
     the second call find almost no contacts on the first result (6x to 11x slides on the Bandai walk)."""
@@ -545,6 +546,8 @@ def test_stacked_edits_keep_the_feet_planted(ext, blender, scene, name, stack):
     before_cs = cs
     for op, props in STACKS[stack]:
         call(blender, obj, op, **props)
+        with blender.context.temp_override(object=obj, active_object=obj):  # each call on the previous result:
+            assert blender.ops.aesthetic.stack_apply() == {"FINISHED"}  # baked, as the edit stack would reorder
         after = positions(obj, frames, feet)[0]
         vs_unedited = slide(after, frames, cs, up) / slide(first, frames, cs, up)
         vs_previous = slide(after, frames, before_cs, up) / slide(before, frames, before_cs, up)

@@ -81,7 +81,9 @@ def test_tension_is_kept_per_slot(ext, bu, blender):
 
 
 # -- item 2: originals per action and slot; hand edits are never dropped without a word ----------------------------
-def test_a_copied_action_restores_its_own_original_with_hand_edits(ext, bu, blender):
+def test_a_copied_action_restores_its_own_copy_of_the_original_with_hand_edits(ext, bu, blender):
+    """Issue 10: a copy gets its own copy of the edit stack and of the original (before this, a copy took its own
+    original at its first edit). Hand edits on the copy are kept, and said, at its next edit and at restore."""
     obj = keyed(bu)
     originals = ext.operators.originals
     a = obj.animation_data.action
@@ -91,20 +93,17 @@ def test_a_copied_action_restores_its_own_original_with_hand_edits(ext, bu, blen
     b = a.copy()
     obj.animation_data.action = b
     obj.animation_data.action_slot = b.slots[0]
-    assert not originals.has_original(obj), "a copy starts with no original of its own (the panel greys it out)"
-    with pytest.raises(RuntimeError, match="since it was copied"):
-        call(blender, "restore_original", obj)
+    assert not originals.has_original(obj), "a copy does not share its source's original"
     hand_edit(bu, obj)
-    b_before_edit = bu.snapshot(b)
+    b_by_hand = bu.snapshot(b)
     assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
     assert originals.has_original(obj) and originals.original_of(obj) != originals.original_of_action(a, a.slots[0])
-    assert bu.differences(b_before_edit, bu.snapshot(b), ignore_props=True)
-    n_actions = len(blender.data.actions)
+    assert bu.differences(a_before, bu.snapshot(originals.original_of(obj)), ignore_props=True) == []
+    assert bu.differences(b_by_hand, bu.snapshot(blender.data.actions[f"{b.name} [hand edits]"]),
+                          ignore_props=True) == []
     assert call(blender, "restore_original", obj) == {"FINISHED"}
-    assert bu.differences(b_before_edit, bu.snapshot(b), ignore_props=True) == [], "B is back as before its edit"
-    assert len(blender.data.actions) == n_actions - 1, "no hand edits since the edit: nothing extra to keep, and " \
-        "B's original is released (B is its original again)"
-    assert not any("[before restore]" in x.name for x in blender.data.actions)
+    assert bu.differences(a_before, bu.snapshot(b), ignore_props=True) == [], "B is back as its original"
+    assert any("[before restore]" in x.name for x in blender.data.actions), "B's hand edits stay restorable"
     assert bu.differences(a_edited, bu.snapshot(a)) == [], "A is untouched by B's edit and restore"
     obj.animation_data.action = a
     obj.animation_data.action_slot = a.slots[0]
@@ -367,11 +366,13 @@ def test_tension_comes_back_with_restore_and_travels_with_a_copy(ext, bu, blende
     obj.animation_data.action = b
     obj.animation_data.action_slot = b.slots[0]
     assert tensions() == pytest.approx([0.9] * len(tensions())), "a copy keeps its source's tension"
-    keys_before = bu.snapshot(b)
     assert call(blender, "succession", obj, only_selected=False, offset=0.15) == {"FINISHED"}
-    assert call(blender, "restore_original", obj) == {"FINISHED"}
-    assert bu.differences(keys_before, bu.snapshot(b), ignore_props=True) == []
-    assert tensions() == pytest.approx([0.9] * len(tensions())), "restore puts back the tension of its keys"
+    assert call(blender, "restore_original", obj) == {"FINISHED"}  # the copy's own copy of the original (issue 10)
+    assert all(t is None or t != t for t in tensions()), "restore puts back the original's tension (none)"
+    a = blender.data.actions["Wave"]
+    obj.animation_data.action = a
+    obj.animation_data.action_slot = a.slots[0]
+    assert tensions() == pytest.approx([0.9] * len(tensions())), "the source keeps its tension"
 
 
 def test_an_overridden_action_is_refused_because_its_key_edits_would_be_lost(ext, bu, blender, tmp_path):

@@ -149,6 +149,8 @@ def test_restore_is_greyed_out_with_nothing_to_restore(ext, bu, blender):
     copy = obj.animation_data.action.copy()
     obj.animation_data.action = copy
     obj.animation_data.action_slot = copy.slots[0]
+    assert poll(), "an unedited copy reverts to its own copy of the original (issue 10's edit stack)"
+    copy.aesthetic_stack.stacks.clear()  # a copy as the release before the stack left it: no stack
     assert not poll(), "an unedited copy"
     with pytest.raises(RuntimeError, match="has not been edited since it was copied: nothing to restore"):
         call(blender, "restore_original", obj)

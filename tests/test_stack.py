@@ -80,3 +80,275 @@ def test_a_stage_out_of_order_recomputes_as_the_operators_in_stage_order(ext, bu
     assert call(blender, "amplitude", b, only_selected=False, factor=1.5) == {"FINISHED"}
     assert call(blender, "succession", b, only_selected=False, offset=0.2) == {"FINISHED"}
     assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+
+
+def test_a_live_edit_confirm_is_recorded_like_the_operator(ext, bu, blender, st):
+    live = importlib.import_module(ext.__name__ + ".operators.live")
+    obj, _ = fresh(bu)
+    session = live.LiveEdit(obj, "amplitude", factor=1.2, only_selected=False)
+    session.update(factor=1.7)
+    session.confirm(undo_push=False)
+    s = stack(obj)
+    assert [e.edit for e in s.entries] == ["amplitude"] and s.entries[0].amplitude.factor == pytest.approx(1.7)
+    cancelled = live.LiveEdit(obj, "succession", offset=0.3, only_selected=False)
+    cancelled.cancel()
+    assert len(stack(obj).entries) == 1, "a cancelled live edit records nothing"
+
+
+def test_a_neutral_edit_on_an_unedited_action_keeps_nothing(ext, bu, blender, st):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.0) == {"FINISHED"}
+    assert len(obj.animation_data.action.aesthetic_stack.stacks) == 0
+    assert list(blender.data.actions.keys()) == ["Wave"]
+
+
+# -- re-edit, toggle, reorder, remove, duplicate ----------------------------------------------------------------
+def test_reediting_an_entry_gives_the_edit_applied_on_the_original(ext, bu, blender, st):
+    a, _ = fresh(bu, "A")
+    b, _ = fresh(bu, "B")
+    assert call(blender, "amplitude", a, only_selected=False, factor=1.3) == {"FINISHED"}
+    assert call(blender, "succession", a, only_selected=False, offset=0.1) == {"FINISHED"}
+    blender.context.view_layer.objects.active = a
+    stack(a).entries[0].amplitude.factor = 0.6  # the panel's slider: recomputed from the original
+    stack(a).entries[1].succession.offset = 0.25
+    assert not stack(a).message
+    assert call(blender, "amplitude", b, only_selected=False, factor=0.6) == {"FINISHED"}
+    assert call(blender, "succession", b, only_selected=False, offset=0.25) == {"FINISHED"}
+    assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+
+
+def test_toggling_every_entry_off_gives_the_original_bit_for_bit(ext, bu, blender, st):
+    obj, before = fresh(bu)
+    assert call(blender, "tension", obj, only_selected=False, value=0.9) == {"FINISHED"}
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    act = obj.animation_data.action
+    assert same(bu, before, bu.snapshot(act)) != []
+    for entry in stack(obj).entries:
+        entry.enabled = False
+    assert same(bu, before, bu.snapshot(act)) == []
+    assert "aesthetic_tension" not in act, "the original's tension (none) is back too"
+    stack(obj).entries[1].enabled = True
+    b, _ = fresh(bu, "B")
+    assert call(blender, "amplitude", b, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert same(bu, bu.snapshot(act), bu.snapshot(b.animation_data.action)) == []
+
+
+def test_move_remove_duplicate_recompute_from_the_original(ext, bu, blender, st):
+    a, before = fresh(bu, "A")
+    b, _ = fresh(bu, "B")
+    assert call(blender, "amplitude", a, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert call(blender, "succession", a, only_selected=False, offset=0.2) == {"FINISHED"}
+    s = stack(a)
+    s.active = 1
+    assert op(blender, "stack_move", a, direction='UP') == {"FINISHED"}
+    assert [e.edit for e in stack(a).entries] == ["succession", "amplitude"] and stack(a).user_ordered
+    assert call(blender, "succession", b, only_selected=False, offset=0.2) == {"FINISHED"}
+    assert call(blender, "amplitude", b, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert [e.edit for e in stack(b).entries] == ["amplitude", "succession"]  # stage order puts it first
+    stack(b).active = 1
+    assert op(blender, "stack_move", b, direction='UP') == {"FINISHED"}
+    assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+    assert call(blender, "tension", a, only_selected=False, value=0.3) == {"FINISHED"}
+    assert stack(a).entries[-1].edit == "tension", "after the user ordered the stack, new edits go last"
+    stack(a).active = 0
+    assert op(blender, "stack_duplicate", a) == {"FINISHED"}
+    assert [e.edit for e in stack(a).entries] == ["succession", "succession", "amplitude", "tension"]
+    for _ in range(4):
+        stack(a).active = 0
+        assert op(blender, "stack_remove", a) == {"FINISHED"}
+    assert len(stack(a).entries) == 0
+    assert same(bu, before, bu.snapshot(a.animation_data.action)) == []
+
+
+def test_add_entry_starts_neutral_and_its_slider_edits(ext, bu, blender, st):
+    a, before = fresh(bu, "A")
+    b, _ = fresh(bu, "B")
+    for bone in a.pose.bones:
+        bu.compat.select_pose_bone(bone, False)
+    assert op(blender, "stack_add", a, edit='AMPLITUDE'.lower()) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(a.animation_data.action)) == [], "an added entry starts at its defaults"
+    stack(a).entries[0].amplitude.factor = 1.4
+    assert call(blender, "amplitude", b, only_selected=False, factor=1.4) == {"FINISHED"}
+    assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+
+
+# -- apply and revert ----------------------------------------------------------------------------------------------
+def test_revert_is_bit_identical_and_clears_the_stack(ext, bu, blender, st):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(obj.animation_data.action)) == []
+    assert len(obj.animation_data.action.aesthetic_stack.stacks) == 0
+    assert "Wave [original]" not in blender.data.actions
+
+
+def test_apply_bakes_the_keys_and_clears_the_stack(ext, bu, blender, st):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    edited = bu.snapshot(obj.animation_data.action)
+    assert op(blender, "stack_apply", obj) == {"FINISHED"}
+    act = obj.animation_data.action
+    assert len(act.aesthetic_stack.stacks) == 0 and "Applied" in act.aesthetic_stack.outcome
+    assert same(bu, edited, bu.snapshot(act)) == []
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    s = stack(obj)
+    assert s.base != s.original and len(s.entries) == 1, "the applied keys are the new stack's base"
+    s.entries[0].enabled = False
+    assert same(bu, edited, bu.snapshot(act)) == []
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(act)) == [], "Revert still goes back to the original"
+
+
+# -- save and reload, undo and redo, copies ---------------------------------------------------------------------
+def test_the_stack_survives_save_and_reload(ext, bu, blender, st, tmp_path):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, ["spine"], factor=1.5) == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    edited = bu.snapshot(obj.animation_data.action)
+    path = tmp_path / "stack.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))
+    blender.ops.wm.open_mainfile(filepath=str(path))
+    obj = blender.data.objects["Rig"]
+    s = stack(obj)
+    assert [e.edit for e in s.entries] == ["amplitude", "succession"] and st.bones_of(s.entries[0]) == {"spine"}
+    assert s.base == blender.data.actions["Wave [original]"] and not st.hand_edited(obj, s)
+    assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
+    blender.context.view_layer.objects.active = obj
+    s.entries[1].enabled = False
+    b, _ = fresh(bu, "B")
+    assert call(blender, "amplitude", b, ["spine"], factor=1.5) == {"FINISHED"}
+    assert same(bu, bu.snapshot(obj.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(obj.animation_data.action)) == []
+
+
+def test_undo_and_redo_keep_the_stack_and_the_keys_together(ext, bu, blender, st):
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    one = bu.snapshot(obj.animation_data.action)
+    blender.ops.ed.undo_push(message="one edit")
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        assert blender.ops.aesthetic.succession('EXEC_DEFAULT', True, only_selected=False, offset=0.2) == \
+            {"FINISHED"}
+    two = bu.snapshot(obj.animation_data.action)
+    blender.ops.ed.undo()
+    obj = blender.data.objects["Rig"]
+    assert [e.edit for e in stack(obj).entries] == ["amplitude"]
+    assert same(bu, one, bu.snapshot(obj.animation_data.action)) == [] and not st.hand_edited(obj, stack(obj))
+    blender.ops.ed.redo()
+    obj = blender.data.objects["Rig"]
+    assert [e.edit for e in stack(obj).entries] == ["amplitude", "succession"]
+    assert same(bu, two, bu.snapshot(obj.animation_data.action)) == [] and not st.hand_edited(obj, stack(obj))
+
+
+def test_a_copied_action_gets_its_own_stack_and_original(ext, bu, blender, st):
+    a, before = fresh(bu, "A")
+    assert call(blender, "amplitude", a, only_selected=False, factor=1.5) == {"FINISHED"}
+    source = a.animation_data.action
+    edited = bu.snapshot(source)
+    b = bu.make_rig("B")
+    b.animation_data_create()
+    b.animation_data.action = copy = source.copy()
+    b.animation_data.action_slot = copy.slots[0]
+    assert len(copy.aesthetic_stack.stacks) == 1 and not st.is_own(copy, copy.aesthetic_stack.stacks[0])
+    blender.context.view_layer.objects.active = b
+    stack(b).entries[0].amplitude.factor = 0.5
+    mine = stack(b)
+    assert st.is_own(copy, mine) and mine.original != stack(a).original
+    assert mine.original.name == f"{copy.name} [original]" and mine.original.use_fake_user
+    assert same(bu, edited, bu.snapshot(source)) == [], "the source's keys are untouched"
+    assert stack(a).entries[0].amplitude.factor == pytest.approx(1.5)
+    assert same(bu, before, bu.snapshot(mine.original)) == []
+    assert op(blender, "restore_original", b) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(copy)) == [] and same(bu, edited, bu.snapshot(source)) == []
+    assert st.is_own(source, stack(a)) and stack(a).original.name == "Wave [original]"
+
+
+# -- hand edits ----------------------------------------------------------------------------------------------------
+def test_hand_edits_refuse_a_recompute_and_keep_the_keys(ext, bu, blender, st):
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    hand_edit(bu, obj)
+    by_hand = bu.snapshot(obj.animation_data.action)
+    blender.context.view_layer.objects.active = obj
+    assert st.hand_edited(obj, stack(obj))
+    stack(obj).entries[0].amplitude.factor = 0.7
+    assert "changed by hand" in stack(obj).message
+    assert same(bu, by_hand, bu.snapshot(obj.animation_data.action)) == []
+    with pytest.raises(RuntimeError, match="changed by hand"):
+        op(blender, "stack_remove", obj)
+    assert same(bu, by_hand, bu.snapshot(obj.animation_data.action)) == []
+
+
+def test_keep_my_edits_as_the_new_original_runs_the_stack_on_top(ext, bu, blender, st):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    hand_edit(bu, obj)
+    by_hand = bu.snapshot(obj.animation_data.action)
+    assert op(blender, "stack_resolve", obj, resolution='KEEP') == {"FINISHED"}
+    act = obj.animation_data.action
+    assert "new original" in act.aesthetic_stack.outcome
+    previous = blender.data.actions["Wave [previous original]"]
+    assert previous.use_fake_user and same(bu, before, bu.snapshot(previous)) == [], "the old original is kept"
+    s = stack(obj)
+    assert same(bu, by_hand, bu.snapshot(s.original)) == [] and s.base == s.original
+    s.entries[0].enabled = False
+    assert same(bu, by_hand, bu.snapshot(act)) == [], "the stack runs on the hand-edited keys"
+    s.entries[0].enabled = True
+    assert not st.hand_edited(obj, s)
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, by_hand, bu.snapshot(act)) == [], "Revert goes to the new original"
+
+
+def test_apply_the_stack_and_keep_editing_keeps_the_hand_edits(ext, bu, blender, st):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    hand_edit(bu, obj)
+    by_hand = bu.snapshot(obj.animation_data.action)
+    assert op(blender, "stack_resolve", obj, resolution='APPLY') == {"FINISHED"}
+    act = obj.animation_data.action
+    assert len(act.aesthetic_stack.stacks) == 0 and "hand edits included" in act.aesthetic_stack.outcome
+    assert same(bu, by_hand, bu.snapshot(act)) == []
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(act)) == []
+
+
+def test_an_edit_after_hand_edits_bakes_the_stack_with_them_and_says_so(ext, bu, blender, st, capfd):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    hand_edit(bu, obj)
+    by_hand = bu.snapshot(obj.animation_data.action)
+    capfd.readouterr()
+    assert call(blender, "tension", obj, only_selected=False, value=0.8) == {"FINISHED"}
+    assert "the edit stack was applied with your hand edits" in capfd.readouterr().out
+    s = stack(obj)
+    assert [e.edit for e in s.entries] == ["tension"], "the stage order would have put it first: not after a bake"
+    assert same(bu, by_hand, bu.snapshot(s.base)) == [] and s.base != s.original
+    s.entries[0].enabled = False
+    assert same(bu, by_hand, bu.snapshot(obj.animation_data.action)) == []
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(obj.animation_data.action)) == []
+
+
+# -- files of the release before the stack -------------------------------------------------------------------------
+def test_a_file_from_before_the_stack_keeps_its_edits_and_its_original(ext, bu, blender, st, tmp_path):
+    obj, before = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    act = obj.animation_data.action
+    act.aesthetic_stack.stacks.clear()  # what the release before the stack stored: ID properties only
+    assert "aesthetic_originals" in act and "aesthetic_structure" in act
+    old = bu.snapshot(act)
+    path = tmp_path / "old.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))
+    blender.ops.wm.open_mainfile(filepath=str(path))
+    obj = blender.data.objects["Rig"]
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    s = stack(obj)
+    assert s.original == blender.data.actions["Wave [original]"]
+    assert s.base.name == "Wave [before the stack]" and same(bu, old, bu.snapshot(s.base)) == []
+    s.entries[0].enabled = False
+    assert same(bu, old, bu.snapshot(obj.animation_data.action)) == [], "the old edits stay, baked, under the stack"
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(obj.animation_data.action)) == []
