@@ -6,6 +6,9 @@
 - a whole operator call per edit (read, edit, write, original kept) vs `graph.scale_average`, on the 48,000-key
   action, the 2 M-key action and the dance take: at most 3x;
 - tension (no key changes) vs a raw `foreach_get` of every key's `co`: at most 1.5x;
+- issue 10's edit stack: a three-entry stack (amplitude, reach extent, succession) on the 48,000-key action, the
+  recompute after its first entry's factor changes (every entry runs again, from the original) vs
+  `graph.scale_average`: at most 3x;
 - peak memory of a 2 M-key amplitude edit in a fresh process: the growth of VmHWM over the resident size just before
   the edit, vs the growth building the action caused: at most 2.5x.
 
@@ -33,6 +36,9 @@ OPERATOR_EDITS = (("succession", dict(offset=0.1)), ("amplitude", dict(factor=1.
                   ("extent", dict(method='SHOULDER', factor=0.7)), ("extent", dict(method='REACH', factor=0.8)),
                   ("tension", dict(value=0.8)))
 
+STACK_EDITS = (("amplitude", dict(factor=1.3)), ("extent", dict(method='REACH', factor=0.8)),
+               ("succession", dict(offset=0.1)))
+
 
 def _label(edit: str, props: dict) -> str:
     return f"{edit} {props['method'].lower()}" if "method" in props else edit
@@ -55,6 +61,24 @@ def _operator(bpy, obj, edit: str, props: dict) -> None:
         result = getattr(bpy.ops.aesthetic, edit)(only_selected=False, **props)
     if result != {'FINISHED'}:
         raise RuntimeError(f"aesthetic.{edit} returned {result}")
+
+
+def _stack_reedit(bpy, obj, rig, source) -> list[float]:
+    """Build the three-entry stack with the operators, then time two changes of its first entry's factor (each
+    recomputes the whole stack from the original, as the panel's slider does)."""
+    rig.fresh_copy(obj, source)
+    for edit, props in STACK_EDITS:
+        _operator(bpy, obj, edit, props)
+    ad = obj.animation_data
+    stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+    if len(stack.entries) != 3:
+        raise RuntimeError(f"the stack has {len(stack.entries)} entries, not 3")
+    bpy.context.view_layer.objects.active = obj
+    group = stack.entries[0].amplitude
+    times = [_timed(lambda: setattr(group, "factor", 1.6)), _timed(lambda: setattr(group, "factor", 1.3))]
+    if stack.message:
+        raise RuntimeError(f"the stack did not recompute: {stack.message}")
+    return times
 
 
 def _raw_get_co(fcurves) -> None:
@@ -96,6 +120,10 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                     add(f"live {_label(edit, first)}", _timed(lambda: session.update(**second)))
                     add(f"live {_label(edit, first)}", _timed(lambda: session.update(**first)))
                     session.cancel()
+                    add("scale_average", _scale_average(editor, rig, obj, source))
+                if name == "48k" and hasattr(source, "aesthetic_stack"):  # (an older commit has no edit stack)
+                    for seconds in _stack_reedit(bpy, obj, rig, source):
+                        add("stack re-edit", seconds)
                     add("scale_average", _scale_average(editor, rig, obj, source))
             if rep < op_reps:
                 for edit, props in OPERATOR_EDITS:
@@ -182,6 +210,9 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
             if case in cases:
                 row(f"{name} ({keys}): LiveEdit.update {_label(edit, first)} vs scale_average", cases[case],
                     cases["scale_average"], 2.0, old_cases.get(case))
+        if "stack re-edit" in cases:
+            row(f"{name}: stack re-edit (3 entries, the first changed) vs scale_average", cases["stack re-edit"],
+                cases["scale_average"], 3.0, old_cases.get("stack re-edit"))
         for edit, props in OPERATOR_EDITS:
             case = f"operator {_label(edit, props)}"
             row(f"{name}: operator {_label(edit, props)} vs scale_average", cases[case], cases["scale_average"],

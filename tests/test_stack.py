@@ -10,6 +10,7 @@ import importlib
 
 import pytest
 
+from test_edits_blender import rigify, rigify_file  # noqa: F401  (the module's generated Rigify rig)
 from test_keeping_work import hand_edit
 from test_operators import call, keyed
 
@@ -31,10 +32,10 @@ def stack(obj):
     return next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
 
 
-def op(bpy, name, obj, *args, **props):
+def op(bpy, idname, obj, *args, **props):
     bpy.context.view_layer.objects.active = obj
     with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
-        return getattr(bpy.ops.aesthetic, name)(*args, **props)
+        return getattr(bpy.ops.aesthetic, idname)(*args, **props)
 
 
 def fresh(bu, name="Rig"):
@@ -352,3 +353,187 @@ def test_a_file_from_before_the_stack_keeps_its_edits_and_its_original(ext, bu, 
     assert same(bu, old, bu.snapshot(obj.animation_data.action)) == [], "the old edits stay, baked, under the stack"
     assert op(blender, "restore_original", obj) == {"FINISHED"}
     assert same(bu, before, bu.snapshot(obj.animation_data.action)) == []
+
+
+# -- presets -------------------------------------------------------------------------------------------------------
+@pytest.fixture
+def presets(ext):
+    ops = importlib.import_module(ext.__name__ + ".operators.stack_ops")
+    yield ops
+    for path in ops.preset_folder().glob("*.json"):
+        path.unlink()
+
+
+def test_presets_round_trip_to_disk(ext, bu, blender, st, presets):
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, ["spine", "forearm.L"], factor=1.5, target="Wave_0") == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2, direction='REVERSE') == {"FINISHED"}
+    stack(obj).entries[1].enabled = False
+    assert op(blender, "stack_preset_save", obj, name="Shy Bob", with_bones=True) == {"FINISHED"}
+    path = presets.preset_folder() / "Shy Bob.json"
+    assert path.is_file() and presets.preset_names() == ["Shy Bob"]
+    assert str(path).startswith(blender.utils.extension_path_user(ext.__name__)), "in the extension's user folder"
+    entries = ext.aesthetic_edits.script.loads(path.read_text(), st.vocabulary())
+    assert [(e.edit, e.target, e.bones, e.enabled) for e in entries] == [
+        ("amplitude", "0", ["forearm.L", "spine"], True), ("succession", "", None, False)]
+    assert entries[0].properties["factor"] == pytest.approx(1.5) and entries[1].properties["direction"] == 'REVERSE'
+    with pytest.raises(RuntimeError, match="exists already"):
+        op(blender, "stack_preset_save", obj, name="Shy Bob")
+    for bad in ("../up", "a/b", "", " lead", "c:\\x"):
+        with pytest.raises(RuntimeError, match="no path separators"):
+            op(blender, "stack_preset_save", obj, name=bad)
+    assert op(blender, "stack_preset_save", obj, name="No Bones", with_bones=False) == {"FINISHED"}
+    assert json_edits(presets, "No Bones")[0]["bones"] is None
+    assert op(blender, "stack_preset_delete", obj, name="Shy Bob") == {"FINISHED"}
+    assert presets.preset_names() == ["No Bones"]
+
+
+def json_edits(presets, name):
+    import json
+
+    return json.loads((presets.preset_folder() / f"{name}.json").read_text())["edits"]
+
+
+def test_a_preset_maps_bones_by_name_and_says_what_is_missing(ext, bu, blender, st, presets, capfd):
+    path = presets.preset_folder() / "Arms.json"
+    script = ext.aesthetic_edits.script
+    path.write_text(script.dumps([script.ScriptEntry("amplitude", "", ["spine", "Tail"], True, {"factor": 1.5}),
+                                  script.ScriptEntry("succession", "", ["Tail"], True, {"offset": 0.2})]))
+    a, _ = fresh(bu, "A")
+    b, _ = fresh(bu, "B")
+    capfd.readouterr()
+    assert op(blender, "stack_preset_apply", a, name="Arms") == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "no bones Tail on 'A', edited the other 1" in out and "succession skipped: none of its bones" in out
+    assert [e.edit for e in stack(a).entries] == ["amplitude"] and st.bones_of(stack(a).entries[0]) == {"spine"}
+    assert call(blender, "amplitude", b, ["spine"], factor=1.5) == {"FINISHED"}
+    assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+    path.write_text('{"format": "aesthetic-edits-script", "version": 9, "edits": []}')
+    with pytest.raises(RuntimeError, match="version 9 is not supported"):
+        op(blender, "stack_preset_apply", a, name="Arms")
+    with pytest.raises(RuntimeError, match="No preset named 'Nope'"):
+        op(blender, "stack_preset_apply", a, name="Nope")
+
+
+def _preset_from(blender, obj, name, with_bones=False):
+    assert op(blender, "stack_preset_save", obj, name=name, with_bones=with_bones) == {"FINISHED"}
+
+
+def test_a_preset_applies_to_a_rigify_rig(ext, bu, blender, st, presets, rigify):
+    from test_edits_blender import RIGIFY_FRAMES, RIGIFY_POSES, key_controls
+
+    source, _ = fresh(bu, "Source")
+    assert call(blender, "amplitude", source, only_selected=False, factor=1.4) == {"FINISHED"}
+    assert call(blender, "succession", source, only_selected=False, offset=0.1) == {"FINISHED"}
+    _preset_from(blender, source, "Style")
+    rig = rigify
+    blender.context.view_layer.objects.active = rig
+    bu.new_action(rig, "Gesture")
+    key_controls(bu, rig, RIGIFY_POSES, RIGIFY_FRAMES)
+    before = bu.snapshot(rig.animation_data.action)
+    assert op(blender, "stack_preset_apply", rig, name="Style") == {"FINISHED"}
+    styled = bu.snapshot(rig.animation_data.action)
+    assert [e.edit for e in stack(rig).entries] == ["amplitude", "succession"] and same(bu, before, styled) != []
+    assert op(blender, "restore_original", rig) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(rig.animation_data.action)) == []
+    assert call(blender, "amplitude", rig, only_selected=False, factor=1.4) == {"FINISHED"}
+    assert call(blender, "succession", rig, only_selected=False, offset=0.1) == {"FINISHED"}
+    assert same(bu, styled, bu.snapshot(rig.animation_data.action)) == []
+
+
+def test_a_preset_from_one_bvh_take_applies_to_another(ext, bu, blender, st, presets):
+    import rigs
+
+    first = rigs.import_bvh("bandai_bye_normal_001.bvh")
+    arm = [b.name for b in first.pose.bones if "Arm" in b.name or "Shoulder" in b.name][:4]
+    assert arm, [b.name for b in first.pose.bones]
+    assert call(blender, "amplitude", first, arm, factor=1.3) == {"FINISHED"}
+    assert call(blender, "succession", first, only_selected=False, offset=0.05) == {"FINISHED"}
+    _preset_from(blender, first, "Bye Style", with_bones=True)
+    second = rigs.import_bvh("bandai_bow_normal_001.bvh")
+    before = bu.snapshot(second.animation_data.action)
+    assert op(blender, "stack_preset_apply", second, name="Bye Style") == {"FINISHED"}
+    assert st.bones_of(stack(second).entries[0]) == set(arm)
+    styled = bu.snapshot(second.animation_data.action)
+    assert op(blender, "restore_original", second) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(second.animation_data.action)) == []
+    assert call(blender, "amplitude", second, arm, factor=1.3) == {"FINISHED"}
+    assert call(blender, "succession", second, only_selected=False, offset=0.05) == {"FINISHED"}
+    assert same(bu, styled, bu.snapshot(second.animation_data.action)) == []
+
+
+# -- polls -------------------------------------------------------------------------------------------------------
+STACK_OPS = ("stack_add", "stack_remove", "stack_move", "stack_duplicate", "stack_apply", "stack_resolve",
+             "stack_preset_save", "stack_preset_apply", "restore_original")
+
+
+def polls(blender, obj):
+    with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=[]):
+        return {name: getattr(blender.ops.aesthetic, name).poll() for name in STACK_OPS}
+
+
+def test_every_stack_button_polls_sensibly(ext, bu, blender, st, tmp_path):
+    assert not any(polls(blender, None).values()), "no armature"
+    bare = bu.make_rig("Bare")
+    assert not any(polls(blender, bare).values()), "no action"
+    obj, _ = fresh(bu)
+    unedited = polls(blender, obj)
+    assert {n for n, ok in unedited.items() if ok} == {"stack_add", "stack_preset_apply"}, unedited
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert all(polls(blender, obj).values())
+    collection = blender.data.collections.new("Char")
+    blender.context.scene.collection.children.link(collection)
+    collection.objects.link(obj)
+    path = tmp_path / "library.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))
+    blender.ops.wm.read_homefile(use_empty=True)
+    with blender.data.libraries.load(str(path), link=True) as (src, dst):
+        dst.actions = ["Wave"]
+    rig = bu.make_rig("Local")
+    rig.animation_data_create()
+    rig.animation_data.action = dst.actions[0]
+    rig.animation_data.action_slot = dst.actions[0].slots[0]
+    assert dst.actions[0].library is not None and len(dst.actions[0].aesthetic_stack.stacks) == 1
+    linked = polls(blender, rig)
+    assert not any(v for n, v in linked.items() if n != "restore_original"), linked
+
+
+# -- the panel -----------------------------------------------------------------------------------------------------
+class Layout:
+    """A stand-in for a UILayout that records what is drawn."""
+
+    def __init__(self, log):
+        self.__dict__["log"] = log
+
+    def __getattr__(self, name):
+        def draw(*args, **kw):
+            self.log.append((name, args, kw))
+            return Layout(self.log)
+        return draw
+
+    def __setattr__(self, name, value):
+        self.log.append(("set", name, value))
+
+
+def test_the_panel_draws_the_stack_its_sliders_and_the_hand_edit_warning(ext, bu, blender, st):
+    ui = importlib.import_module(ext.__name__ + ".panels.stack_ui")
+    obj, _ = fresh(bu)
+    blender.context.view_layer.objects.active = obj
+    log = []
+    ui.draw_stack(Layout(log), blender.context, obj.animation_data.action)
+    assert any(kw.get("text", "").startswith("No edits recorded") for _, _, kw in log if isinstance(kw, dict))
+    assert call(blender, "extent", obj, only_selected=False, method='REACH', factor=0.8) == {"FINISHED"}
+    log.clear()
+    with blender.context.temp_override(object=obj, active_object=obj):
+        ui.draw_stack(Layout(log), blender.context, obj.animation_data.action)
+    props = [args[1] for name, args, _ in log if name == "prop"]
+    assert props == st.parameter_names("extent") and "method" in props and "factor" in props
+    assert ("template_list", ("AESTHETIC_UL_stack", "", stack(obj), "entries", stack(obj), "active")) in \
+        [(n, a) for n, a, _ in log]
+    assert not any(a and a[0] == "aesthetic.stack_resolve" for n, a, _ in log if n == "operator")
+    hand_edit(bu, obj)
+    log.clear()
+    with blender.context.temp_override(object=obj, active_object=obj):
+        ui.draw_stack(Layout(log), blender.context, obj.animation_data.action)
+    assert [kw["text"] for n, a, kw in log if n == "operator" and a[0] == "aesthetic.stack_resolve"] == [
+        "Keep My Edits as the New Original", "Apply the Stack and Keep Editing"]
