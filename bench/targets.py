@@ -7,8 +7,8 @@
   action, the 2 M-key action and the dance take: at most 3x;
 - tension (no key changes) vs a raw `foreach_get` of every key's `co`: at most 1.5x;
 - issue 10's edit stack: a three-entry stack (amplitude, reach extent, succession) on the 48,000-key action, the
-  recompute after its first entry's factor changes (every entry runs again, from the original) vs
-  `graph.scale_average`: at most 3x;
+  recompute after its first entry's factor changes (every entry runs again, from the original), and after its last
+  (active) entry's offset changes (the keys before it are kept), vs `graph.scale_average`: at most 3x;
 - peak memory of a 2 M-key amplitude edit in a fresh process: the growth of VmHWM over the resident size just before
   the edit, vs the growth building the action caused: at most 2.5x.
 
@@ -63,9 +63,10 @@ def _operator(bpy, obj, edit: str, props: dict) -> None:
         raise RuntimeError(f"aesthetic.{edit} returned {result}")
 
 
-def _stack_reedit(bpy, obj, rig, source) -> list[float]:
-    """Build the three-entry stack with the operators, then time two changes of its first entry's factor (each
-    recomputes the whole stack from the original, as the panel's slider does)."""
+def _stack_reedit(bpy, obj, rig, source) -> tuple[list[float], list[float]]:
+    """Build the three-entry stack with the operators, then time three changes of its first entry's factor (each
+    runs every entry again from the original) and three of its last entry's offset with that entry active (the
+    panel's slider: the keys before it are kept), as the panel's sliders set them."""
     rig.fresh_copy(obj, source)
     for edit, props in STACK_EDITS:
         _operator(bpy, obj, edit, props)
@@ -74,11 +75,15 @@ def _stack_reedit(bpy, obj, rig, source) -> list[float]:
     if len(stack.entries) != 3:
         raise RuntimeError(f"the stack has {len(stack.entries)} entries, not 3")
     bpy.context.view_layer.objects.active = obj
+    stack.active = 0
     group = stack.entries[0].amplitude
-    times = [_timed(lambda: setattr(group, "factor", 1.6)), _timed(lambda: setattr(group, "factor", 1.3))]
+    first = [_timed(lambda: setattr(group, "factor", v)) for v in (1.6, 1.3, 1.6)]
+    stack.active = 2
+    group = stack.entries[2].succession
+    last = [_timed(lambda: setattr(group, "offset", v)) for v in (0.15, 0.1, 0.15)]
     if stack.message:
         raise RuntimeError(f"the stack did not recompute: {stack.message}")
-    return times
+    return first, last
 
 
 def _raw_get_co(fcurves) -> None:
@@ -122,8 +127,11 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                     session.cancel()
                     add("scale_average", _scale_average(editor, rig, obj, source))
                 if name == "48k" and hasattr(source, "aesthetic_stack"):  # (an older commit has no edit stack)
-                    for seconds in _stack_reedit(bpy, obj, rig, source):
-                        add("stack re-edit", seconds)
+                    first, last = _stack_reedit(bpy, obj, rig, source)
+                    for seconds in first:
+                        add("stack re-edit first", seconds)
+                    for seconds in last:
+                        add("stack re-edit last", seconds)
                     add("scale_average", _scale_average(editor, rig, obj, source))
             if rep < op_reps:
                 for edit, props in OPERATOR_EDITS:
@@ -210,9 +218,11 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
             if case in cases:
                 row(f"{name} ({keys}): LiveEdit.update {_label(edit, first)} vs scale_average", cases[case],
                     cases["scale_average"], 2.0, old_cases.get(case))
-        if "stack re-edit" in cases:
-            row(f"{name}: stack re-edit (3 entries, the first changed) vs scale_average", cases["stack re-edit"],
-                cases["scale_average"], 3.0, old_cases.get("stack re-edit"))
+        for which in ("first", "last"):
+            case = f"stack re-edit {which}"
+            if case in cases:
+                row(f"{name}: stack of 3, its {which} entry re-edited vs scale_average", cases[case],
+                    cases["scale_average"], 3.0, old_cases.get(case))
         for edit, props in OPERATOR_EDITS:
             case = f"operator {_label(edit, props)}"
             row(f"{name}: operator {_label(edit, props)} vs scale_average", cases[case], cases["scale_average"],

@@ -27,7 +27,7 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty,
                        StringProperty)
 
-from ..aesthetic_edits import script
+from ..aesthetic_edits import memo, script
 from . import edit_ops
 from . import fcurve_adapter as fa
 from . import originals
@@ -403,6 +403,39 @@ def quiet():
 
 
 # -- recompute ---------------------------------------------------------------------------------------------------
+# The re-edit session: what dragging one entry's slider reuses between recomputes. The engine's memo (derived
+# results keyed by the content of their inputs, so a result is reused only when every input is the same to the bit)
+# and the keys as they were before the active entry ran, with the signatures of the entries above it; they are used
+# only when the keys are the stack's own last result (its fingerprint) and nothing above the active entry changed.
+_reedit: dict = {"key": None}
+
+
+def _signature(entry) -> tuple:
+    return (entry.edit, entry.enabled, entry.all_bones, entry.bones, tuple(sorted(values_of(entry).items())))
+
+
+def _state(action, cb, slot) -> tuple:
+    curves = {(fc.data_path, fc.array_index): fa.curve_keys(fc) for fc in cb.fcurves}
+    return curves, fa.tension_entries(action, slot), fa.read_structure(action, slot)
+
+
+def _put_state(action, cb, slot, state) -> bool:
+    curves, tension, structure = state
+    present = {(fc.data_path, fc.array_index): fc for fc in cb.fcurves}
+    if set(present) != set(curves):
+        return False
+    for key, fc in present.items():
+        fa.set_curve_keys(fc, curves[key])
+    fa.set_tension_entries(action, slot, tension)
+    fa.write_structure(action, structure, slot)
+    return True
+
+
+def forget_reedit() -> None:
+    _reedit.clear()
+    _reedit["key"] = None
+
+
 def recompute(obj, check: bool = True) -> list[str]:
     """Put the base's keys back and run the enabled entries in order; returns the notes. Raises HandEdited (keys
     changed by hand since the stack last ran, with `check`), fa.MappingError or ValueError; then the keys are as
@@ -419,33 +452,42 @@ def recompute(obj, check: bool = True) -> list[str]:
     if source is None:
         raise fa.MappingError(f"The edit stack's base keys of '{action.name}' are missing (the action "
                               f"'{stack.base.name if stack.base else '?'}' was deleted or has no such slot)")
-    before = originals.plain_copy(action, "aesthetic stack: before recompute")
-    props = {name: action.get(name) for name in (fa.TENSION_PROP, fa.STRUCTURE_PROP)}
-    props = {k: (v.to_dict() if hasattr(v, "to_dict") else v) for k, v in props.items()}
-    notes = []
+    key = (action.name, slot.handle, stack.base.name, stack.base.session_uid)
+    if _reedit.get("key") != key:
+        forget_reedit()
+        _reedit.update(key=key, memo={}, at=0, signatures=(), state=None, notes=[], fingerprint="")
+    r = _reedit
+    signatures = [_signature(e) for e in stack.entries]
+    before = _state(action, cb, slot)  # to put back if an entry fails
+    notes, start = [], 0
     try:
-        fa.copy_channelbag(source, cb)
-        fa.set_tension_entries(action, slot, fa.tension_entries(stack.base, slot))
-        fa.write_structure(action, fa.read_structure(stack.base, slot), slot)
-        for entry in stack.entries:
-            if not entry.enabled:
-                continue
-            settings = _Settings(values_of(entry))
-            edit = EDITS[entry.edit].make_edit(settings)
-            pending = prepare(obj, [edit], edit_ops.edit_options(settings, bones_of(entry)))
-            notes += pending.commit(keep=False).notes
+        if check and r["state"] is not None and r["fingerprint"] == stack.fingerprint and \
+                0 < r["at"] < len(signatures) and tuple(signatures[:r["at"]]) == r["signatures"] and \
+                _put_state(action, cb, slot, r["state"]):
+            start, notes = r["at"], list(r["notes"])
+        else:
+            r["state"] = None
+            fa.copy_channelbag(source, cb)
+            fa.set_tension_entries(action, slot, fa.tension_entries(stack.base, slot))
+            fa.write_structure(action, fa.read_structure(stack.base, slot), slot)
+        with memo.session(r["memo"]):
+            for i in range(start, len(stack.entries)):
+                entry = stack.entries[i]
+                if i == stack.active and i > 0 and i != start:  # the entry a slider drags: keep what is above it
+                    r.update(at=i, signatures=tuple(signatures[:i]), state=_state(action, cb, slot),
+                             notes=list(notes))
+                if not entry.enabled:
+                    continue
+                settings = _Settings(values_of(entry))
+                edit = EDITS[entry.edit].make_edit(settings)
+                pending = prepare(obj, [edit], edit_ops.edit_options(settings, bones_of(entry)))
+                notes += pending.commit(keep=False).notes
     except (fa.MappingError, ValueError, KeyError):
-        fa.copy_channelbag(fa.channelbag_for_slot(before, slot), cb)
-        for name, value in props.items():
-            if value is None:
-                if name in action:
-                    del action[name]
-            else:
-                action[name] = value
+        _put_state(action, cb, slot, before) or fa.copy_channelbag(source, cb)
+        forget_reedit()
         raise
-    finally:
-        bpy.data.actions.remove(before)
     _record_keys(obj, stack)
+    r["fingerprint"] = stack.fingerprint
     stack.message = ""
     obj.update_tag(refresh={'OBJECT'})
     return notes

@@ -537,3 +537,33 @@ def test_the_panel_draws_the_stack_its_sliders_and_the_hand_edit_warning(ext, bu
         ui.draw_stack(Layout(log), blender.context, obj.animation_data.action)
     assert [kw["text"] for n, a, kw in log if n == "operator" and a[0] == "aesthetic.stack_resolve"] == [
         "Keep My Edits as the New Original", "Apply the Stack and Keep Editing"]
+
+
+def test_dragging_the_active_entry_reuses_the_keys_above_it_to_the_bit(ext, bu, blender, st, monkeypatch):
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert call(blender, "extent", obj, only_selected=False, method='REACH', factor=0.8) == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offset=0.1) == {"FINISHED"}
+    blender.context.view_layer.objects.active = obj
+    s = stack(obj)
+    s.active = 2
+    act = obj.animation_data.action
+    fa = ext.operators.fcurve_adapter
+    runs = []
+    real = fa.copy_channelbag
+    monkeypatch.setattr(fa, "copy_channelbag", lambda *a: runs.append(1) or real(*a))
+    for offset in (0.3, 0.05, 0.2):  # the first change keeps the keys above the active entry, the others reuse them
+        s.entries[2].succession.offset = offset
+    assert st._reedit["at"] == 2 and len(runs) == 1, "only the first drag ran the stack from its base"
+    monkeypatch.undo()
+    dragged = bu.snapshot(act)
+    st.forget_reedit()
+    s.entries[2].enabled = False
+    s.entries[2].enabled = True  # a full run from the original
+    assert same(bu, dragged, bu.snapshot(act)) == []
+    s.entries[0].amplitude.factor = 0.7  # above the kept keys: everything runs again
+    b, _ = fresh(bu, "B")
+    for edit, props in (("amplitude", dict(factor=0.7)), ("extent", dict(method='REACH', factor=0.8)),
+                        ("succession", dict(offset=0.2))):
+        assert call(blender, edit, b, only_selected=False, **props) == {"FINISHED"}
+    assert same(bu, bu.snapshot(act), bu.snapshot(b.animation_data.action)) == []
