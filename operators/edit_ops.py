@@ -172,6 +172,14 @@ class _AestheticEdit:
         return {'FINISHED'}
 
 
+def _linked(rig) -> str | None:
+    """Why the rig's action cannot be written (linked from a library), or None."""
+    action = rig.animation_data.action if rig.animation_data is not None else None
+    if action is not None and (action.library is not None or not action.is_editable):
+        return f"Action '{action.name}' is linked from a library and read-only; make it local first"
+    return None
+
+
 def message_of(error: Exception) -> str:
     """The error's message as written: a KeyError's str() adds quotes around it, other errors keep their own."""
     text = error.args[0] if isinstance(error, KeyError) and error.args else str(error)
@@ -338,7 +346,8 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
             return False
         from . import stack as edit_stack
 
-        reasons = [None if edit_stack.inherited_original(rig) else originals.nothing_to_restore(rig) for rig in rigs]
+        reasons = [_linked(rig) or (None if edit_stack.inherited_original(rig) else originals.nothing_to_restore(rig))
+                   for rig in rigs]
         if any(reason is None for reason in reasons):
             return True
         cls.poll_message_set(reasons[0] if len(rigs) == 1 else

@@ -131,11 +131,21 @@ class AESTHETIC_PG_stacks(bpy.types.PropertyGroup):
 classes = (*PARAMETER_GROUPS.values(), AESTHETIC_PG_stack_entry, AESTHETIC_PG_stack, AESTHETIC_PG_stacks)
 
 
+@bpy.app.handlers.persistent
+def _let_go(*_args) -> None:
+    """Another file: what the re-edit session kept (the memo, the keys above the active entry) goes."""
+    forget_reedit()
+
+
 def register_properties() -> None:
     bpy.types.Action.aesthetic_stack = PointerProperty(type=AESTHETIC_PG_stacks)
+    bpy.app.handlers.load_pre.append(_let_go)
 
 
 def unregister_properties() -> None:
+    if _let_go in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(_let_go)
+    forget_reedit()
     del bpy.types.Action.aesthetic_stack
 
 
@@ -502,6 +512,7 @@ def apply(obj) -> str:
         raise fa.MappingError(f"Action '{action.name}' has no edit stack to apply")
     n = len(stack.entries)
     hand = hand_edited(obj, stack)
+    forget_reedit()
     if stack.base is not None and stack.base != stack.original and BASE_OF in stack.base:
         del stack.base[BASE_OF]  # baked keys from before the stack: kept as a plain fake-user action
     _remove(action, stack)

@@ -495,7 +495,7 @@ def test_every_stack_button_polls_sensibly(ext, bu, blender, st, tmp_path):
     rig.animation_data.action_slot = dst.actions[0].slots[0]
     assert dst.actions[0].library is not None and len(dst.actions[0].aesthetic_stack.stacks) == 1
     linked = polls(blender, rig)
-    assert not any(v for n, v in linked.items() if n != "restore_original"), linked
+    assert not any(linked.values()), linked
 
 
 # -- the panel -----------------------------------------------------------------------------------------------------
