@@ -121,6 +121,7 @@ class AESTHETIC_PG_stack(bpy.types.PropertyGroup):
     fingerprint: StringProperty(name="Fingerprint", description="Digest of the keys the stack last produced")
     user_ordered: BoolProperty(name="User Ordered", default=False)
     message: StringProperty(name="Message", description="Why the last change could not be recomputed")
+    labelled: StringProperty(name="Labelled", description="The action's name the entries' targets start with")
 
 
 class AESTHETIC_PG_stacks(bpy.types.PropertyGroup):
@@ -269,6 +270,7 @@ def _start(obj, base_copy=None):
     original = originals.keep_now(action, slot)
     stack = action.aesthetic_stack.stacks.add()
     stack.slot_handle = slot.handle
+    stack.labelled = action.name
     stack.original = original
     stack.base = base_copy if base_copy is not None else original
     _mark_base(action, stack.base)
@@ -441,6 +443,19 @@ def _put_state(action, cb, slot, state) -> bool:
     return True
 
 
+def _follow_rename(action, stack) -> None:
+    """Targets are labels that start with the action's name: after the action is renamed they follow it."""
+    old = stack.labelled
+    if old and old != action.name:
+        with quiet():
+            for entry in stack.entries:
+                group = getattr(entry, entry.edit)
+                relative = script.relative_target(group.target, old)
+                if relative != group.target or group.target == old:
+                    group.target = script.absolute_target(relative, action.name) if relative else ""
+    stack.labelled = action.name
+
+
 def forget_reedit() -> None:
     _reedit.clear()
     _reedit["key"] = None
@@ -462,6 +477,7 @@ def recompute(obj, check: bool = True) -> list[str]:
     if source is None:
         raise fa.MappingError(f"The edit stack's base keys of '{action.name}' are missing (the action "
                               f"'{stack.base.name if stack.base else '?'}' was deleted or has no such slot)")
+    _follow_rename(action, stack)
     key = (action.name, slot.handle, stack.base.name, stack.base.session_uid)
     if _reedit.get("key") != key:
         forget_reedit()

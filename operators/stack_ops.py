@@ -68,7 +68,10 @@ class _StackOperator:
     def run(self, context, change, rollback=None, done: str = ""):
         """Change the stack, recompute; on failure undo the change and report why."""
         obj, action, stack = _stack(context)
-        if stack is not None and edit_stack.hand_edited(obj, stack):
+        if stack is None:
+            self.report({'ERROR'}, f"The edit stack of '{action.name}' lost its original (it was deleted)")
+            return {'CANCELLED'}
+        if edit_stack.hand_edited(obj, stack):
             self.report({'ERROR'}, f"The keys of '{action.name}' were changed by hand since the edit stack last ran: "
                                    "keep your edits as the new original, or apply the stack, first")
             return {'CANCELLED'}

@@ -11,7 +11,7 @@ import importlib
 import pytest
 
 from test_edits_blender import rigify, rigify_file  # noqa: F401  (the module's generated Rigify rig)
-from test_keeping_work import hand_edit
+from test_keeping_work import hand_edit, two_slot_rigs
 from test_operators import call, keyed
 
 
@@ -81,6 +81,37 @@ def test_a_stage_out_of_order_recomputes_as_the_operators_in_stage_order(ext, bu
     assert call(blender, "amplitude", b, only_selected=False, factor=1.5) == {"FINISHED"}
     assert call(blender, "succession", b, only_selected=False, offset=0.2) == {"FINISHED"}
     assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+
+
+def test_each_slot_of_one_action_has_its_own_stack(ext, bu, blender, st):
+    obj, other = two_slot_rigs(bu, blender)
+    act = obj.animation_data.action
+    before = bu.snapshot(act)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert call(blender, "succession", other, only_selected=False, offset=0.2) == {"FINISHED"}
+    assert len(act.aesthetic_stack.stacks) == 2
+    assert [e.edit for e in stack(obj).entries] == ["amplitude"] and [e.edit for e in stack(other).entries] == [
+        "succession"]
+    other_edited = {k: v for k, v in bu.snapshot(act).items() if isinstance(k, tuple) and k[0] ==
+                    other.animation_data.action_slot_handle}
+    blender.context.view_layer.objects.active = obj
+    stack(obj).entries[0].enabled = False
+    now = bu.snapshot(act)
+    mine = obj.animation_data.action_slot_handle
+    assert bu.differences({k: v for k, v in before.items() if isinstance(k, tuple) and k[0] == mine},
+                          {k: v for k, v in now.items() if isinstance(k, tuple) and k[0] == mine}) == []
+    assert bu.differences(other_edited, {k: v for k, v in now.items() if isinstance(k, tuple) and k[0] !=
+                                         mine}) == [], "the other slot's keys are left alone"
+
+
+def test_a_multi_rig_edit_records_an_entry_on_each_rig(ext, bu, blender, st):
+    from test_operator_options import call_rigs
+
+    a, b = keyed(bu, "M1"), keyed(bu, "M2")
+    assert call_rigs(blender, "amplitude", a, [(a, ["spine"]), (b, ["upper_arm.L", "forearm.L"])],
+                     factor=1.5) == {"FINISHED"}
+    assert st.bones_of(stack(a).entries[0]) == {"spine"}
+    assert st.bones_of(stack(b).entries[0]) == {"upper_arm.L", "forearm.L"}
 
 
 def test_a_live_edit_confirm_is_recorded_like_the_operator(ext, bu, blender, st):
@@ -567,3 +598,16 @@ def test_dragging_the_active_entry_reuses_the_keys_above_it_to_the_bit(ext, bu, 
                         ("succession", dict(offset=0.2))):
         assert call(blender, edit, b, only_selected=False, **props) == {"FINISHED"}
     assert same(bu, bu.snapshot(act), bu.snapshot(b.animation_data.action)) == []
+
+
+def test_targets_follow_a_renamed_action(ext, bu, blender, st):
+    a, _ = fresh(bu, "A")
+    b, _ = fresh(bu, "B")
+    assert call(blender, "amplitude", a, only_selected=False, factor=1.5, target="Wave_0_1") == {"FINISHED"}
+    a.animation_data.action.name = "Wave take 2"
+    blender.context.view_layer.objects.active = a
+    stack(a).entries[0].amplitude.factor = 1.8
+    assert not stack(a).message and stack(a).entries[0].amplitude.target == "Wave take 2_0_1"
+    b.animation_data.action.name = "Wave"
+    assert call(blender, "amplitude", b, only_selected=False, factor=1.8, target="Wave_0_1") == {"FINISHED"}
+    assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
