@@ -273,6 +273,15 @@ def test_undo_and_redo_keep_the_stack_and_the_keys_together(ext, bu, blender, st
     obj = blender.data.objects["Rig"]
     assert [e.edit for e in stack(obj).entries] == ["amplitude", "succession"]
     assert same(bu, two, bu.snapshot(obj.animation_data.action)) == [] and not st.hand_edited(obj, stack(obj))
+    blender.ops.ed.undo_push(message="two edits")
+    blender.context.view_layer.objects.active = obj
+    stack(obj).entries[0].amplitude.factor = 0.5  # a slider in the panel (its change is one undo step)
+    blender.ops.ed.undo_push(message="slider")
+    assert same(bu, two, bu.snapshot(obj.animation_data.action)) != []
+    blender.ops.ed.undo()
+    obj = blender.data.objects["Rig"]
+    assert stack(obj).entries[0].amplitude.factor == pytest.approx(1.5)
+    assert same(bu, two, bu.snapshot(obj.animation_data.action)) == [] and not st.hand_edited(obj, stack(obj))
 
 
 def test_a_copied_action_gets_its_own_stack_and_original(ext, bu, blender, st):
@@ -326,6 +335,13 @@ def test_keep_my_edits_as_the_new_original_runs_the_stack_on_top(ext, bu, blende
     assert previous.use_fake_user and same(bu, before, bu.snapshot(previous)) == [], "the old original is kept"
     s = stack(obj)
     assert same(bu, by_hand, bu.snapshot(s.original)) == [] and s.base == s.original
+    b = bu.make_rig("B")
+    b.animation_data_create()
+    b.animation_data.action = ext.operators.originals.plain_copy(s.original, "Hand")
+    b.animation_data.action_slot = b.animation_data.action.slots[0]
+    assert call(blender, "amplitude", b, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert same(bu, bu.snapshot(act), bu.snapshot(b.animation_data.action)) == [], "the stack ran on the hand edits"
+    blender.context.view_layer.objects.active = obj
     s.entries[0].enabled = False
     assert same(bu, by_hand, bu.snapshot(act)) == [], "the stack runs on the hand-edited keys"
     s.entries[0].enabled = True
