@@ -202,10 +202,6 @@ def as_script_entry(entry, action_name: str, with_bones: bool) -> script.ScriptE
 
 
 # -- finding the stack -------------------------------------------------------------------------------------------
-def _slot_by_handle(action, handle: int):
-    return next((s for s in action.slots if s.handle == handle), None)
-
-
 def rig_playing(context, action, handle: int):
     """A rig playing this action slot: the active object if it does, else any object that does."""
     def plays(obj):

@@ -122,6 +122,7 @@ def test_a_live_edit_confirm_is_recorded_like_the_operator(ext, bu, blender, st)
     session.confirm(undo_push=False)
     s = stack(obj)
     assert [e.edit for e in s.entries] == ["amplitude"] and s.entries[0].amplitude.factor == pytest.approx(1.7)
+    assert not st.hand_edited(obj, s), "the stack's fingerprint is that of the keys the live edit left"
     cancelled = live.LiveEdit(obj, "succession", offset=0.3, only_selected=False)
     cancelled.cancel()
     assert len(stack(obj).entries) == 1, "a cancelled live edit records nothing"
