@@ -234,6 +234,11 @@ def _remove(action, stack) -> None:
             return
 
 
+def broken(stack) -> bool:
+    """Whether the stack's original or base action was deleted."""
+    return stack.base is None or stack.original is None
+
+
 def _mark_base(action, base) -> None:
     base[BASE_OF] = action
 
@@ -244,8 +249,7 @@ def own_stack(action, slot):
     stack = stack_of(action, slot)
     if stack is None or is_own(action, stack):
         return stack
-    if stack.base is None or stack.original is None:  # the datablocks were deleted: nothing to run on
-        _remove(action, stack)
+    if broken(stack):  # nothing to run on (Apply clears it; the next edit starts a new one)
         return None
     source_base, source_original = stack.base, stack.original
     original = originals.plain_copy(source_original, originals.suffixed(action, slot, "original"))
@@ -264,6 +268,8 @@ def _start(obj, base_copy=None):
     when the keys are the original's, else `base_copy` (the keys before this edit, taken by `Recorder`)."""
     action, slot = obj.animation_data.action, obj.animation_data.action_slot
     original = originals.keep_now(action, slot)
+    for old in [s for s in action.aesthetic_stack.stacks if s.slot_handle == slot.handle]:
+        _remove(action, old)  # a stack whose original was deleted (see `broken`)
     stack = action.aesthetic_stack.stacks.add()
     stack.slot_handle = slot.handle
     stack.labelled = action.name
@@ -336,6 +342,7 @@ class Recorder:
             return []
         action, slot = obj.animation_data.action, obj.animation_data.action_slot
         stack = stack_of(action, slot)
+        stack = None if stack is not None and broken(stack) else stack
         notes = []
         if stack is None and not changed:  # a neutral edit on an action with no stack keeps nothing, as before
             self.discard()
@@ -465,6 +472,9 @@ def recompute(obj, check: bool = True) -> list[str]:
     slot = obj.animation_data.action_slot
     stack = own_stack(action, slot)
     if stack is None:
+        if stack_of(action, slot) is not None:
+            raise fa.MappingError(f"The edit stack's original of '{action.name}' was deleted, so the stack cannot "
+                                  "run: Apply clears it and keeps the keys")
         raise fa.MappingError(f"Action '{action.name}' has no edit stack")
     if check and hand_edited(obj, stack):
         raise HandEdited(f"The keys of '{action.name}' were changed by hand since the edit stack last ran: keep your "
@@ -519,6 +529,13 @@ def recompute(obj, check: bool = True) -> list[str]:
 def apply(obj) -> str:
     """Bake: the keys stay as they are, the stack is cleared (the kept original stays, for Revert)."""
     action, slot = obj.animation_data.action, obj.animation_data.action_slot
+    stack = stack_of(action, slot)
+    if stack is not None and broken(stack):  # its original was deleted
+        _remove(action, stack)
+        _record_keys_plain(obj)
+        action.aesthetic_stack.outcome = (f"Cleared the edit stack of '{action.name}', whose original was deleted: "
+                                          "its keys stay as they are")
+        return action.aesthetic_stack.outcome
     stack = own_stack(action, slot)
     if stack is None:
         raise fa.MappingError(f"Action '{action.name}' has no edit stack to apply")

@@ -41,6 +41,8 @@ def why_not(context, need_stack: bool = True, need_entry: bool = False) -> str |
     stack = edit_stack.stack_of(action, ad.action_slot)
     if stack is None:
         return f"Action '{action.name}' has no edit stack yet: run an edit first"
+    if need_entry and edit_stack.broken(stack):
+        return f"The edit stack's original of '{action.name}' was deleted: Apply clears the stack, keeping the keys"
     if need_entry and not 0 <= stack.active < len(stack.entries):
         return "Pick an entry in the stack first"
     return None

@@ -67,7 +67,9 @@ def draw_stack(layout, context, action) -> None:
         box.operator_menu_enum("aesthetic.stack_add", "edit", text="Add Edit", icon='ADD')
         _presets_row(box)
         return
-    if not edit_stack.is_own(action, stack):
+    if edit_stack.broken(stack):
+        box.label(text="The stack's original was deleted: Apply keeps the keys as they are", icon='ERROR')
+    elif not edit_stack.is_own(action, stack):
         box.label(text="A copied action: its stack takes its own original at its first change", icon='DUPLICATE')
     if stack.base is not None and stack.base != stack.original:
         box.label(text="Baked edits (before the stack)", icon='LOCKED')

@@ -628,3 +628,22 @@ def test_targets_follow_a_renamed_action(ext, bu, blender, st):
     b.animation_data.action.name = "Wave"
     assert call(blender, "amplitude", b, only_selected=False, factor=1.8, target="Wave_0_1") == {"FINISHED"}
     assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
+
+
+def test_a_deleted_original_leaves_the_keys_and_apply_clears_the_stack(ext, bu, blender, st):
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    edited = bu.snapshot(obj.animation_data.action)
+    blender.data.actions.remove(blender.data.actions["Wave [original]"])
+    assert stack(obj).base is None
+    blender.context.view_layer.objects.active = obj
+    stack(obj).entries[0].amplitude.factor = 0.5
+    assert "original of 'Wave' was deleted" in stack(obj).message
+    assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
+    with pytest.raises(RuntimeError, match="original of 'Wave' was deleted"):
+        op(blender, "stack_remove", obj)
+    assert op(blender, "stack_apply", obj) == {"FINISHED"}
+    assert len(obj.animation_data.action.aesthetic_stack.stacks) == 0
+    assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    assert len(obj.animation_data.action.aesthetic_stack.stacks) == 1 and not st.broken(stack(obj))
