@@ -348,6 +348,8 @@ class Recorder:
             self.discard()
             return []
         hand = getattr(mapping, "kept_hand_edits", None) if stack is not None else None
+        if stack is not None and hand is None and not changed and hand_edited(obj, stack):
+            hand = originals.keep_copy(action, slot, "hand edits")  # a neutral edit kept no original to tell
         if stack is None:
             stack = _start(obj, self.base_copy)
         elif hand is not None:

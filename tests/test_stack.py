@@ -647,3 +647,17 @@ def test_a_deleted_original_leaves_the_keys_and_apply_clears_the_stack(ext, bu, 
     assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
     assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
     assert len(obj.animation_data.action.aesthetic_stack.stacks) == 1 and not st.broken(stack(obj))
+
+
+def test_a_neutral_edit_after_hand_edits_does_not_absorb_them(ext, bu, blender, st):
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    hand_edit(bu, obj)
+    by_hand = bu.snapshot(obj.animation_data.action)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.0) == {"FINISHED"}
+    s = stack(obj)
+    assert [e.edit for e in s.entries] == ["succession"] and same(bu, by_hand, bu.snapshot(s.base)) == []
+    blender.context.view_layer.objects.active = obj
+    s.entries[0].succession.offset = 0.2
+    s.entries[0].succession.offset = 0.0
+    assert same(bu, by_hand, bu.snapshot(obj.animation_data.action)) == [], "the hand edits are still there"
