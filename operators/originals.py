@@ -438,10 +438,17 @@ def _release(action, slot, original) -> None:
     if any(e is not None and e.get("action") == original for e in (action.get(ORIGINALS_PROP) or {}).values()):
         return  # the older format's one copy also serves another slot
     users = bpy.data.user_map(subset=[original]).get(original, set())
-    if all(isinstance(u, bpy.types.Action) and _points_to(u, original) for u in users):
+    if all(isinstance(u, bpy.types.Action) and _points_to(u, original) and not _stacked_on(u, original)
+           for u in users):
         bpy.data.actions.remove(original)
     elif OWNER_PROP in original:
         del original[OWNER_PROP]
+
+
+def _stacked_on(action, original) -> bool:
+    """Whether an edit stack of the action (a copy's, inherited: operators/stack.py) still runs on the original."""
+    stacks = getattr(action, "aesthetic_stack", None)
+    return stacks is not None and any(s.original == original or s.base == original for s in stacks.stacks)
 
 
 def _points_to(action, original) -> bool:

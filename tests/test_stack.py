@@ -661,3 +661,17 @@ def test_a_neutral_edit_after_hand_edits_does_not_absorb_them(ext, bu, blender, 
     s.entries[0].succession.offset = 0.2
     s.entries[0].succession.offset = 0.0
     assert same(bu, by_hand, bu.snapshot(obj.animation_data.action)) == [], "the hand edits are still there"
+
+
+def test_a_copy_can_still_revert_after_its_source_reverted(ext, bu, blender, st):
+    a, before = fresh(bu, "A")
+    assert call(blender, "amplitude", a, only_selected=False, factor=1.5) == {"FINISHED"}
+    b = bu.make_rig("B")
+    b.animation_data_create()
+    b.animation_data.action = copy = a.animation_data.action.copy()
+    b.animation_data.action_slot = copy.slots[0]
+    assert op(blender, "restore_original", a) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(a.animation_data.action)) == []
+    assert not st.broken(stack(b)), "the copy's stack still has the original it inherited"
+    assert op(blender, "restore_original", b) == {"FINISHED"}
+    assert same(bu, before, bu.snapshot(copy)) == []
