@@ -22,6 +22,7 @@ import functools
 import json
 import re
 import sys
+import time
 
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, IntProperty, PointerProperty,
@@ -136,17 +137,28 @@ classes = (*PARAMETER_GROUPS.values(), AESTHETIC_PG_stack_entry, AESTHETIC_PG_st
 def _let_go(*_args) -> None:
     """Another file: what the re-edit session kept (the memo, the keys above the active entry) goes."""
     forget_reedit()
+    _seen.clear()
+
+
+@bpy.app.handlers.persistent
+def _actions_changed(_scene, depsgraph) -> None:
+    if depsgraph.id_type_updated('ACTION'):  # keys moved (by hand or by an edit): the panel looks again
+        _seen.clear()
 
 
 def register_properties() -> None:
     bpy.types.Action.aesthetic_stack = PointerProperty(type=AESTHETIC_PG_stacks)
     bpy.app.handlers.load_pre.append(_let_go)
+    bpy.app.handlers.depsgraph_update_post.append(_actions_changed)
 
 
 def unregister_properties() -> None:
-    if _let_go in bpy.app.handlers.load_pre:
-        bpy.app.handlers.load_pre.remove(_let_go)
+    for handlers, fn in ((bpy.app.handlers.load_pre, _let_go),
+                         (bpy.app.handlers.depsgraph_update_post, _actions_changed)):
+        if fn in handlers:
+            handlers.remove(fn)
     forget_reedit()
+    _seen.clear()
     del bpy.types.Action.aesthetic_stack
 
 
@@ -299,6 +311,23 @@ def hand_edited(obj, stack) -> bool:
     if not stack.fingerprint:
         return False
     return fa.fingerprint(fa.channelbag_of(obj)[1]) != stack.fingerprint
+
+
+_seen: dict = {}  # (action name, slot handle) -> (the stack's fingerprint, hand edited?, when): for the panel
+_SEEN_FOR = 0.5  # seconds a look is trusted when no depsgraph update said an action changed
+
+
+def hand_edited_for_panel(obj, stack) -> bool:
+    """`hand_edited` for the panel's redraws (each frame during playback): the keys are fingerprinted again only
+    when an action changed (a depsgraph update), the stack's fingerprint changed, or half a second has passed."""
+    key = (obj.animation_data.action.name, stack.slot_handle)
+    seen = _seen.get(key)
+    now = time.monotonic()
+    if seen is not None and seen[0] == stack.fingerprint and now - seen[2] < _SEEN_FOR:
+        return seen[1]
+    result = hand_edited(obj, stack)
+    _seen[key] = (stack.fingerprint, result, now)
+    return result
 
 
 def _record_keys(obj, stack) -> None:

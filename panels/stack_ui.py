@@ -83,7 +83,7 @@ def draw_stack(layout, context, action) -> None:
     col.operator("aesthetic.stack_move", text="", icon='TRIA_UP').direction = 'UP'
     col.operator("aesthetic.stack_move", text="", icon='TRIA_DOWN').direction = 'DOWN'
     try:
-        hand = edit_stack.hand_edited(obj, stack)
+        hand = edit_stack.hand_edited_for_panel(obj, stack)
     except fa.MappingError:
         hand = False
     if hand:

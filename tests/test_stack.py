@@ -580,11 +580,22 @@ def test_the_panel_draws_the_stack_its_sliders_and_the_hand_edit_warning(ext, bu
         [(n, a) for n, a, _ in log]
     assert not any(a and a[0] == "aesthetic.stack_resolve" for n, a, _ in log if n == "operator")
     hand_edit(bu, obj)
+    blender.context.view_layer.update()  # the depsgraph update tells the panel to look at the keys again
     log.clear()
     with blender.context.temp_override(object=obj, active_object=obj):
         ui.draw_stack(Layout(log), blender.context, obj.animation_data.action)
     assert [kw["text"] for n, a, kw in log if n == "operator" and a[0] == "aesthetic.stack_resolve"] == [
         "Keep My Edits as the New Original", "Apply the Stack and Keep Editing"]
+    fa = ext.operators.fcurve_adapter
+    looks = []
+    real = fa.fingerprint
+    fa.fingerprint = lambda *a, **k: looks.append(1) or real(*a, **k)
+    try:
+        with blender.context.temp_override(object=obj, active_object=obj):  # a redraw (a frame during playback)
+            ui.draw_stack(Layout([]), blender.context, obj.animation_data.action)
+    finally:
+        fa.fingerprint = real
+    assert looks == [], "a redraw with no action changed does not read the keys again"
 
 
 def test_dragging_the_active_entry_reuses_the_keys_above_it_to_the_bit(ext, bu, blender, st, monkeypatch):
