@@ -314,12 +314,13 @@ def hand_edited(obj, stack) -> bool:
 
 
 _seen: dict = {}  # (action name, slot handle) -> (the stack's fingerprint, hand edited?, when): for the panel
-_SEEN_FOR = 0.5  # seconds a look is trusted when no depsgraph update said an action changed
+_SEEN_FOR = 5.0  # seconds a look is trusted when no depsgraph update said an action changed
 
 
 def hand_edited_for_panel(obj, stack) -> bool:
     """`hand_edited` for the panel's redraws (each frame during playback): the keys are fingerprinted again only
-    when an action changed (a depsgraph update), the stack's fingerprint changed, or half a second has passed."""
+    when an action changed (a depsgraph update; a frame change is none), the stack's fingerprint changed, or five
+    seconds have passed."""
     key = (obj.animation_data.action.name, stack.slot_handle)
     seen = _seen.get(key)
     now = time.monotonic()
