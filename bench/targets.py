@@ -7,6 +7,9 @@
 - a whole operator call per edit (read, edit, write, original kept) vs `graph.scale_average`, on the 48,000-key
   action, the 2 M-key action and the dance take: at most 3x;
 - tension (no key changes) vs a raw `foreach_get` of every key's `co`: at most 1.5x;
+- issue 10's edit stack: a three-entry stack (amplitude, reach extent, succession) on the 48,000-key action, the
+  recompute after its first entry's factor changes (every entry runs again, from the original), and after its last
+  (active) entry's offset changes (the keys before it are kept), vs `graph.scale_average`: at most 3x;
 - peak memory of a 2 M-key amplitude edit in a fresh process: the growth of VmHWM over the resident size just before
   the edit, vs the growth building the action caused: at most 2.5x.
 
@@ -33,6 +36,9 @@ LIVE_EDITS = (("amplitude", dict(factor=1.3), dict(factor=1.6)),
 OPERATOR_EDITS = (("succession", dict(offset=0.1)), ("amplitude", dict(factor=1.3)),
                   ("extent", dict(method='SHOULDER', factor=0.7)), ("extent", dict(method='REACH', factor=0.8)),
                   ("tension", dict(value=0.8)))
+
+STACK_EDITS = (("amplitude", dict(factor=1.3)), ("extent", dict(method='REACH', factor=0.8)),
+               ("succession", dict(offset=0.1)))
 
 
 def _label(edit: str, props: dict) -> str:
@@ -63,6 +69,29 @@ class _Move:
 
     def __init__(self, x: float, type: str = "MOUSEMOVE", value: str = "NOTHING") -> None:
         self.type, self.value, self.mouse_x, self.shift, self.ctrl, self.unicode = type, value, x, False, False, ""
+
+
+def _stack_reedit(bpy, obj, rig, source) -> tuple[list[float], list[float]]:
+    """Build the three-entry stack with the operators, then time three changes of its first entry's factor (each
+    runs every entry again from the original) and three of its last entry's offset with that entry active (the
+    panel's slider: the keys before it are kept), as the panel's sliders set them."""
+    rig.fresh_copy(obj, source)
+    for edit, props in STACK_EDITS:
+        _operator(bpy, obj, edit, props)
+    ad = obj.animation_data
+    stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+    if len(stack.entries) != 3:
+        raise RuntimeError(f"the stack has {len(stack.entries)} entries, not 3")
+    bpy.context.view_layer.objects.active = obj
+    stack.active = 0
+    group = stack.entries[0].amplitude
+    first = [_timed(lambda: setattr(group, "factor", v)) for v in (1.6, 1.3, 1.6)]
+    stack.active = 2
+    group = stack.entries[2].succession
+    last = [_timed(lambda: setattr(group, "offset", v)) for v in (0.15, 0.1, 0.15)]
+    if stack.message:
+        raise RuntimeError(f"the stack did not recompute: {stack.message}")
+    return first, last
 
 
 def _raw_get_co(fcurves) -> None:
@@ -116,6 +145,13 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                     for x in (130, 100):
                         add("modal amplitude drag", _timed(lambda: tool.handle(_Move(x))))
                     tool.handle(_Move(0, "ESC", "PRESS"))
+                if name == "48k" and hasattr(source, "aesthetic_stack"):  # (an older commit has no edit stack)
+                    first, last = _stack_reedit(bpy, obj, rig, source)
+                    for seconds in first:
+                        add("stack re-edit first", seconds)
+                    for seconds in last:
+                        add("stack re-edit last", seconds)
+                    add("scale_average", _scale_average(editor, rig, obj, source))
             if rep < op_reps:
                 for edit, props in OPERATOR_EDITS:
                     rig.fresh_copy(obj, source)
@@ -204,6 +240,11 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
         if "modal amplitude drag" in cases:
             row(f"{name}: modal drag step (amplitude) vs scale_average", cases["modal amplitude drag"],
                 cases["scale_average"], 2.0, old_cases.get("modal amplitude drag"))
+        for which in ("first", "last"):
+            case = f"stack re-edit {which}"
+            if case in cases:
+                row(f"{name}: stack of 3, its {which} entry re-edited vs scale_average", cases[case],
+                    cases["scale_average"], 3.0, old_cases.get(case))
         for edit, props in OPERATOR_EDITS:
             case = f"operator {_label(edit, props)}"
             row(f"{name}: operator {_label(edit, props)} vs scale_average", cases[case], cases["scale_average"],

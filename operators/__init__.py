@@ -3,9 +3,9 @@
 
 import bpy
 
-from . import contacts, edit_ops, modal_ops, preferences, profile
+from . import contacts, edit_ops, modal_ops, preferences, profile, stack, stack_ops
 
-_modules = (preferences, edit_ops, contacts, modal_ops)
+_modules = (preferences, profile, edit_ops, contacts, stack, stack_ops, modal_ops)
 
 
 def _classes():
@@ -16,7 +16,9 @@ def _classes():
 def register() -> None:
     for cls in _classes():
         bpy.utils.register_class(cls)
-    profile.register_properties()
+    for module in _modules:  # properties on Blender's own types (the edit stack on Action, the rig profile)
+        if hasattr(module, "register_properties"):
+            module.register_properties()
     modal_ops.register_menus()
     preferences.register_keymaps()
 
@@ -24,6 +26,8 @@ def register() -> None:
 def unregister() -> None:
     preferences.unregister_keymaps()
     modal_ops.unregister_menus()
-    profile.unregister_properties()
+    for module in reversed(_modules):
+        if hasattr(module, "unregister_properties"):
+            module.unregister_properties()
     for cls in reversed(list(_classes())):
         bpy.utils.unregister_class(cls)

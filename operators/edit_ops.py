@@ -187,9 +187,12 @@ class _AestheticEdit:
                                        f"'{ad.action.name}': select bones on only one of them")
                 return {'CANCELLED'}
             shared[key] = rig.name
+        from . import stack as edit_stack  # (stack imports this module)
+
         wm = context.window_manager
         wm.progress_begin(0, 100)  # long edits on dense actions show the cursor's progress
         pending = []
+        recorders = [edit_stack.Recorder(rig) for rig, _ in rigs]  # before any write: the stacks' bases
         try:
             for n, (rig, bones) in enumerate(rigs):  # every rig is checked before any is written
                 edit = edit_for(self, rig)
@@ -202,10 +205,17 @@ class _AestheticEdit:
                     raise
             results = [p.commit() for p in pending]
         except (fa.MappingError, ValueError, KeyError) as error:
+            for recorder in recorders:
+                recorder.discard()
             self.report({'ERROR'}, message_of(error))
             return {'CANCELLED'}
         finally:
             wm.progress_end()
+        edit = edit_stack.edit_of(self)
+        values = {name: getattr(self, name) for name in edit_stack.parameter_names(edit)}
+        for recorder, (_, bones), p, result in zip(recorders, rigs, pending, results):  # each rig's own entry
+            result.notes += recorder.commit(edit, values, bones, bool(result.changed), p.mapping,
+                                            scope=edit_stack.recorded_scope(p.options, self.time_scope))
         self.report({'INFO'}, summarise(self.bl_label, results))
         return {'FINISHED'}
 
@@ -228,6 +238,12 @@ def edit_for(op, obj):
     if values == own:
         return op.make_edit()
     return type(op).make_edit(_Overlay(op, values))
+
+
+def _linked(rig) -> str | None:
+    """Why the rig's action cannot be written (linked from a library, an override), or None."""
+    action = rig.animation_data.action if rig.animation_data is not None else None
+    return fa.read_only_message(rig, action) if action is not None else None
 
 
 def message_of(error: Exception) -> str:
@@ -385,8 +401,8 @@ class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):
 
 
 class AESTHETIC_OT_restore_original(bpy.types.Operator):
-    """Put back the action slot's keys exactly as they were before its first aesthetic edit, on every rig an edit
-    would edit (the active one and those with selected pose bones)"""
+    """Put back the action slot's keys exactly as they were before its first aesthetic edit and clear its edit
+    stack (Revert), on every rig an edit would edit (the active one and those with selected pose bones)"""
 
     bl_idname = "aesthetic.restore_original"
     bl_label = "Restore Original"
@@ -398,7 +414,10 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
         if not rigs:
             cls.poll_message_set("Select an armature with an action")
             return False
-        reasons = [originals.nothing_to_restore(rig) for rig in rigs]
+        from . import stack as edit_stack
+
+        reasons = [_linked(rig) or (None if edit_stack.inherited_original(rig) else originals.nothing_to_restore(rig))
+                   for rig in rigs]
         if any(reason is None for reason in reasons):
             return True
         cls.poll_message_set(reasons[0] if len(rigs) == 1 else
@@ -406,7 +425,12 @@ class AESTHETIC_OT_restore_original(bpy.types.Operator):
         return False
 
     def execute(self, context):
+        from . import stack as edit_stack
+
         rigs = [rig for rig, _ in rigs_of(context, only_selected=False)]
+        for rig in rigs:  # a copied action's stack takes its own copy of the original first
+            if edit_stack.inherited_original(rig):
+                edit_stack.own_stack(rig.animation_data.action, rig.animation_data.action_slot)
         plans, skipped, seen = [], [], set()
         try:  # every rig is checked before any is written
             for rig in rigs:

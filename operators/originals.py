@@ -132,6 +132,9 @@ def _plain_copy(action, name: str):
     for prop in _PROPS_NOT_COPIED:
         if prop in copy:
             del copy[prop]
+    stacks = getattr(copy, "aesthetic_stack", None)  # the edit stack's records belong to the edited action only
+    if stacks is not None:
+        stacks.stacks.clear()
     return copy
 
 
@@ -170,6 +173,7 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
         if entry.get("fingerprint") != fa.fingerprint(mapping.channelbag, keep=mapping._keys_read):
             entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
             kept = keep_copy(action, slot, "hand edits")
+            mapping.kept_hand_edits = kept  # the edit stack's base when the slot has a stack
             notes.append(f"the keys were changed by hand since the last aesthetic edit: they are kept as they were "
                          f"in '{kept.name}'")
         return original
@@ -179,6 +183,54 @@ def keep(mapping, notes: list[str] | None = None) -> bpy.types.Action:
     original = _plain_copy(action, _suffixed(action, slot, "original"))
     _claim(action, slot, original)
     return original
+
+
+def keep_now(action, slot):
+    """The slot's kept original, taking one now (a fake-user copy of the keys as they are) if it has none: for the
+    edit stack, which needs an original before it first writes (a preset applied to an unedited action)."""
+    original, entry = _original_and_entry(action, slot)
+    if entry is not None:
+        return original
+    if original is not None:  # the older format, really this action's
+        _claim(action, slot, original, hand_edited=_UNKNOWN)
+        return original
+    original = _plain_copy(action, _suffixed(action, slot, "original"))
+    _claim(action, slot, original)
+    return original
+
+
+def adopt(action, slot, original, fingerprint: str = "") -> None:
+    """Make `original` (an action holding the slot's keys) this slot's kept original: the edit stack's copy of a
+    copied action's original, or the current keys kept as the new original."""
+    _claim(action, slot, original, fingerprint=fingerprint)
+
+
+def fingerprint_of(action, slot) -> str | None:
+    """The fingerprint recorded after the slot's last edit, or None."""
+    entry = _own_entry(action, slot)
+    return entry.get("fingerprint") if entry is not None else None
+
+
+def set_fingerprint(action, slot, fingerprint: str) -> None:
+    """Record the slot's keys as written by the aesthetic edits (the edit stack after a recompute)."""
+    entry = _own_entry(action, slot)
+    if entry is not None:
+        entry["fingerprint"] = fingerprint
+
+
+def suffixed(action, slot, what: str) -> str:
+    """`<action> [what]`, or `<action> [what <slot>]` when the action has several slots."""
+    return _suffixed(action, slot, what)
+
+
+def plain_copy(action, name: str):
+    """A fake-user copy of the action as it is now, without the kept-original records."""
+    return _plain_copy(action, name)
+
+
+def release(action, slot, original) -> None:
+    """Forget the slot's kept original and remove its copy unless something else uses it (see `_release`)."""
+    _release(action, slot, original)
 
 
 def record(mapping) -> None:
@@ -333,9 +385,21 @@ class Restore:
         fa.set_tension_entries(action, slot, fa.tension_entries(original, slot))
         fa.write_structure(action, fa.read_structure(original, slot), slot)  # only this slot's record changes
         notes += _put_strips_back(self.obj, action, entry)
+        _drop_stack(action, slot)
         _release(action, slot, original)
         self.obj.update_tag(refresh={'OBJECT'})
         return notes
+
+
+def _drop_stack(action, slot) -> None:
+    """The slot's edit stack (operators/stack.py) goes with the edits it recorded: Revert is this restore."""
+    stacks = getattr(action, "aesthetic_stack", None)
+    if stacks is None:
+        return
+    for i in reversed(range(len(stacks.stacks))):
+        if stacks.stacks[i].slot_handle == slot.handle:
+            stacks.stacks.remove(i)
+    stacks.outcome = "Reverted: the original keys are back and the edit stack is cleared"
 
 
 def plan_restore(obj) -> Restore:
@@ -374,10 +438,17 @@ def _release(action, slot, original) -> None:
     if any(e is not None and e.get("action") == original for e in (action.get(ORIGINALS_PROP) or {}).values()):
         return  # the older format's one copy also serves another slot
     users = bpy.data.user_map(subset=[original]).get(original, set())
-    if all(isinstance(u, bpy.types.Action) and _points_to(u, original) for u in users):
+    if all(isinstance(u, bpy.types.Action) and _points_to(u, original) and not _stacked_on(u, original)
+           for u in users):
         bpy.data.actions.remove(original)
     elif OWNER_PROP in original:
         del original[OWNER_PROP]
+
+
+def _stacked_on(action, original) -> bool:
+    """Whether an edit stack of the action (a copy's, inherited: operators/stack.py) still runs on the original."""
+    stacks = getattr(action, "aesthetic_stack", None)
+    return stacks is not None and any(s.original == original or s.base == original for s in stacks.stacks)
 
 
 def _points_to(action, original) -> bool:

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The sidebar tab "Aesthetic" in the 3D View, the Graph Editor and the Dope Sheet, the same content in each: the
-active armature's rig profile, the live sliders and one-shot edits, contacts, the way back to the original, and the
-simulate pass to come. Buttons are greyed out by their operators' polls, which say why in their tooltips."""
+active armature's rig profile, the live sliders and one-shot edits, the edit stack (panels/stack_ui.py) with Apply,
+Revert and presets, contacts, and the simulate pass to come. Buttons are greyed out by their operators' polls, which say why in their tooltips."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import bpy
 from ..operators import fcurve_adapter as fa
 from ..operators import profile
 from ..operators.run import nla_message
+from . import stack_ui
 
 # (live slider, one-shot edit, icon), in the documented stage order
 EDITS = (("aesthetic.tension_slide", "aesthetic.tension", 'FORCE_HARMONIC'),
@@ -42,10 +43,10 @@ def draw_sidebar(layout, context) -> None:
         layout.label(text=read_only, icon='LIBRARY_DATA_DIRECT')
     _draw_profile(layout, obj)
     _draw_edits(layout)
+    stack_ui.draw_stack(layout, context, action)  # the entries, their sliders, Apply and Revert, presets
     row = layout.row(align=True)  # pin the active bone (a hand on a table) over the preview range
     row.operator("aesthetic.add_contact", icon='PINNED')
     row.operator("aesthetic.clear_contacts", text="", icon='UNPINNED')
-    layout.operator("aesthetic.restore_original", icon='LOOP_BACK')
     row = layout.row()
     row.enabled = False  # the simulate pass (MuJoCo) is not built yet
     row.label(text="Simulate Pass (to come)", icon='PHYSICS')
@@ -104,7 +105,8 @@ class DOPESHEET_PT_aesthetic_edits(_Sidebar, bpy.types.Panel):
     bl_space_type = 'DOPESHEET_EDITOR'
 
 
-classes = (VIEW3D_PT_aesthetic_edits, GRAPH_PT_aesthetic_edits, DOPESHEET_PT_aesthetic_edits)
+PANELS = (VIEW3D_PT_aesthetic_edits, GRAPH_PT_aesthetic_edits, DOPESHEET_PT_aesthetic_edits)
+classes = stack_ui.classes + PANELS
 
 
 def register() -> None:

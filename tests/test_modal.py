@@ -363,3 +363,25 @@ def test_whole_frame_offsets_give_keys_on_whole_frames(ext, scene, blender, bu, 
                              if isinstance(k, dict)])
     assert np.all(frames == np.round(frames)), sorted(set(frames[frames != np.round(frames)].tolist()))
     tool.handle(ev("ESC"))
+
+
+def test_a_stack_entry_recomputes_on_the_transitions_its_time_scope_reached(ext, scene, blender, bu, modal):
+    """The edit stack re-runs an entry from the original: a preview-range or selected-keys entry must edit the same
+    transitions then, whatever the preview range or the key selection has become."""
+    obj = arm_rig(bu)
+    before = keys(bu, obj)
+    scene.use_preview_range = True
+    scene.frame_preview_start, scene.frame_preview_end = 18, 32
+    tool = tool_for(modal, obj, "amplitude", time_scope='PREVIEW')
+    drag(tool, 150)
+    tool.handle(ev("RET"))
+    slid = keys(bu, obj)
+    scene.frame_preview_start, scene.frame_preview_end = 1, 64  # the range moves on
+    ad = obj.animation_data
+    stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+    entry = stack.entries[0]
+    entry.amplitude.factor = 1.0  # neutral, then back: two recomputes from the original
+    assert bu.differences(before, keys(bu, obj), ignore_props=True) == []
+    entry.amplitude.factor = slid_factor = tool.values["factor"]
+    assert entry.amplitude.factor == pytest.approx(slid_factor)
+    assert bu.differences(slid, keys(bu, obj), ignore_props=True) == []

@@ -23,6 +23,7 @@ class Layout:
     def __init__(self, log=None):
         self.log = [] if log is None else log
         self.enabled = True
+        self.alert = False
         self.operator_context = 'EXEC_DEFAULT'
         self.use_property_split = False
 
@@ -48,6 +49,18 @@ class Layout:
     def panel(self, idname, default_closed=False):
         return Layout(self.log), Layout(self.log)
 
+    box = row
+
+    def menu(self, menu, text="", icon='NONE', **_):
+        self.log.append(("menu", menu))
+
+    def operator_menu_enum(self, idname, prop, text="", icon='NONE'):
+        self.log.append(("operator", idname, self.operator_context, self.enabled))
+
+    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **_):
+        assert hasattr(data, prop) and hasattr(active_data, active_prop)
+        self.log.append(("list", list_type))
+
 
 @pytest.fixture
 def panels(ext):
@@ -69,9 +82,9 @@ def drawn(panels, blender, obj):
 
 
 def test_one_aesthetic_tab_in_three_editors(ext, scene, blender, panels):
-    spaces = {cls.bl_space_type for cls in panels.classes}
+    spaces = {cls.bl_space_type for cls in panels.PANELS}
     assert spaces == {'VIEW_3D', 'GRAPH_EDITOR', 'DOPESHEET_EDITOR'}
-    for cls in panels.classes:
+    for cls in panels.PANELS:
         assert cls.is_registered and cls.bl_region_type == 'UI' and cls.bl_category == "Aesthetic"
         assert cls.draw is panels._Sidebar.draw  # the same content in each
 
@@ -93,6 +106,8 @@ def test_the_sidebar_shows_the_edits_the_profile_and_the_placeholder(ext, scene,
     assert any(t.startswith("Arm L: shoulder.L > upper_arm.L > forearm.L > hand.L") for t in labels), labels
     assert "Simulate Pass (to come)" in labels
     assert ("prop", "aesthetic_arm_chains") in log
+    assert ("menu", "AESTHETIC_MT_stack_presets") in log  # the edit stack is drawn (panels/stack_ui.py)
+    assert "aesthetic.stack_add" in ops
 
 
 def test_without_arms_the_profile_warns_and_an_override_is_used_by_extent(ext, scene, blender, panels, bu):
