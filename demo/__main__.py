@@ -286,6 +286,17 @@ def main(argv: list[str] | None = None) -> int:
     summary.append(f"Twitch: chest tilt range {t0:.0f} -> {t1:.0f} deg, left hand height range {100 * h0:.0f} -> "
                    f"{100 * h1:.0f} cm, hip sway {100 * s0:.0f} -> {100 * s1:.1f} cm")
 
+    # -- 3a: the edit stack ---------------------------------------------------------------------------------------
+    header("3a. The edit stack: the Twitch's three edits as a non-destructive stack")
+    from . import stack as stack_demo
+
+    snapshots, labels = stack_demo.stack_section(bpy, obj, twitch, run, step, problems)
+    path = stack_demo.picture(pictures, obj, snapshots, labels, out / "stack_curves.png")
+    stack_demo.forget(bpy, snapshots)
+    picture(path)
+    summary.append("Edit stack: run out of order, kept in stage order; every entry off is the original bit for "
+                   "bit; a re-edit and back is exact; Apply keeps the stack's keys")
+
     # -- 3b: Walk and contacts ------------------------------------------------------------------------------------
     header("3b. Walk: amplitude 1.5 with and without contacts (feet stay planted)")
     from . import walk
