@@ -30,6 +30,10 @@ _FCURVES_NEW_TAKES_GROUP = _has_parameter(bpy.types.ActionChannelbagFCurves, "ne
 # 5.0 added anim_utils.animdata_get_channelbag_for_assigned_slot (4.4 and 4.5 have action_get_channelbag_for_slot).
 _ASSIGNED_CHANNELBAG = getattr(anim_utils, "animdata_get_channelbag_for_assigned_slot", None)
 
+# 5.0 keeps the properties registered with bpy.props apart from an ID's custom properties (`bl_system_properties_get`);
+# 4.4 and 4.5 store them as custom properties, made the first time a registered group is read.
+_REGISTERED_PROPS_APART = "bl_system_properties_get" in bpy.types.ID.bl_rna.functions
+
 VERSION = bpy.app.version
 VERSION_STRING = bpy.app.version_string
 
@@ -69,3 +73,12 @@ def new_fcurve(channelbag, data_path: str, index: int = 0, group_name: str = "")
         group = channelbag.groups.get(group_name) or channelbag.groups.new(group_name)
         fcurve.group = group
     return fcurve
+
+
+def registered_group(id_data, name: str):
+    """The registered property group `name` of an ID (`Action.aesthetic_stack`), or None where reading it would
+    make it: on 4.4 and 4.5 reading a registered group stores it as a custom property, which would change an action
+    that nothing edited; 5.0 keeps it apart, so there it is read directly."""
+    if not _REGISTERED_PROPS_APART and name not in id_data.keys():
+        return None
+    return getattr(id_data, name, None)

@@ -34,6 +34,7 @@ import re
 
 import bpy
 
+from . import compat
 from . import fcurve_adapter as fa
 
 ORIGINALS_PROP = "aesthetic_originals"
@@ -132,7 +133,7 @@ def _plain_copy(action, name: str):
     for prop in _PROPS_NOT_COPIED:
         if prop in copy:
             del copy[prop]
-    stacks = getattr(copy, "aesthetic_stack", None)  # the edit stack's records belong to the edited action only
+    stacks = compat.registered_group(copy, "aesthetic_stack")  # the edit stack belongs to the edited action only
     if stacks is not None:
         stacks.stacks.clear()
     return copy
@@ -393,7 +394,7 @@ class Restore:
 
 def _drop_stack(action, slot) -> None:
     """The slot's edit stack (operators/stack.py) goes with the edits it recorded: Revert is this restore."""
-    stacks = getattr(action, "aesthetic_stack", None)
+    stacks = compat.registered_group(action, "aesthetic_stack")
     if stacks is None:
         return
     for i in reversed(range(len(stacks.stacks))):
@@ -447,7 +448,7 @@ def _release(action, slot, original) -> None:
 
 def _stacked_on(action, original) -> bool:
     """Whether an edit stack of the action (a copy's, inherited: operators/stack.py) still runs on the original."""
-    stacks = getattr(action, "aesthetic_stack", None)
+    stacks = compat.registered_group(action, "aesthetic_stack")
     return stacks is not None and any(s.original == original or s.base == original for s in stacks.stacks)
 
 

@@ -29,7 +29,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, IntProper
                        StringProperty)
 
 from ..aesthetic_edits import memo, script
-from . import edit_ops
+from . import compat, edit_ops
 from . import fcurve_adapter as fa
 from . import originals, profile
 from .live import EDITS, _Settings
@@ -258,7 +258,8 @@ def stack_of(action, slot):
     """The slot's stack as stored (it may be a copied action's, inherited: see `is_own`), or None. Read only."""
     if action is None or slot is None:
         return None
-    return next((s for s in action.aesthetic_stack.stacks if s.slot_handle == slot.handle), None)
+    group = compat.registered_group(action, "aesthetic_stack")
+    return next((s for s in group.stacks if s.slot_handle == slot.handle), None) if group is not None else None
 
 
 def is_own(action, stack) -> bool:

@@ -5,6 +5,7 @@ two answers, and the presets row. The panels call it (panels/__init__.py)."""
 
 import bpy
 
+from ..operators import compat
 from ..operators import fcurve_adapter as fa
 from ..operators import stack as edit_stack
 from ..operators import stack_ops
@@ -59,7 +60,8 @@ def draw_stack(layout, context, action) -> None:
     ad = getattr(obj, "animation_data", None)
     slot = ad.action_slot if ad is not None and ad.action == action else None
     stack = edit_stack.stack_of(action, slot) if action is not None else None
-    outcome = action.aesthetic_stack.outcome if action is not None else ""
+    group = compat.registered_group(action, "aesthetic_stack") if action is not None else None
+    outcome = group.outcome if group is not None else ""
     if stack is None:
         box.label(text="No edits recorded yet: each edit you run is added here")
         if outcome:
