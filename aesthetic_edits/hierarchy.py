@@ -325,7 +325,7 @@ class Target:
     pose_names: frozenset[str] | None = None
     frames: tuple[tuple[float, float], ...] | None = None  # only transitions ending within one of these ranges
     key_frames: tuple[tuple[str, tuple[float, ...]], ...] | None = None  # (data path, frames): only the transitions
-    # of a DOF's track that end at one of its own frames (the keys selected on its curves)
+    # of a DOF's track whose own end key is at one of its frames (the keys selected on its curves)
 
     @staticmethod
     def parse(label: str, action_names: list[str] | None = None, bones=None) -> "Target":
@@ -363,8 +363,8 @@ class Target:
 
     def in_time(self, frames=None, key_frames=None) -> "Target":
         """The target narrowed in time: to the transitions that end within one of the `frames` ranges ((first,
-        last) pairs), and to those ending at a key of their own DOF's `key_frames` ({data path: frames}: the keys
-        selected on its curves). A pose found within a window ends at any of the frames of its key columns."""
+        last) pairs), and to those whose own end key is at one of their DOF's `key_frames` ({data path: frames}:
+        the keys selected on its curves)."""
         return dataclasses.replace(
             self, frames=None if frames is None else tuple((float(a), float(b)) for a, b in frames),
             key_frames=None if key_frames is None else tuple(sorted(
@@ -377,20 +377,26 @@ class Target:
         return any(a - eps <= pose.time <= b + eps for a, b in self.frames)
 
     @staticmethod
-    def _keyed(pose, frames) -> bool:
-        """Whether one of the sorted `frames` lies on the pose (its first key column to its last)."""
-        eps = 1e-3
-        first = pose.start if pose.start is not None else pose.time
-        keys = np.asarray(frames)
-        i = np.searchsorted(keys, first - eps)
-        return bool(i < len(keys) and keys[i] <= pose.time + eps)
+    def _hits(times: np.ndarray, frames) -> np.ndarray:
+        """(len(times),) which times are at one of the sorted `frames` (within a thousandth of a frame)."""
+        keys = np.asarray(frames, dtype=np.float64)
+        if not len(keys) or not len(times):
+            return np.zeros(len(times), dtype=bool)
+        i = np.clip(np.searchsorted(keys, times), 1, len(keys) - 1) if len(keys) > 1 else np.zeros(len(times), int)
+        near = np.minimum(np.abs(keys[i] - times), np.abs(keys[np.maximum(i - 1, 0)] - times))
+        return near <= 1e-3
+
+    def _keyed_segments(self, action: Action, track: Track, keyed: dict) -> np.ndarray:
+        """(segments,) the track's transitions whose own end key is one of its DOF's `key_frames` (a succession's
+        delayed key too: it is where that joint's transition ends)."""
+        frames = keyed.get(track.dof.data_path)
+        p = track.pose_keys
+        if frames is None or len(p) < 2:
+            return np.zeros(max(len(p) - 1, 0), dtype=bool)
+        return self._hits(track.times[p[1:]], frames)
 
     def _in_time(self, pose) -> bool:
-        if not self._within(pose):
-            return False
-        if self.key_frames is not None:
-            return any(self._keyed(pose, f) for _, f in self.key_frames)
-        return True
+        return self._within(pose)
 
     def track_mask(self, action: Action) -> np.ndarray:
         """(tracks,) which tracks the target reaches."""
@@ -416,6 +422,14 @@ class Target:
             ok = ok and (self.repetition is None or c.repetition == self.repetition)
             ok = ok and (self.pose_names is None or pose.name in self.pose_names)
             out[pose.number] = ok and self._in_time(pose)
+        if self.key_frames is not None:  # poses with a selected key ending one of their transitions
+            keyed, ended = dict(self.key_frames), np.zeros(len(action.poses), dtype=bool)
+            for track in action.tracks:
+                if track.dof.data_path in keyed:
+                    seg = action.segment_poses(track)
+                    chosen = seg[self._keyed_segments(action, track, keyed) & (seg >= 0)]
+                    ended[chosen] = True
+            out &= ended
         return out
 
     def segment_masks(self, action: Action) -> list[np.ndarray]:
@@ -429,9 +443,8 @@ class Target:
             if not tracks_on[i] or not len(poses_on):
                 out.append(np.zeros(len(seg), dtype=bool))
                 continue
-            on = poses_on
+            mask = (seg >= 0) & poses_on[np.clip(seg, 0, None)]
             if keyed is not None:  # this DOF's own selected keys
-                frames = keyed[track.dof.data_path]
-                on = poses_on & np.array([self._keyed(p, frames) for p in action.poses], dtype=bool)
-            out.append((seg >= 0) & on[np.clip(seg, 0, None)])
+                mask &= self._keyed_segments(action, track, keyed)
+            out.append(mask)
         return out

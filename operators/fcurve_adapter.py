@@ -561,6 +561,16 @@ def curve_keys(fc) -> tuple[list[np.ndarray], list[np.ndarray]]:
     return _all_keys(fc), selection
 
 
+def set_selection(fc, selection: list[np.ndarray]) -> bool:
+    """Put back the keys' selection read with `curve_keys` (its second part), if the curve has as many keys."""
+    kp = fc.keyframe_points
+    if any(len(buf) != len(kp) for buf in selection):
+        return False
+    for name, buf in zip(_SELECT, selection):
+        kp.foreach_set(name, buf)
+    return True
+
+
 def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]]) -> None:
     """Put back keys read with `curve_keys`, to the bit (no `update()`: the arrays are what Blender had)."""
     arrays, selection = state

@@ -62,7 +62,37 @@ def _on_change(self, context) -> None:
     try:
         recompute(obj)
     except (fa.MappingError, ValueError, KeyError) as error:
-        stack.message = edit_ops.message_of(error)
+        undone = _roll_back(action, stack)
+        stack.message = edit_ops.message_of(error) + (" (the change was undone)" if undone else "")
+
+
+_last_good: dict = {}  # (action, slot handle) -> the entries' edit, enabled and values when the stack last ran
+
+
+def _remember(action, stack) -> None:
+    """The entries as the keys now show them: what a refused change goes back to."""
+    _last_good[(action.session_uid, stack.slot_handle)] = [(e.edit, e.enabled, values_of(e)) for e in stack.entries]
+    with quiet():
+        for entry in stack.entries:  # the list's labels and the reports name the values the keys show
+            name = describe(entry)
+            if entry.name != name:
+                entry.name = name
+
+
+def _roll_back(action, stack) -> bool:
+    """Put the entries' values back as they were when the stack last ran; False if that cannot be told."""
+    kept = _last_good.get((action.session_uid, stack.slot_handle))
+    if kept is None or len(kept) != len(stack.entries) or any(e.edit != k[0] for e, k in zip(stack.entries, kept)):
+        return False
+    with quiet():
+        for entry, (edit, enabled, values) in zip(stack.entries, kept):
+            if entry.enabled != enabled:
+                entry.enabled = enabled
+            group = getattr(entry, edit)
+            for name, value in values.items():
+                if name != "only_selected" and getattr(group, name) != value:
+                    setattr(group, name, value)
+    return True
 
 
 @functools.cache
@@ -401,8 +431,11 @@ class Recorder:
             return []
         action, slot = obj.animation_data.action, obj.animation_data.action_slot
         stack = stack_of(action, slot)
-        stack = None if stack is not None and broken(stack) else stack
         notes = []
+        if stack is not None and broken(stack):
+            notes.append("the edit stack whose original was deleted is replaced: this edit starts a new one on the "
+                         "keys as they were")
+            stack = None
         if stack is None and not changed:  # a neutral edit on an action with no stack keeps nothing, as before
             self.discard()
             return []
@@ -418,8 +451,13 @@ class Recorder:
             stack.user_ordered = False
             notes.append("the edit stack was applied with your hand edits (its base is now "
                          f"'{hand.name}'), and this edit starts the stack again")
+            action.aesthetic_stack.outcome = "Hand edits: " + notes[-1]  # the panel shows which way it went
         self.base_copy = None
-        at = insert(stack, edit, values, bones, scope=scope)
+        # An edit narrowed in time (preview range, selected keys) chose its transitions on the keys as they are now,
+        # after every entry: it goes last, where those frames mean what they meant, not at its stage.
+        narrowed = bool(scope and (scope.get("frames") or scope.get("key_frames")))
+        values = profile.overrides(obj, values)  # the rig's root and arm chains as the edit used them, kept
+        at = insert(stack, edit, values, bones, scope=scope, at=len(stack.entries) if narrowed else None)
         if at < len(stack.entries) - 1:  # a stage before entries already there: the stack runs again in order
             try:
                 notes += recompute(obj, check=False)
@@ -436,6 +474,7 @@ class Recorder:
             else:
                 _record_keys(obj, stack)
         stack.message = ""
+        _remember(action, stack)
         return notes
 
 
@@ -498,6 +537,20 @@ def _state(action, cb, slot) -> tuple:
     return curves, fa.tension_entries(action, slot), fa.read_structure(action, slot)
 
 
+def _as_left(cb, state) -> None:
+    """After a recompute: the curves the user locked keep their keys (edits leave locked curves alone, and so does
+    the stack), and every curve keeps the selection its keys had, not the base's."""
+    curves = state[0]
+    for fc in cb.fcurves:
+        kept = curves.get((fc.data_path, fc.array_index))
+        if kept is None:
+            continue
+        if fc.lock:
+            fa.set_curve_keys(fc, kept)
+        else:
+            fa.set_selection(fc, kept[1])
+
+
 def _put_state(action, cb, slot, state) -> bool:
     curves, tension, structure = state
     present = {(fc.data_path, fc.array_index): fc for fc in cb.fcurves}
@@ -548,7 +601,8 @@ def recompute(obj, check: bool = True) -> list[str]:
         raise fa.MappingError(f"The edit stack's base keys of '{action.name}' are missing (the action "
                               f"'{stack.base.name if stack.base else '?'}' was deleted or has no such slot)")
     _follow_rename(action, stack)
-    key = (action.name, slot.handle, stack.base.name, stack.base.session_uid)
+    key = (action.name, slot.handle, stack.base.name, stack.base.session_uid, obj.aesthetic_root,
+           obj.aesthetic_arm_chains)  # entries with no root or arms of their own use the rig's
     if _reedit.get("key") != key:
         forget_reedit()
         _reedit.update(key=key, memo={}, at=0, signatures=(), state=None, notes=[], fingerprint="")
@@ -583,9 +637,11 @@ def recompute(obj, check: bool = True) -> list[str]:
         _put_state(action, cb, slot, before) or fa.copy_channelbag(source, cb)
         forget_reedit()
         raise
+    _as_left(cb, before)
     _record_keys(obj, stack)
     r["fingerprint"] = stack.fingerprint
     stack.message = ""
+    _remember(action, stack)
     obj.update_tag(refresh={'OBJECT'})
     return notes
 
@@ -640,6 +696,9 @@ def keep_hand_edits(obj) -> str:
     stack = own_stack(action, slot)
     if stack is None:
         raise fa.MappingError(f"Action '{action.name}' has no edit stack")
+    if not hand_edited(obj, stack):  # the keys are the stack's own: keeping them would run the stack twice
+        raise fa.MappingError(f"The keys of '{action.name}' are what its edit stack made (no hand edits): nothing "
+                              "to keep; the stack and its original are left as they are")
     old = [a for a in (stack.original, stack.base) if a is not None]
     kept = []
     for a in old if old[0] != old[-1] else old[:1]:
@@ -662,7 +721,8 @@ def keep_hand_edits(obj) -> str:
 
 
 # -- entries added by the stack's own operators (add, duplicate, presets) ----------------------------------------
-def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None) -> list[str]:
+def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None, scopes: list | None = None
+                ) -> list[str]:
     """Add script entries (a preset, a new or duplicated entry) to the rig's stack at `at` (default: the end),
     bones mapped by name (missing ones said; an entry left with no bone is skipped), and run the stack. Raises
     HandEdited, fa.MappingError or ValueError; then the stack and the keys are as they were."""
@@ -680,7 +740,7 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None) -
     bones_here = {b.name for b in obj.data.bones}
     notes, added = [], 0
     at = len(stack.entries) if at is None else at
-    for e in entries:
+    for k, e in enumerate(entries):
         bones = None
         if e.bones is not None:
             present = sorted(b for b in e.bones if b in bones_here)
@@ -693,11 +753,14 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None) -
                              f"'{obj.name}', edited the other {len(present)}")
             bones = frozenset(present)
         values = dict(e.properties, target=script.absolute_target(e.target, action.name))
-        index = insert(stack, e.edit, values, bones, at=at + added)
+        index = insert(stack, e.edit, values, bones, at=at + added,
+                       scope=scopes[k] if scopes is not None else None)
         with quiet():
             stack.entries[index].enabled = e.enabled
         added += 1
     try:
+        if entries and not added:  # nothing applies: the stack and the file stay as they were
+            raise ValueError(f"none of its {len(entries)} edit(s) applies to '{obj.name}': " + "; ".join(notes))
         notes += recompute(obj, check=False)
     except (fa.MappingError, ValueError, KeyError):
         for _ in range(added):

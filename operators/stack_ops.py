@@ -8,6 +8,7 @@ polls with a reason (no armature, no action, a linked action, no stack, ...), an
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -180,12 +181,13 @@ class AESTHETIC_OT_stack_duplicate(_StackOperator, bpy.types.Operator):
         obj, action, stack = _stack(context)
         entry = stack.entries[stack.active]
         copy = edit_stack.as_script_entry(entry, action.name, with_bones=True)
+        name, scope = entry.name, json.loads(entry.scope) if entry.scope else None  # read before the list grows
         try:
-            notes = edit_stack.add_entries(obj, [copy], at=stack.active + 1)
+            notes = edit_stack.add_entries(obj, [copy], at=stack.active + 1, scopes=[scope])
         except (fa.MappingError, ValueError, KeyError) as error:
             self.report({'ERROR'}, message_of(error))
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Duplicated '{entry.name}'" + (f" ({'; '.join(notes)})" if notes else ""))
+        self.report({'INFO'}, f"Duplicated '{name}'" + (f" ({'; '.join(notes)})" if notes else ""))
         return {'FINISHED'}
 
 
@@ -236,16 +238,27 @@ def preset_folder() -> Path:
 
 
 def preset_names() -> list[str]:
+    """The presets that can be applied and deleted: files in the folder whose names the rule below allows."""
     try:
-        return sorted(p.stem for p in preset_folder().glob("*.json"))
+        return sorted(p.stem for p in preset_folder().glob("*.json") if _valid_name(p.stem))
     except (OSError, ValueError):
         return []
 
 
+# Names Windows reserves for devices (with any extension): a preset folder synced to Windows could not hold them.
+_RESERVED = re.compile(r"^(con|prn|aux|nul|com[0-9]|lpt[0-9])(\..*)?$", re.IGNORECASE)
+
+
+def _valid_name(name) -> bool:
+    return isinstance(name, str) and bool(_PRESET_NAME.fullmatch(name)) and name.strip() == name and \
+        not _RESERVED.match(name)
+
+
 def preset_path(name: str) -> Path:
-    if not isinstance(name, str) or not _PRESET_NAME.fullmatch(name) or name.strip() != name:
-        raise ValueError(f"A preset name is letters, digits, spaces and - _ . ( ), at most 64, with no path "
-                         f"separators: not {name!r}")
+    if not _valid_name(name):
+        raise ValueError(f"A preset name starts with a letter, digit or _, then letters, digits, spaces and "
+                         f"- _ . ( ), at most 64 in all, with no path separators and not a name Windows reserves "
+                         f"(CON, NUL, COM1, ...): not {name!r}")
     return preset_folder() / f"{name}.json"
 
 

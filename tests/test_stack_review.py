@@ -1,0 +1,154 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The edit stack after a fresh user's attack (issue 10): Keep needs hand edits, a refused change in the panel is
+undone, a recompute leaves locked curves and the keys' selection as the user left them, entries keep the rig
+profile they ran with, duplicates keep their time scope, a preset that applies nothing changes nothing, preset
+names, and an edit narrowed in time goes last."""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+import pytest
+
+from test_keeping_work import hand_edit
+from test_operators import call, keyed
+from test_stack import op, stack
+
+
+@pytest.fixture
+def bu(scene):
+    import blendutil
+
+    return blendutil
+
+
+@pytest.fixture
+def st(ext):
+    return importlib.import_module(ext.__name__ + ".operators.stack")
+
+
+def keys(bu, obj):
+    return bu.snapshot(obj.animation_data.action)
+
+
+def test_keep_my_edits_is_refused_without_hand_edits(ext, bu, blender, st):
+    obj = keyed(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    edited, names = keys(bu, obj), sorted(a.name for a in blender.data.actions)
+    original = stack(obj).original
+    with pytest.raises(RuntimeError, match="no hand edits"):
+        op(blender, "stack_resolve", obj, resolution='KEEP')
+    assert bu.differences(edited, keys(bu, obj)) == []
+    assert sorted(a.name for a in blender.data.actions) == names and stack(obj).original == original
+
+
+def test_a_refused_change_in_the_panel_is_undone(ext, bu, blender, st):
+    obj = keyed(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    hand_edit(bu, obj)
+    by_hand = keys(bu, obj)
+    entry = stack(obj).entries[0]
+    entry.amplitude.factor = 0.7  # the panel's slider: refused, the keys were changed by hand
+    assert "changed by hand" in stack(obj).message and "the change was undone" in stack(obj).message
+    assert entry.amplitude.factor == pytest.approx(1.5) and "1.5" in entry.name
+    assert bu.differences(by_hand, keys(bu, obj)) == []
+    entry.amplitude.target = "Nope_9"  # bad input: refused and undone too (after the hand edits are resolved)
+    assert entry.amplitude.target == ""
+
+
+def test_a_recompute_leaves_locked_curves_and_the_key_selection_as_they_were(ext, bu, blender, st):
+    obj = keyed(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    cb = bu.channelbag(obj)
+    locked = [fc for fc in cb.fcurves if 'forearm.L' in fc.data_path]
+    for fc in locked:
+        fc.lock = True
+    for fc in cb.fcurves:
+        fc.keyframe_points.foreach_set("select_control_point", np.zeros(len(fc.keyframe_points), bool))
+    before = {(fc.data_path, fc.array_index): np.array([k.co[1] for k in fc.keyframe_points]) for fc in locked}
+    stack(obj).entries[0].amplitude.factor = 0.8  # a recompute from the original
+    assert not stack(obj).message
+    for fc in locked:
+        assert np.array_equal(before[(fc.data_path, fc.array_index)], [k.co[1] for k in fc.keyframe_points]), \
+            "a locked curve was rewritten"
+    assert not any(k.select_control_point for fc in cb.fcurves for k in fc.keyframe_points), \
+        "the recompute selected keys the user had deselected"
+
+
+def test_entries_keep_the_rig_profile_they_ran_with(ext, bu, blender, st):
+    from test_live import arm_rig
+
+    obj = arm_rig(bu)
+    obj.aesthetic_root = "spine"
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    ran = keys(bu, obj)
+    entry = stack(obj).entries[0]
+    assert entry.succession.root == "spine"  # kept in the entry
+    obj.aesthetic_root = ""
+    entry.succession.offset = 0.1
+    entry.succession.offset = 0.2  # and back: the same keys, the root it ran with
+    assert bu.differences(ran, keys(bu, obj), ignore_props=True) == []
+
+
+def test_a_duplicate_keeps_the_time_scope_it_was_made_with(ext, bu, blender, st):
+    from test_live import arm_rig
+
+    obj = arm_rig(bu)
+    scene = blender.context.scene
+    scene.use_preview_range = True
+    scene.frame_preview_start, scene.frame_preview_end = 18, 32
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, time_scope='PREVIEW') == {"FINISHED"}
+    scene.frame_preview_start, scene.frame_preview_end = 40, 64
+    assert op(blender, "stack_duplicate", obj) == {"FINISHED"}
+    s = stack(obj)
+    assert len(s.entries) == 2 and s.entries[1].scope == s.entries[0].scope != ""
+
+
+def test_a_preset_that_applies_nothing_changes_nothing(ext, bu, blender, st, tmp_path):
+    obj = keyed(bu)
+    ops = importlib.import_module(ext.__name__ + ".operators.stack_ops")
+    path = ops.preset_path("arms only")
+    script = importlib.import_module(ext.__name__ + ".aesthetic_edits.script")
+    path.write_text(script.dumps([script.ScriptEntry("amplitude", "", ["NoSuchBone"], True, {"factor": 1.5})]))
+    before, names = keys(bu, obj), sorted(a.name for a in blender.data.actions)
+    try:
+        with pytest.raises(RuntimeError, match="none of its 1 edit"):
+            op(blender, "stack_preset_apply", obj, name="arms only")
+        assert bu.differences(before, keys(bu, obj)) == []
+        assert sorted(a.name for a in blender.data.actions) == names, "an [original] copy was kept for nothing"
+    finally:
+        path.unlink()
+
+
+@pytest.mark.parametrize("name,ok", [("My Style", True), ("walk-1 (tired)", True), ("CON", False), ("nul.x", False),
+                                     ("../x", False), (" x", False), ("My Style!", False)])
+def test_preset_names(ext, st, name, ok):
+    ops = importlib.import_module(ext.__name__ + ".operators.stack_ops")
+    if ok:
+        assert ops.preset_path(name).name == f"{name}.json"
+    else:
+        with pytest.raises(ValueError):
+            ops.preset_path(name)
+
+
+def test_only_valid_preset_files_are_listed(ext, st):
+    ops = importlib.import_module(ext.__name__ + ".operators.stack_ops")
+    odd = ops.preset_folder() / "My Style!.json"
+    odd.write_text("{}")
+    try:
+        assert "My Style!" not in ops.preset_names()
+    finally:
+        odd.unlink()
+
+
+def test_an_edit_narrowed_in_time_goes_last_where_its_frames_mean_what_they_meant(ext, bu, blender, st):
+    from test_live import arm_rig
+
+    obj = arm_rig(bu)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.15) == {"FINISHED"}
+    scene = blender.context.scene
+    scene.use_preview_range = True
+    scene.frame_preview_start, scene.frame_preview_end = 25, 40
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, time_scope='PREVIEW') == {"FINISHED"}
+    assert [e.edit for e in stack(obj).entries] == ["succession", "amplitude"]
