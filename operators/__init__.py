@@ -3,9 +3,9 @@
 
 import bpy
 
-from . import contacts, edit_ops, modal_ops, preferences, profile
+from . import contacts, edit_ops, modal_ops, preferences, profile, sim_ops
 
-_modules = (preferences, edit_ops, contacts, modal_ops)
+_modules = (preferences, edit_ops, contacts, modal_ops, sim_ops)
 
 
 def _classes():

@@ -712,3 +712,30 @@ def loop_hint(mapping: Mapping) -> tuple[tuple[float, float] | None, str] | None
         if any(m.type == 'CYCLES' and not m.mute for m in fc.modifiers):
             return None, f"F-curve {fc.data_path}[{fc.array_index}] has a Cycles modifier"
     return None
+
+
+# -- baked samples (the simulate pass) -------------------------------------------------------------------------
+_LINEAR = 1  # KeyframePoint.interpolation enum value of 'LINEAR'
+
+
+def write_samples(channelbag, data_path: str, frames: list[np.ndarray], values: list[np.ndarray],
+                  group_name: str = "") -> None:
+    """Make the curves of `data_path` exactly these samples: curve `c` gets keys at `frames[c]` with `values[c]`,
+    linear, handles on the keys; curves of the path are made if missing, in the named group. Bulk foreach_set."""
+    have = {f.array_index: f for f in channelbag.fcurves if f.data_path == data_path}
+    for c, (f, v) in enumerate(zip(frames, values)):
+        fc = have.get(c)
+        if fc is None:
+            fc = compat.new_fcurve(channelbag, data_path, c, group_name)
+        kp = fc.keyframe_points
+        kp.clear()
+        n = len(f)
+        kp.add(n)
+        co = np.empty(2 * n, dtype=np.float32)
+        co[0::2] = f
+        co[1::2] = v
+        kp.foreach_set("co", co)
+        kp.foreach_set("handle_left", co)
+        kp.foreach_set("handle_right", co)
+        kp.foreach_set("interpolation", np.full(n, _LINEAR, dtype=np.int32))
+        fc.update()

@@ -1,0 +1,266 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""`aesthetic.simulate`: the simulate pass (paper, section 4.4) over the assigned action, baked into a new action
+`<action> [simulated]`. The original action, its keys and its edit stack are never touched.
+
+mujoco is imported only when the operator runs (or polls), so the rest of the extension works without it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from . import fcurve_adapter as fa
+from . import sim_rig
+
+SUFFIX = " [simulated]"
+SOURCE_PROP = "aesthetic_simulated_from"
+
+
+def mujoco_missing() -> str | None:
+    """Why the simulate pass cannot run here (None if it can)."""
+    if importlib.util.find_spec("mujoco") is None:
+        return "MuJoCo is not installed in Blender's Python: the simulate pass needs the 'mujoco' package"
+    return None
+
+
+def unavailable(context) -> str | None:
+    """Why `aesthetic.simulate` cannot run in this context, or None."""
+    missing = mujoco_missing()
+    if missing:
+        return missing
+    obj = context.active_object
+    if obj is None or obj.type != 'ARMATURE':
+        return "Select an armature"
+    if obj.animation_data is None or obj.animation_data.action is None:
+        return "The armature has no action"
+    return None
+
+
+def _euler_order_to_quat(values: np.ndarray, order: str) -> np.ndarray:
+    from ..sim import quat as Q
+
+    q = Q.about_axis("XYZ".index(order[0]), values[:, "XYZ".index(order[0])])
+    for axis in order[1:]:
+        a = "XYZ".index(axis)
+        q = Q.multiply(Q.about_axis(a, values[:, a]), q)
+    return q
+
+
+def channel_values(mode: str, q: np.ndarray) -> tuple[str, np.ndarray, object]:
+    """(property, values (F, c), values -> quaternions) to write the rotations `q` (F, 4) in a rotation mode."""
+    from mathutils import Quaternion
+
+    from ..sim import quat as Q
+
+    if mode == 'QUATERNION':
+        return "rotation_quaternion", Q.continuous(q), Q.normalised
+    if mode == 'AXIS_ANGLE':
+        rows = []
+        for row in Q.continuous(q):
+            axis, angle = Quaternion(row).to_axis_angle()
+            rows.append((angle, *axis))
+        vals = np.array(rows)
+
+        def to_q(v):
+            return Q.exp(v[:, 1:] / np.maximum(np.linalg.norm(v[:, 1:], axis=1, keepdims=True), 1e-12) * v[:, :1])
+        return "rotation_axis_angle", vals, to_q
+    rows, prev = [], None
+    for row in q:
+        e = Quaternion(row).to_euler(mode) if prev is None else Quaternion(row).to_euler(mode, prev)
+        rows.append(tuple(e))
+        prev = e
+    return "rotation_euler", np.array(rows), lambda v: _euler_order_to_quat(v, mode)
+
+
+def baked_action(obj, action):
+    """The action to bake into: the earlier bake of this action (named after it and marked), synced again to the
+    original's curves, else a new copy; the kept originals, tension and stack records are not copied."""
+    name = action.name + SUFFIX
+    target = bpy.data.actions.get(name)
+    if target is None or target.get(SOURCE_PROP) != action.name or target.library is not None:
+        target = action.copy()
+        target.name = name
+    for key in [k for k in target.keys() if k.startswith("aesthetic_")]:
+        del target[key]
+    target[SOURCE_PROP] = action.name
+    slot = obj.animation_data.action_slot
+    src = fa.channelbag_for_slot(action, slot)
+    dst = fa.channelbag_for_slot(target, slot)
+    fa.copy_channelbag(src, dst)
+    return target, dst
+
+
+class AESTHETIC_OT_simulate(bpy.types.Operator):
+    """Run the simulate pass (tension actuators, gravity compensation) over the action and bake the result into a
+    new action '<action> [simulated]'; the original is left untouched"""
+
+    bl_idname = "aesthetic.simulate"
+    bl_label = "Simulate Pass"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    rate: IntProperty(name="Simulation Rate", default=1000, min=100, max=10000, subtype='NONE',
+                      description="Physics steps per second (independent of the scene's frame rate)")
+    substeps: IntProperty(name="Substeps", default=4, min=1, max=50,
+                          description="Physics steps per control step: gains and set points change every control "
+                                      "step")
+    tension_scale: FloatProperty(name="Tension Scale", default=1.0, min=0.0, max=4.0,
+                                 description="Multiplies every transition element's tension (clipped to 0..1)")
+    root_mode: EnumProperty(name="Root", items=(
+        ('PINNED', "Pinned", "The topmost simulated bone follows its keys; the rest is simulated"),
+        ('STANDING', "Standing", "On a ground plane, held by the reactive balance controller")), default='PINNED')
+    frame_start: IntProperty(name="Start", default=0, description="First frame (0 with End 0: the action's range)")
+    frame_end: IntProperty(name="End", default=0, description="Last frame (0: the action's range)")
+    bones: StringProperty(name="Bones", default="",
+                          description="Bones to simulate, comma separated (empty: the deforming bones the action "
+                                      "moves)")
+    character_mass: FloatProperty(name="Character Mass", default=70.0, min=1.0, max=1000.0, unit='MASS')
+    gravity_compensation: BoolProperty(name="Gravity Compensation", default=True)
+    preroll: FloatProperty(name="Preroll", default=0.5, min=0.0, max=5.0, unit='TIME_ABSOLUTE',
+                           description="Seconds of settling into the first pose before the first frame")
+    reduce_keys: BoolProperty(name="Reduce Keys", default=False,
+                              description="Keep only the keys needed to stay within the tolerance")
+    tolerance: FloatProperty(name="Tolerance", default=0.5, min=0.0, max=20.0,
+                             description="Largest deviation of the reduced keys from the simulation, degrees")
+    assign: BoolProperty(name="Assign Result", default=True,
+                         description="Assign the baked action to the armature (the original stays as it is)")
+
+    @classmethod
+    def poll(cls, context):
+        message = unavailable(context)
+        if message:
+            cls.poll_message_set(message)
+            return False
+        return True
+
+    def execute(self, context):
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        try:
+            report = run(context, self._settings(), progress=lambda f: wm.progress_update(int(100 * f)))
+        except SimulateError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        finally:
+            wm.progress_end()
+        self.report({'INFO'}, report)
+        return {'FINISHED'}
+
+    def _settings(self) -> dict:
+        return {name: getattr(self, name) for name in (
+            "rate", "substeps", "tension_scale", "root_mode", "frame_start", "frame_end", "bones", "character_mass",
+            "gravity_compensation", "preroll", "reduce_keys", "tolerance", "assign")}
+
+
+class SimulateError(Exception):
+    """Why the simulate pass stopped; nothing was written."""
+
+
+def run(context, options: dict, progress=None, tension: float | None = None) -> str:
+    """The operator's work, callable from scripts: simulate and bake; returns the report. Raises SimulateError
+    (nothing written). `tension` overrides every element's tension (for comparisons)."""
+    missing = mujoco_missing()
+    if missing:
+        raise SimulateError(missing)
+    from ..sim import control, simulate
+
+    obj, scene = context.active_object, context.scene
+    try:
+        action, _ = fa.channelbag_of(obj)
+        names, parents, rest, lengths, limits = sim_rig.rig_arrays(obj, scene)
+        keys, mapping = sim_rig.key_tensions(obj, set(names))
+    except fa.MappingError as error:
+        raise SimulateError(str(error)) from None
+    wanted = [b.strip() for b in options["bones"].split(",") if b.strip()]
+    missing_bones = [b for b in wanted if b not in names]
+    if missing_bones:
+        raise SimulateError(f"No bone named {', '.join(repr(b) for b in missing_bones[:4])} in '{obj.name}'")
+    bones = wanted or sim_rig.default_bones(obj, mapping)
+    if not bones:
+        raise SimulateError(f"'{obj.name}' has no simulatable bones: no deforming bone is keyed (name them in "
+                            "Bones)")
+    start, end = options["frame_start"], options["frame_end"]
+    if start == 0 and end == 0:
+        lo, hi = fa.scene_frames(obj, np.asarray(action.frame_range, float))
+        start, end = int(np.floor(lo)), int(np.ceil(hi))
+    if end <= start:
+        raise SimulateError(f"The frame range {start}-{end} is empty")
+    frames = np.arange(start, end + 1, dtype=float)
+    fps = scene.render.fps / scene.render.fps_base
+    clock = time.perf_counter()
+    pose, world = sim_rig.sample_pose(obj, scene, frames)
+    local = sim_rig.local_rotations(parents, rest, pose)
+    ref = control.Reference(fps, frames, local, world[:, None] @ pose, keys)
+    from ..sim import model as sim_model
+
+    rig = sim_model.Rig(names, parents, rest, lengths, limits)
+    settings = control.Settings(rate=float(options["rate"]), substeps=int(options["substeps"]), tension=tension,
+                                tension_scale=float(options["tension_scale"]),
+                                gravity_compensation=bool(options["gravity_compensation"]),
+                                preroll=float(options["preroll"]), root=options["root_mode"],
+                                total_mass=float(options["character_mass"]))
+    balance = None
+    if settings.root == "STANDING":
+        from ..sim import balance as sim_balance
+        balance = sim_balance.Controller
+    try:
+        result = simulate.simulate(rig, ref, settings, bones, progress=progress, balance=balance)
+    except (simulate.SimulationError, ValueError) as error:
+        raise SimulateError(str(error)) from None
+    except simulate.Cancelled:
+        raise SimulateError("Cancelled; nothing was written") from None
+    kept, total, worst = bake(obj, action, result, options)
+    seconds = time.perf_counter() - clock
+    i = int(np.argmax(result.error_rms))
+    text = (f"Simulated {len(result.bones)} bones over {len(frames)} frames in {seconds:.2f} s "
+            f"({(frames[-1] - frames[0]) / fps / max(seconds, 1e-9):.0f}x real time); tracking RMS "
+            f"{float(np.sqrt(np.mean(result.error_rms ** 2))):.1f} deg, worst {result.bones[i]} "
+            f"{result.error_rms[i]:.1f} deg RMS / {result.error_max[i]:.1f} max; baked into "
+            f"'{action.name}{SUFFIX}'")
+    if options["reduce_keys"]:
+        text += f" ({kept} of {total} keys kept, largest deviation {worst:.2f} deg)"
+    if result.extra:
+        text += "; " + ", ".join(f"{k} {v}" for k, v in result.extra.items() if not isinstance(v, np.ndarray))
+    for note in result.notes:
+        text += f"; {note}"
+    return text
+
+
+def bake(obj, action, result, options) -> tuple[int, int, float]:
+    """Write the simulated bones into `<action> [simulated]`: (keys kept, keys sampled, largest deviation)."""
+    from ..sim import keys as sim_keys
+
+    target, cb = baked_action(obj, action)
+    pbs = obj.pose.bones
+    kept_total, total, worst = 0, 0, 0.0
+    for b, name in enumerate(result.bones):
+        pb = pbs[name]
+        prop, values, to_q = channel_values(pb.rotation_mode, result.local[:, b])
+        if options["reduce_keys"]:
+            idx, dev = sim_keys.reduce(result.frames, values, float(options["tolerance"]), to_q)
+        else:
+            idx, dev = np.arange(len(result.frames)), 0.0
+        worst = max(worst, dev)
+        kept_total += len(idx) * values.shape[1]
+        total += len(result.frames) * values.shape[1]
+        path = fa.bone_path(name, prop)
+        frames_ = fa.action_frames(obj, result.frames[idx])
+        fa.write_samples(cb, path, [frames_] * values.shape[1], [values[idx, c] for c in range(values.shape[1])],
+                         group_name=name)
+    if options["assign"] and fa.tweaked_strip(obj) is None:
+        ad = obj.animation_data
+        slot = ad.action_slot
+        handle = slot.handle
+        ad.action = target
+        for candidate in target.slots:
+            if candidate.handle == handle:
+                ad.action_slot = candidate
+                break
+    return kept_total, total, worst
+
+
+classes = (AESTHETIC_OT_simulate,)
