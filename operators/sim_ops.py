@@ -141,7 +141,7 @@ class AESTHETIC_OT_simulate(bpy.types.Operator):
         wm = context.window_manager
         wm.progress_begin(0, 100)
         try:
-            report = run(context, self._settings(), progress=lambda f: wm.progress_update(int(100 * f)))
+            report, _ = run(context, self._settings(), progress=lambda f: wm.progress_update(int(100 * f)))
         except SimulateError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
@@ -160,8 +160,9 @@ class SimulateError(Exception):
     """Why the simulate pass stopped; nothing was written."""
 
 
-def run(context, options: dict, progress=None, tension: float | None = None) -> str:
-    """The operator's work, callable from scripts: simulate and bake; returns the report. Raises SimulateError
+def run(context, options: dict, progress=None, tension: float | None = None):
+    """The operator's work, callable from scripts: simulate and bake; returns (the report, the `sim` Result).
+    Raises SimulateError
     (nothing written). `tension` overrides every element's tension (for comparisons)."""
     missing = mujoco_missing()
     if missing:
@@ -169,6 +170,7 @@ def run(context, options: dict, progress=None, tension: float | None = None) -> 
     from ..sim import control, simulate
 
     obj, scene = context.active_object, context.scene
+    context.view_layer.update()  # the object's world matrix as set, before it is read
     try:
         action, _ = fa.channelbag_of(obj)
         names, parents, rest, lengths, limits = sim_rig.rig_arrays(obj, scene)
@@ -227,7 +229,7 @@ def run(context, options: dict, progress=None, tension: float | None = None) -> 
         text += "; " + ", ".join(f"{k} {v}" for k, v in result.extra.items() if not isinstance(v, np.ndarray))
     for note in result.notes:
         text += f"; {note}"
-    return text
+    return text, result
 
 
 def bake(obj, action, result, options) -> tuple[int, int, float]:

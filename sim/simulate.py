@@ -94,12 +94,31 @@ def _set_mocap(ch, data, roots, pos, quat, k):
         data.mocap_quat[mid] = quat[k, n]
 
 
-def _blowup(ch, plan, data, model, t, fps, frame0, kind):
+_WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQVEL", "mjWARN_BADQPOS", "mjWARN_BADCTRL")
+
+
+def check(model, data, t: float, fps: float, frame0: float) -> None:
+    """Raise SimulationError if MuJoCo warned of a bad state or control (after which it resets to the rest pose or
+    drops every actuator force, silently), or the velocities ran away."""
+    import mujoco
+    for kind in _WARNINGS:
+        if data.warning[int(getattr(mujoco.mjtWarning, kind))].number:
+            raise _blowup(data, model, t, fps, frame0, kind)
+    if not np.isfinite(data.qvel).all() or np.abs(data.qvel).max(initial=0.0) > 1e4:
+        raise _blowup(data, model, t, fps, frame0, "mjWARN_BADQVEL")
+
+
+def _blowup(data, model, t, fps, frame0, kind):
     import mujoco
     w = data.warning[int(getattr(mujoco.mjtWarning, kind))]
     dof = int(w.lastinfo)
     bone = "?"
-    if 0 <= dof < model.nv:
+    if kind == "mjWARN_BADCTRL":  # lastinfo is the control's index: the joint of the actuator that owns it
+        adr = np.asarray(model.actuator_ctrladr)
+        a = int(np.searchsorted(adr, dof, side="right") - 1)
+        if 0 <= a < len(adr):
+            bone = model.joint(int(model.actuator_trnid[a, 0])).name.split(":")[0]
+    elif 0 <= dof < model.nv:
         jid = int(model.dof_jntid[dof])
         bone = model.joint(jid).name.split(":")[0]
     else:
@@ -130,6 +149,11 @@ def simulate(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, b
     names = [ch.names[jt.bone] for jt in plan.jointed]
     roots = [(i, mid) for i, mid in ch.mocap.items()]
 
+    bad = ~np.isfinite(ref.local[:, jrig]).all(axis=-1)
+    if bad.any():
+        f, b = np.argwhere(bad)[0]
+        raise SimulationError(f"The pose of '{names[b]}' at frame {ref.frames[f]:.0f} is not a number (NaN): fix the "
+                              "rig or its keys; nothing was written")
     times = ref.seconds
     dt = settings.control_dt
     nticks = int(np.ceil(times[-1] / dt - 1e-9)) + 1
@@ -221,15 +245,9 @@ def simulate(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, b
         _set_mocap(ch, data, roots, root_pos, root_quat, k)
 
     controller = balance(ch, data, plan, ref, settings) if (balance is not None and standing) else None
-    warn_kinds = ("mjWARN_BADQACC", "mjWARN_BADQVEL", "mjWARN_BADQPOS", "mjWARN_BADCTRL")
-    warn_ids = [int(getattr(mujoco.mjtWarning, w)) for w in warn_kinds]
 
-    def check(t):
-        for kind, w in zip(warn_kinds, warn_ids):
-            if data.warning[w].number:
-                raise _blowup(ch, plan, data, model, t, ref.fps, frame0, kind)
-        if not np.isfinite(data.qvel).all() or np.abs(data.qvel).max(initial=0.0) > 1e4:
-            raise _blowup(ch, plan, data, model, t, ref.fps, frame0, "mjWARN_BADQVEL")
+    def check_at(t):
+        check(model, data, t, ref.fps, frame0)
 
     pre = int(round(settings.preroll / dt))
     apply(0)
@@ -237,7 +255,7 @@ def simulate(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, b
         if controller is not None:
             controller.update(0, data)
         mujoco.mj_step(model, data, settings.substeps)
-    check(0.0)
+    check_at(0.0)
     data.time = 0.0
     states = np.empty((nticks, model.nq))
     help_force = np.zeros(nticks)
@@ -250,10 +268,10 @@ def simulate(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, b
         mujoco.mj_step(model, data, settings.substeps)
         states[k] = data.qpos
         if k % every == 0:
-            check(ticks[k])
+            check_at(ticks[k])
             if progress is not None and progress(k / nticks) is False:
                 raise Cancelled()
-    check(ticks[-1])
+    check_at(ticks[-1])
 
     # back onto the frames
     idx = np.clip(np.searchsorted(ticks, times, side="right") - 1, 0, nticks - 1)

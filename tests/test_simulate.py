@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The simulate pass in real Blender on the embedded default character: the operator, the bake, the evidence."""
+"""The simulate pass in real Blender on the embedded default character (and a shared mocap take): the evidence of
+issue 11 (tension, gravity compensation) on the real model, the operator and the bake."""
 
 import numpy as np
 import pytest
@@ -8,6 +9,9 @@ pytest.importorskip("mujoco")
 
 bpy = None
 character = None
+OPTIONS = dict(rate=1000, substeps=4, tension_scale=1.0, root_mode='PINNED', frame_start=0, frame_end=0, bones="",
+               character_mass=70.0, gravity_compensation=True, preroll=0.5, reduce_keys=False, tolerance=0.5,
+               assign=False)
 
 
 @pytest.fixture(autouse=True)
@@ -18,10 +22,9 @@ def _modules(blender, ext):
     bpy, character = blender, _character
 
 
-def _bow(scene):
+def _bow():
     obj = character.build_default_character()
-    action = character.make_bow(obj)
-    return obj, action
+    return obj, character.make_bow(obj)
 
 
 def _simulate(obj, **options):
@@ -29,12 +32,136 @@ def _simulate(obj, **options):
         return bpy.ops.aesthetic.simulate(**options)
 
 
-def test_bow_bakes_into_a_new_action_and_leaves_the_original(scene, ext):
+def _run(ext, obj, tension=None, **options):
+    with bpy.context.temp_override(object=obj, active_object=obj):
+        return ext.operators.sim_ops.run(bpy.context, dict(OPTIONS, **options), tension=tension)
+
+
+def _overall(result):
+    return float(np.sqrt(np.mean(result.error_rms ** 2))), float(result.error_max.max())
+
+
+# -- evidence ----------------------------------------------------------------------------------------------------
+def test_stiff_tension_tracks_the_bow_closely_and_relaxed_does_not(scene, ext):
+    obj, _ = _bow()
+    _, stiff = _run(ext, obj, tension=1.0)
+    _, relaxed = _run(ext, obj, tension=0.0)
+    assert len(stiff.bones) == 20  # every animated bone but the pinned hips
+    rms, worst = _overall(stiff)
+    assert rms < 1.5 and worst < 10.0, (rms, worst)
+    assert _overall(relaxed)[0] > 4 * rms
+
+
+def test_relaxed_transition_overshoots_and_swings_where_stiff_does_not(scene, ext):
+    from sim import evidence
+
+    obj = character.build_default_character()
+    rest = character.neutral_pose()
+    up = dict(rest, **{"upper_arm.L": character.arm_rotation(10, 70)})
+    character.key_pose_sequence(obj, character.new_action(obj, "Swing"), [(1, rest), (13, up), (73, up)])
+    figures = {}
+    for tension in (0.0, 1.0):
+        _, result = _run(ext, obj, tension=tension)
+        i = result.bones.index("upper_arm.L")
+        figures[tension] = evidence.transition_figures(result.local[:, i], result.reference[:, i], 0, 12, 72)
+    relaxed, stiff = figures[0.0], figures[1.0]
+    assert relaxed["overshoot"] > 3.0 and relaxed["swings"] >= 2, relaxed
+    assert stiff["overshoot"] < 1.0 and stiff["swings"] == 0, stiff
+    assert relaxed["lag"] > stiff["lag"]
+
+
+def test_gravity_compensation_holds_an_outstretched_arm_and_without_it_sags(scene, ext):
+    obj = character.build_default_character()
+    hold = dict(character.neutral_pose(), **{"upper_arm.L": (1, 0, 0, 0), "forearm.L": (1, 0, 0, 0),
+                                             "hand.L": (1, 0, 0, 0)})  # the T-pose arm, straight out
+    character.key_pose_sequence(obj, character.new_action(obj, "Hold"), [(1, hold), (97, hold)])
+    _, on = _run(ext, obj, tension=0.0)
+    _, off = _run(ext, obj, tension=0.0, gravity_compensation=False)
+    for bone in ("upper_arm.L", "forearm.L", "hand.L"):
+        assert on.error(bone)[1] < 1.0, (bone, on.error(bone))
+    assert off.error("upper_arm.L")[1] > 8.0 and off.error("hand.L")[1] > 15.0
+
+
+def test_a_shared_mocap_take_is_tracked_closely_when_stiff(scene, ext):
+    import rigs
+
+    obj = rigs.import_bvh("bandai_bow_normal_001.bvh")
+    bpy.context.view_layer.objects.active = obj
+    _, stiff = _run(ext, obj, tension=1.0, frame_end=int(obj.animation_data.action.frame_range[0]) + 120,
+                    frame_start=int(obj.animation_data.action.frame_range[0]))
+    _, relaxed = _run(ext, obj, tension=0.0, frame_end=int(obj.animation_data.action.frame_range[0]) + 120,
+                      frame_start=int(obj.animation_data.action.frame_range[0]))
+    assert stiff.character.recognised
+    assert _overall(stiff)[0] < 2.0 and _overall(relaxed)[0] > 2 * _overall(stiff)[0]
+
+
+# -- the operator and the bake -------------------------------------------------------------------------------------
+def test_bow_bakes_into_a_new_action_and_leaves_the_original_bit_identical(scene, ext):
     import blendutil as bu
 
-    obj, action = _bow(scene)
+    obj, action = _bow()
     before = bu.snapshot(action)
     assert _simulate(obj) == {'FINISHED'}
     baked = bpy.data.actions.get("Bow [simulated]")
     assert baked is not None and obj.animation_data.action == baked
     assert not bu.differences(before, bu.snapshot(action))
+    snap = bu.snapshot(baked)
+    # the pinned hips (not simulated) keep the original's keys bit for bit; simulated bones are keyed per frame
+    hips = [k for k in before if isinstance(k, tuple) and '"hips"' in k[1]]
+    assert hips and all(before[k]["co"].tobytes() == snap[k]["co"].tobytes() for k in hips)
+    fore = [snap[k]["co"][1::2] for k in sorted(k for k in snap if isinstance(k, tuple) and '"forearm.L"' in k[1])]
+    assert len(fore) == 4 and all(len(v) == 80 for v in fore)
+    q = np.stack(fore, axis=1)
+    assert np.all(np.sum(q[1:] * q[:-1], axis=1) > 0)  # quaternion signs continuous
+
+
+def test_two_bakes_are_bit_identical(scene, ext):
+    import blendutil as bu
+
+    obj, action = _bow()
+    assert _simulate(obj, assign=False) == {'FINISHED'}
+    first = bu.snapshot(bpy.data.actions["Bow [simulated]"])
+    assert _simulate(obj, assign=False) == {'FINISHED'}
+    assert "Bow [simulated].001" not in bpy.data.actions  # the earlier bake is reused
+    assert not bu.differences(first, bu.snapshot(bpy.data.actions["Bow [simulated]"]))
+
+
+def test_key_reduction_keeps_fewer_keys_and_reports_the_deviation(scene, ext):
+    obj, action = _bow()
+    text, _ = _run(ext, obj, reduce_keys=True, tolerance=0.5)
+    kept, total = (int(x) for x in text.split(" keys kept")[0].rsplit("(", 1)[1].split(" of "))
+    assert kept < total / 3
+    worst = float(text.split("largest deviation ")[1].split(" deg")[0])
+    assert 0 < worst <= 0.5
+
+
+def test_rig_scale_is_converted_to_metres(scene, ext):
+    obj, _ = _bow()
+    obj.scale = (2.0, 2.0, 2.0)
+    _, result = _run(ext, obj, tension=1.0)
+    model = result.character.model
+    assert model.body("head").pos[1] == pytest.approx(0.20, abs=1e-6)  # neck length 0.1 m x 2, along bone Y
+    assert result.character.recognised and result.character.masses.sum() == pytest.approx(70.0)  # whatever the scale
+
+
+def test_without_mujoco_the_operator_says_why_and_writes_nothing(scene, ext, monkeypatch):
+    obj, _ = _bow()
+    monkeypatch.setattr(ext.operators.sim_ops, "mujoco_missing", lambda: "MuJoCo is not installed (test)")
+    with bpy.context.temp_override(object=obj, active_object=obj):
+        assert not bpy.ops.aesthetic.simulate.poll()
+        with pytest.raises(RuntimeError, match="MuJoCo is not installed"):
+            bpy.ops.aesthetic.simulate()
+    assert "Bow [simulated]" not in bpy.data.actions
+
+
+def test_a_rig_with_no_simulatable_bones_is_refused(scene, ext):
+    obj, _ = _bow()
+    for bone in obj.data.bones:
+        bone.use_deform = False
+    with bpy.context.temp_override(object=obj, active_object=obj), pytest.raises(RuntimeError,
+                                                                                  match="no simulatable bones"):
+        bpy.ops.aesthetic.simulate()
+    assert "Bow [simulated]" not in bpy.data.actions
+    with bpy.context.temp_override(object=obj, active_object=obj), pytest.raises(RuntimeError,
+                                                                                  match="No bone named 'nope'"):
+        bpy.ops.aesthetic.simulate(bones="nope")
