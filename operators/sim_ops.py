@@ -38,7 +38,7 @@ def unavailable(context) -> str | None:
         return "Select an armature"
     if obj.animation_data is None or obj.animation_data.action is None:
         return "The armature has no action"
-    return None
+    return fa.read_only_message(obj, obj.animation_data.action)
 
 
 def _euler_order_to_quat(values: np.ndarray, order: str) -> np.ndarray:
@@ -150,6 +150,49 @@ class AESTHETIC_OT_simulate(bpy.types.Operator):
         self.report({'INFO'}, report)
         return {'FINISHED'}
 
+    def invoke(self, context, event):
+        """From the interface: step the simulation between events, with a progress bar; Esc cancels."""
+        if context.window is None:
+            return self.execute(context)
+        try:
+            self._job = Job(context, self._settings())
+        except SimulateError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        self._timer = wm.event_timer_add(0.01, window=context.window)
+        wm.modal_handler_add(self)
+        context.workspace.status_text_set("Simulating... Esc to cancel")
+        return {'RUNNING_MODAL'}
+
+    def _end(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._job.cancel()
+            self._end(context)
+            self.report({'WARNING'}, "Simulation cancelled; nothing was written")
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        try:
+            fraction = self._job.step(0.1)
+        except SimulateError as error:
+            self._end(context)
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        if fraction is not None:
+            context.window_manager.progress_update(int(100 * fraction))
+            return {'RUNNING_MODAL'}
+        self._end(context)
+        self.report({'INFO'}, self._job.finish())
+        return {'FINISHED'}
+
     def _settings(self) -> dict:
         return {name: getattr(self, name) for name in (
             "rate", "substeps", "tension_scale", "root_mode", "frame_start", "frame_end", "bones", "character_mass",
@@ -160,76 +203,109 @@ class SimulateError(Exception):
     """Why the simulate pass stopped; nothing was written."""
 
 
+class Job:
+    """One simulate pass: prepared (the rig read, the reference sampled), stepped, then baked."""
+
+    def __init__(self, context, options: dict, tension: float | None = None):
+        missing = mujoco_missing()
+        if missing:
+            raise SimulateError(missing)
+        from ..sim import control, simulate
+
+        self.options, self.clock = options, time.perf_counter()
+        obj, scene = context.active_object, context.scene
+        context.view_layer.update()  # the object's world matrix as set, before it is read
+        try:
+            action, _ = fa.channelbag_of(obj)
+            names, parents, rest, lengths, limits = sim_rig.rig_arrays(obj, scene)
+            keys, mapping = sim_rig.key_tensions(obj, set(names))
+        except fa.MappingError as error:
+            raise SimulateError(str(error)) from None
+        wanted = [b.strip() for b in options["bones"].split(",") if b.strip()]
+        missing_bones = [b for b in wanted if b not in names]
+        if missing_bones:
+            raise SimulateError(f"No bone named {', '.join(repr(b) for b in missing_bones[:4])} in '{obj.name}'")
+        bones = wanted or sim_rig.default_bones(obj, mapping)
+        if not bones:
+            raise SimulateError(f"'{obj.name}' has no simulatable bones: no deforming bone is keyed (name them in "
+                                "Bones)")
+        start, end = options["frame_start"], options["frame_end"]
+        if start == 0 and end == 0:
+            lo, hi = fa.scene_frames(obj, np.asarray(action.frame_range, float))
+            start, end = int(np.floor(lo)), int(np.ceil(hi))
+        if end <= start:
+            raise SimulateError(f"The frame range {start}-{end} is empty")
+        frames = np.arange(start, end + 1, dtype=float)
+        self.fps = scene.render.fps / scene.render.fps_base
+        pose, world = sim_rig.sample_pose(obj, scene, frames)
+        local = sim_rig.local_rotations(parents, rest, pose)
+        ref = control.Reference(self.fps, frames, local, world[:, None] @ pose, keys)
+        from ..sim import model as sim_model
+
+        rig = sim_model.Rig(names, parents, rest, lengths, limits)
+        settings = control.Settings(rate=float(options["rate"]), substeps=int(options["substeps"]),
+                                    tension=tension, tension_scale=float(options["tension_scale"]),
+                                    gravity_compensation=bool(options["gravity_compensation"]),
+                                    preroll=float(options["preroll"]), root=options["root_mode"],
+                                    total_mass=float(options["character_mass"]))
+        balance = None
+        if settings.root == "STANDING":
+            from ..sim import balance as sim_balance
+            balance = sim_balance.Controller
+        self.obj, self.action, self.frames = obj, action, frames
+        self.steps = simulate.steps(rig, ref, settings, bones, balance)
+        self.result = None
+
+    def step(self, budget: float = float("inf")) -> float | None:
+        """Simulate for about `budget` seconds of wall time: the fraction done, or None when finished."""
+        from ..sim import simulate
+
+        until = time.perf_counter() + budget
+        try:
+            while True:
+                fraction = next(self.steps)
+                if time.perf_counter() >= until:
+                    return fraction
+        except StopIteration as done:
+            self.result = done.value
+            return None
+        except (simulate.SimulationError, ValueError) as error:
+            raise SimulateError(str(error)) from None
+
+    def cancel(self) -> None:
+        self.steps.close()
+
+    def finish(self) -> str:
+        """Bake the finished simulation; the report."""
+        result, options, frames, fps = self.result, self.options, self.frames, self.fps
+        kept, total, worst = bake(self.obj, self.action, result, options)
+        seconds = time.perf_counter() - self.clock
+        i = int(np.argmax(result.error_rms))
+        text = (f"Simulated {len(result.bones)} bones over {len(frames)} frames in {seconds:.2f} s "
+                f"({(frames[-1] - frames[0]) / fps / max(seconds, 1e-9):.0f}x real time); tracking RMS "
+                f"{float(np.sqrt(np.mean(result.error_rms ** 2))):.1f} deg, worst {result.bones[i]} "
+                f"{result.error_rms[i]:.1f} deg RMS / {result.error_max[i]:.1f} max; baked into "
+                f"'{self.action.name}{SUFFIX}'")
+        if options["reduce_keys"]:
+            text += f" ({kept} of {total} keys kept, largest deviation {worst:.2f} deg)"
+        for key, value in result.extra.items():
+            if isinstance(value, str):
+                text += f"; {key}: {value}"
+        for note in result.notes:
+            text += f"; {note}"
+        return text
+
+
 def run(context, options: dict, progress=None, tension: float | None = None):
     """The operator's work, callable from scripts: simulate and bake; returns (the report, the `sim` Result).
-    Raises SimulateError
-    (nothing written). `tension` overrides every element's tension (for comparisons)."""
-    missing = mujoco_missing()
-    if missing:
-        raise SimulateError(missing)
-    from ..sim import control, simulate
-
-    obj, scene = context.active_object, context.scene
-    context.view_layer.update()  # the object's world matrix as set, before it is read
-    try:
-        action, _ = fa.channelbag_of(obj)
-        names, parents, rest, lengths, limits = sim_rig.rig_arrays(obj, scene)
-        keys, mapping = sim_rig.key_tensions(obj, set(names))
-    except fa.MappingError as error:
-        raise SimulateError(str(error)) from None
-    wanted = [b.strip() for b in options["bones"].split(",") if b.strip()]
-    missing_bones = [b for b in wanted if b not in names]
-    if missing_bones:
-        raise SimulateError(f"No bone named {', '.join(repr(b) for b in missing_bones[:4])} in '{obj.name}'")
-    bones = wanted or sim_rig.default_bones(obj, mapping)
-    if not bones:
-        raise SimulateError(f"'{obj.name}' has no simulatable bones: no deforming bone is keyed (name them in "
-                            "Bones)")
-    start, end = options["frame_start"], options["frame_end"]
-    if start == 0 and end == 0:
-        lo, hi = fa.scene_frames(obj, np.asarray(action.frame_range, float))
-        start, end = int(np.floor(lo)), int(np.ceil(hi))
-    if end <= start:
-        raise SimulateError(f"The frame range {start}-{end} is empty")
-    frames = np.arange(start, end + 1, dtype=float)
-    fps = scene.render.fps / scene.render.fps_base
-    clock = time.perf_counter()
-    pose, world = sim_rig.sample_pose(obj, scene, frames)
-    local = sim_rig.local_rotations(parents, rest, pose)
-    ref = control.Reference(fps, frames, local, world[:, None] @ pose, keys)
-    from ..sim import model as sim_model
-
-    rig = sim_model.Rig(names, parents, rest, lengths, limits)
-    settings = control.Settings(rate=float(options["rate"]), substeps=int(options["substeps"]), tension=tension,
-                                tension_scale=float(options["tension_scale"]),
-                                gravity_compensation=bool(options["gravity_compensation"]),
-                                preroll=float(options["preroll"]), root=options["root_mode"],
-                                total_mass=float(options["character_mass"]))
-    balance = None
-    if settings.root == "STANDING":
-        from ..sim import balance as sim_balance
-        balance = sim_balance.Controller
-    try:
-        result = simulate.simulate(rig, ref, settings, bones, progress=progress, balance=balance)
-    except (simulate.SimulationError, ValueError) as error:
-        raise SimulateError(str(error)) from None
-    except simulate.Cancelled:
-        raise SimulateError("Cancelled; nothing was written") from None
-    kept, total, worst = bake(obj, action, result, options)
-    seconds = time.perf_counter() - clock
-    i = int(np.argmax(result.error_rms))
-    text = (f"Simulated {len(result.bones)} bones over {len(frames)} frames in {seconds:.2f} s "
-            f"({(frames[-1] - frames[0]) / fps / max(seconds, 1e-9):.0f}x real time); tracking RMS "
-            f"{float(np.sqrt(np.mean(result.error_rms ** 2))):.1f} deg, worst {result.bones[i]} "
-            f"{result.error_rms[i]:.1f} deg RMS / {result.error_max[i]:.1f} max; baked into "
-            f"'{action.name}{SUFFIX}'")
-    if options["reduce_keys"]:
-        text += f" ({kept} of {total} keys kept, largest deviation {worst:.2f} deg)"
-    if result.extra:
-        text += "; " + ", ".join(f"{k} {v}" for k, v in result.extra.items() if not isinstance(v, np.ndarray))
-    for note in result.notes:
-        text += f"; {note}"
-    return text, result
+    Raises SimulateError with nothing written. `progress(fraction)` may return False to cancel. `tension`
+    overrides every element's tension (for comparisons)."""
+    job = Job(context, options, tension)
+    while (fraction := job.step(0.0)) is not None:
+        if progress is not None and progress(fraction) is False:
+            job.cancel()
+            raise SimulateError("Cancelled; nothing was written")
+    return job.finish(), job.result
 
 
 def bake(obj, action, result, options) -> tuple[int, int, float]:

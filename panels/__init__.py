@@ -46,9 +46,8 @@ def draw_sidebar(layout, context) -> None:
     row.operator("aesthetic.add_contact", icon='PINNED')
     row.operator("aesthetic.clear_contacts", text="", icon='UNPINNED')
     layout.operator("aesthetic.restore_original", icon='LOOP_BACK')
-    row = layout.row()
-    row.enabled = False  # the simulate pass (MuJoCo) is not built yet
-    row.label(text="Simulate Pass (to come)", icon='PHYSICS')
+    from .simulate_ui import draw_simulate
+    draw_simulate(layout, context)
 
 
 def _draw_profile(layout, obj) -> None:

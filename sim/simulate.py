@@ -134,6 +134,21 @@ def simulate(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, b
              progress=None, balance=None) -> Result:
     """Simulate `bones` of `rig` (default all) tracking `ref`. `progress(fraction)` is called now and then and may
     return False to cancel (raises `Cancelled`). `balance` (standing mode) is a `balance.Controller` factory."""
+    run = steps(rig, ref, settings, bones, balance)
+    while True:
+        try:
+            fraction = next(run)
+        except StopIteration as done:
+            return done.value
+        if progress is not None and progress(fraction) is False:
+            run.close()
+            raise Cancelled()
+
+
+def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bones: list[str] | None = None,
+          balance=None):
+    """`simulate` as a generator: yields the fraction done every 2 % of the run and returns the Result, so an
+    interface can step it between events (and cancel by dropping it)."""
     import mujoco
 
     settings = settings or C.Settings()
@@ -269,8 +284,7 @@ def simulate(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, b
         states[k] = data.qpos
         if k % every == 0:
             check_at(ticks[k])
-            if progress is not None and progress(k / nticks) is False:
-                raise Cancelled()
+            yield k / nticks
     check_at(ticks[-1])
 
     # back onto the frames

@@ -76,7 +76,7 @@ def test_one_aesthetic_tab_in_three_editors(ext, scene, blender, panels):
         assert cls.draw is panels._Sidebar.draw  # the same content in each
 
 
-def test_the_sidebar_shows_the_edits_the_profile_and_the_placeholder(ext, scene, blender, panels, bu):
+def test_the_sidebar_shows_the_edits_the_profile_and_the_simulate_pass(ext, scene, blender, panels, bu):
     obj = arm_rig(bu)
     log = drawn(panels, blender, obj)
     ops = [entry[1] for entry in log if entry[0] == "operator"]
@@ -91,7 +91,7 @@ def test_the_sidebar_shows_the_edits_the_profile_and_the_placeholder(ext, scene,
     assert "Gesture" in labels
     assert "Root: hips" in labels
     assert any(t.startswith("Arm L: shoulder.L > upper_arm.L > forearm.L > hand.L") for t in labels), labels
-    assert "Simulate Pass (to come)" in labels
+    assert "aesthetic.simulate" in ops and ("operator", "aesthetic.simulate", 'INVOKE_DEFAULT', True) in log
     assert ("prop", "aesthetic_arm_chains") in log
 
 
@@ -154,3 +154,12 @@ def test_every_button_polls_with_a_reason(ext, scene, blender, panels, bu, tmp_p
         for name in ("amplitude", "amplitude_slide"):
             with pytest.raises(RuntimeError, match=expected):
                 getattr(bpy.ops.aesthetic, name)()
+
+
+def test_without_mujoco_the_simulate_row_says_why(ext, scene, blender, panels, bu, monkeypatch):
+    obj = arm_rig(bu)
+    sim_ops = importlib.import_module(ext.__name__ + ".operators.sim_ops")
+    monkeypatch.setattr(sim_ops, "mujoco_missing", lambda: "MuJoCo is not installed (test)")
+    log = drawn(panels, blender, obj)
+    assert ("operator", "aesthetic.simulate", 'INVOKE_DEFAULT', True) in log  # greyed by its row, still listed
+    assert ("label", "MuJoCo is not installed (test)", 'ERROR') in log

@@ -165,3 +165,15 @@ def test_a_rig_with_no_simulatable_bones_is_refused(scene, ext):
     with bpy.context.temp_override(object=obj, active_object=obj), pytest.raises(RuntimeError,
                                                                                   match="No bone named 'nope'"):
         bpy.ops.aesthetic.simulate(bones="nope")
+
+
+def test_cancelling_writes_nothing(scene, ext):
+    import blendutil as bu
+
+    obj, action = _bow()
+    before = bu.snapshot(action)
+    with bpy.context.temp_override(object=obj, active_object=obj), pytest.raises(
+            ext.operators.sim_ops.SimulateError, match="Cancelled; nothing was written"):
+        ext.operators.sim_ops.run(bpy.context, OPTIONS, progress=lambda f: f < 0.5)
+    assert "Bow [simulated]" not in bpy.data.actions and obj.animation_data.action == action
+    assert not bu.differences(before, bu.snapshot(action))
