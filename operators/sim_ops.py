@@ -247,7 +247,8 @@ class Job:
                                     tension=tension, tension_scale=float(options["tension_scale"]),
                                     gravity_compensation=bool(options["gravity_compensation"]),
                                     preroll=float(options["preroll"]), root=options["root_mode"],
-                                    total_mass=float(options["character_mass"]))
+                                    total_mass=float(options["character_mass"]),
+                                    balance_gain=float(options.get("balance_gain", 1.0)))
         balance = None
         if settings.root == "STANDING":
             from ..sim import balance as sim_balance
@@ -269,7 +270,7 @@ class Job:
         except StopIteration as done:
             self.result = done.value
             return None
-        except (simulate.SimulationError, ValueError) as error:
+        except simulate.SimulationError as error:
             raise SimulateError(str(error)) from None
 
     def cancel(self) -> None:

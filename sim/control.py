@@ -51,6 +51,7 @@ class Settings:
     preroll: float = 0.5  # seconds of settling into the first pose before the first frame
     root: str = "PINNED"  # or "STANDING"
     total_mass: float = 70.0
+    balance_gain: float = 1.0  # standing: scales the balance controller's lean (0: the controller is off)
 
     @property
     def control_dt(self) -> float:

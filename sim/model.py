@@ -22,6 +22,7 @@ from . import quat as Q
 MIN_LENGTH = 0.02  # m: shorter bones get a capsule this long
 MIN_MASS = 0.01  # kg
 ARMATURE = 1e-4  # joint armature (kg m^2): keeps tiny bones stable
+HELP_TIMECONST = 0.2  # s: the soft weld that helps a standing character (its force is reported)
 _RADIUS = {"head": 0.09, "trunk": 0.11, "upper_arm": 0.045, "forearm": 0.038, "hand": 0.03, "thigh": 0.07,
            "shank": 0.05, "foot": 0.035}
 
@@ -42,7 +43,7 @@ class Rig:
 @dataclass
 class Joint:
     bone: int  # index into the simulated bones
-    kind: str  # "ball", "hinge" or "weld"
+    kind: str  # "ball", "hinge", "weld" (to the parent or the pin) or "free" (a standing root)
     axes: tuple = ()  # hinge axes (0 x, 1 y, 2 z) in declaration order
     qpos: int = -1  # first qpos address
     dof: int = -1  # first dof address
@@ -89,6 +90,41 @@ def _joint_kind(limit) -> tuple[str, tuple, list]:
     return "hinge", tuple(free), [(lo[a], hi[a]) if use[a] else None for a in free]
 
 
+SOLE_RADIUS = 0.02  # m
+
+
+def _add_soles(spec, bodies, names, parents, segments, rest, length) -> None:
+    """Standing: a flat sole under each foot (a capsule from behind the ankle to the toe tip, at the level of the
+    foot chain's lowest point), the only part of a foot that touches the floor; the foot's own capsules slope and
+    would stand it on its toes."""
+    import mujoco
+
+    tails = rest[:, :3, 3] + rest[:, :3, 1] * length[:, None]
+    for i, seg in enumerate(segments):
+        if seg != "foot" or (parents[i] >= 0 and segments[parents[i]] == "foot"):
+            continue
+        chain = [i]
+        while True:
+            kids = [k for k in range(len(names)) if parents[k] == chain[-1] and segments[k] == "foot"]
+            if not kids:
+                break
+            chain.append(kids[0])
+        low = min(min(rest[k, 2, 3], tails[k, 2]) for k in chain)
+        ankle, tip = rest[i, :3, 3], tails[chain[-1]]
+        forward = tip - ankle
+        forward[2] = 0.0
+        forward /= max(np.linalg.norm(forward), 1e-6)
+        heel = np.array([*(ankle[:2] - 0.04 * forward[:2]), low + SOLE_RADIUS])
+        toe = np.array([*tip[:2], low + SOLE_RADIUS])
+        inv = np.linalg.inv(rest[i])
+        a, b = (inv[:3, :3] @ p + inv[:3, 3] for p in (heel, toe))
+        g = bodies[i].add_geom(name=f"sole:{names[i]}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                               fromto=[*a.tolist(), *b.tolist()], size=[SOLE_RADIUS, 0, 0], mass=1e-3)
+        g.contype, g.conaffinity = 1, 0
+        for k in chain:
+            bodies[k].geoms[0].contype = 0
+
+
 def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, floor: bool = False,
           timestep: float = 0.001) -> Character:
     """The MuJoCo character of `bones` (default: all of the rig's bones). With `floor`, a ground plane at z = 0 and
@@ -98,7 +134,7 @@ def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, fl
     names = list(rig.names)
     wanted = names if bones is None else [n for n in names if n in set(bones)]
     if not wanted:
-        raise ValueError("no bones to simulate")
+        raise ValueError("no bones to simulate")  # simulate() says it in words first
     index = {n: i for i, n in enumerate(names)}
     sel = np.array([index[n] for n in wanted], dtype=np.int64)
     pos_of = {int(r): i for i, r in enumerate(sel)}
@@ -142,10 +178,12 @@ def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, fl
     for i, name in enumerate(wanted):
         p = parents[i]
         if p < 0:
-            holder = spec.worldbody.add_body(name=f"pin:{name}", mocap=True, pos=rest[i, :3, 3].tolist(),
-                                             quat=Q.from_matrix(rest[i, :3, :3]).tolist())
-            mocap_of[i] = holder
-            local = np.eye(4)
+            pin = spec.worldbody.add_body(name=f"pin:{name}", mocap=True, pos=rest[i, :3, 3].tolist(),
+                                          quat=Q.from_matrix(rest[i, :3, :3]).tolist())
+            mocap_of[i] = pin
+            # pinned: the root hangs from its pin; standing: it is free, and the pin only helps, softly (a weld)
+            holder = spec.worldbody if floor else pin
+            local = rest[i] if floor else np.eye(4)
         else:
             holder = bodies[p]
             local = np.linalg.inv(rest[p]) @ rest[i]
@@ -156,10 +194,16 @@ def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, fl
             geom.contype = 0
             geom.conaffinity = 0
         else:
-            geom.contype = 1 if segments[i] == "foot" or p < 0 else 0
+            geom.contype = 1  # every capsule touches the floor (so a fall is seen), none touch each other
             geom.conaffinity = 0
-        kind, axes, ranges = ("weld", (), []) if p < 0 else _joint_kind(rig.limits.get(name))
-        if kind == "ball":
+        kind, axes, ranges = (("free" if floor else "weld"), (), []) if p < 0 else _joint_kind(rig.limits.get(name))
+        if kind == "free":
+            body.add_freejoint(name=name)
+            eq = spec.add_equality(name=f"help:{name}", type=mujoco.mjtEq.mjEQ_WELD, name1=f"pin:{name}",
+                                   name2=name, objtype=mujoco.mjtObj.mjOBJ_BODY)
+            eq.data = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1] + [0] * (len(eq.data) - 11)
+            eq.solref = [HELP_TIMECONST, 1.0]
+        elif kind == "ball":
             body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_BALL, armature=ARMATURE)
         elif kind == "hinge":
             for a, rng in zip(axes, ranges):
@@ -172,7 +216,7 @@ def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, fl
         bodies.append(body)
         joints.append(Joint(i, kind, axes))
     if floor:
-        spec.worldbody.geoms[0].conaffinity = 1
+        _add_soles(spec, bodies, wanted, parents, segments, rest, length)
     for jt in joints:
         name = wanted[jt.bone]
         if jt.kind == "ball":
@@ -188,6 +232,8 @@ def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, fl
     mocap = {i: int(model.body_mocapid[model.body(f"pin:{wanted[i]}").id]) for i in mocap_of}
     for jt in joints:
         name = wanted[jt.bone]
+        if jt.kind == "free":
+            jt.qpos, jt.dof = int(model.joint(name).qposadr[0]), int(model.joint(name).dofadr[0])
         if jt.kind == "ball":
             j = model.joint(name)
             jt.qpos, jt.dof = int(j.qposadr[0]), int(j.dofadr[0])

@@ -88,6 +88,20 @@ class _Plan:
         return out
 
 
+def _lowest(ch, model, data, bones) -> float:
+    """The lowest point (z) of the capsules of `bones` (all bones if none)."""
+    ids = [int(ch.body_ids[i]) for i in bones] or [int(b) for b in ch.body_ids]
+    soles = [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith("sole:")]
+    low = np.inf
+    for g in range(model.ngeom):
+        if (g in soles) if soles else int(model.geom_bodyid[g]) in ids:
+            axis = data.geom_xmat[g].reshape(3, 3)[:, 2]
+            r, half = model.geom_size[g, 0], model.geom_size[g, 1]
+            c = data.geom_xpos[g]
+            low = min(low, c[2] - abs(axis[2]) * half - r)
+    return float(low)
+
+
 def _set_mocap(ch, data, roots, pos, quat, k):
     for n, (i, mid) in enumerate(roots):
         data.mocap_pos[mid] = pos[k, n]
@@ -181,16 +195,37 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
     root_quat = Q.slerp_samples(times, Q.from_matrix(root_m[..., :3, :3]), ticks)
 
     # the first pose, and each joint's effective inertia there
+    free = [(n, jt) for n, (i, _) in enumerate(roots) for jt in ch.joints if jt.bone == i and jt.kind == "free"]
+
     def pose_at(k, d):
         plan.set_qpos(d.qpos, q_ref[k])
         _set_mocap(ch, d, roots, root_pos, root_quat, k)
+        for n, jt in free:
+            d.qpos[jt.qpos:jt.qpos + 3] = root_pos[k, n]
+            d.qpos[jt.qpos + 3:jt.qpos + 7] = root_quat[k, n]
         d.qvel[:] = 0.0
 
     pose_at(0, data)
     mujoco.mj_forward(model, data)
+    if standing:  # the floor under the lowest foot of the first pose
+        from . import balance as B
+        # MuJoCo keeps the world's geoms where they were compiled, so the character is moved instead: its
+        # soles a little into the floor at z = 0 (the root is not baked, so this changes no key)
+        root_pos[..., 2] -= _lowest(ch, model, data, B.feet(ch)) + B.PRELOAD
+        pose_at(0, data)
+        mujoco.mj_forward(model, data)
     full = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, full)
-    diag = np.diag(full)
+    diag = np.diag(full).copy()
+    if standing:  # a standing leg carries the body: its joints move the body's mass, not only the leg's
+        from . import masses as _masses
+        com = data.subtree_com[int(ch.body_ids[0])]
+        total = float(np.sum(model.body_mass))
+        for jt in plan.jointed:
+            if _masses.segment_of(ch.names[jt.bone]) in ("thigh", "shank", "foot"):
+                lever = np.linalg.norm(com - data.xpos[int(ch.body_ids[jt.bone])])
+                n = 3 if jt.kind == "ball" else len(jt.axes)
+                diag[jt.dof:jt.dof + n] += 0.5 * total * lever ** 2
 
     # gravity torques at every key time (the transitions' start and end states)
     scratch = mujoco.MjData(model)
@@ -207,6 +242,8 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
             pose_at(k, scratch)
             mujoco.mj_forward(model, scratch)
             gravity[float(s)] = scratch.qfrc_bias.copy()
+            if standing:  # the floor carries the weight through the feet
+                gravity[float(s)] -= B.ground_share(ch, model, scratch)
 
     nact = model.nu
     kp = np.zeros((nticks, model.nactuator if hasattr(model, "nactuator") else len(plan.jointed)))
@@ -268,8 +305,11 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
     apply(0)
     for _ in range(pre):
         if controller is not None:
+            apply(0)
             controller.update(0, data)
         mujoco.mj_step(model, data, settings.substeps)
+    if controller is not None:
+        controller.reset()
     check_at(0.0)
     data.time = 0.0
     states = np.empty((nticks, model.nq))

@@ -153,3 +153,16 @@ def test_key_reduction_keeps_few_keys_within_tolerance():
     assert len(kept) < 40 and worst <= 0.5
     assert K.deviation(frames, q, kept, Q.normalised).max() == pytest.approx(worst)
     assert len(K.reduce(frames, q, 0.0, Q.normalised)[0]) == 100
+
+
+def test_support_polygon_hull_and_depth():
+    from sim import balance as B
+
+    square = B.hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.2, 0.8]], float))
+    assert len(square) == 4
+    depth, nearest = B.inside_depth(np.array([0.5, 0.2]), square)
+    assert depth == pytest.approx(0.2) and np.allclose(nearest, [0.5, 0.0])
+    depth, nearest = B.inside_depth(np.array([1.5, 0.5]), square)
+    assert depth == pytest.approx(-0.5) and np.allclose(nearest, [1.0, 0.5])
+    assert B.outside(np.array([1.5, 0.5]), square) == pytest.approx(0.5)
+    assert B.outside(np.array([0.5, 0.5]), square) == 0.0

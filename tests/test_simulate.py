@@ -177,3 +177,27 @@ def test_cancelling_writes_nothing(scene, ext):
         ext.operators.sim_ops.run(bpy.context, OPTIONS, progress=lambda f: f < 0.5)
     assert "Bow [simulated]" not in bpy.data.actions and obj.animation_data.action == action
     assert not bu.differences(before, bu.snapshot(action))
+
+
+# -- standing ------------------------------------------------------------------------------------------------------
+def test_the_bow_standing_stays_up_with_its_com_over_the_feet_and_reports_the_help(scene, ext):
+    obj, _ = _bow()
+    text, result = _run(ext, obj, root_mode='STANDING')
+    extra = result.extra
+    assert extra["stayed_standing"] and extra["com_excursion"] < 0.01, extra
+    assert extra["help_mean"] < 0.2 * extra["weight"]  # the soft pin's non-physical help, reported
+    assert "largest COM excursion from the support polygon" in text and "pin help peak" in text
+    assert len(result.help_force) == len(result.frames) and result.help_force.max() > 0
+    assert _overall(result)[0] < 3.0
+
+
+def test_the_balance_controller_keeps_a_deep_lean_s_com_nearer_the_feet(scene, ext):
+    obj = character.build_default_character()
+    rest = character.neutral_pose()
+    lean = dict(rest, **character._sym({"hips": (45, 0, 0), "thigh.L": (-45, 0, 0), "spine": (22, 0, 0),
+                                         "chest": (22, 0, 0), "upper_arm.L": character.arm_rotation(10, 80)}))
+    character.key_pose_sequence(obj, character.new_action(obj, "Lean"), [(1, rest), (25, lean), (73, lean)])
+    _, on = _run(ext, obj, root_mode='STANDING')
+    _, off = _run(ext, obj, root_mode='STANDING', balance_gain=0.0)
+    assert on.extra["stayed_standing"]
+    assert off.extra["com_excursion"] > 0.03 and on.extra["com_excursion"] < 0.6 * off.extra["com_excursion"]
