@@ -225,7 +225,15 @@ class Job:
         missing_bones = [b for b in wanted if b not in names]
         if missing_bones:
             raise SimulateError(f"No bone named {', '.join(repr(b) for b in missing_bones[:4])} in '{obj.name}'")
+        if sim_rig.is_rigify(obj):
+            raise SimulateError(f"'{obj.name}' is a Rigify rig: baking the simulation onto its FK controls is not "
+                                "supported yet (its DEF- bones follow constraints, so their keys would do nothing)")
         bones = wanted or sim_rig.default_bones(obj, mapping)
+        posed = sim_rig.constrained(obj, bones)
+        if posed:
+            raise SimulateError(f"{', '.join(repr(b) for b in posed[:4])}{' and more' if len(posed) > 4 else ''} "
+                                "are posed by constraints (IK, Copy Rotation...): keys could not hold a simulated "
+                                "pose; leave them out in Bones or disable those constraints")
         if not bones:
             raise SimulateError(f"'{obj.name}' has no simulatable bones: no deforming bone is keyed (name them in "
                                 "Bones)")

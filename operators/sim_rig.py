@@ -100,10 +100,30 @@ def key_tensions(obj, bones) -> tuple[dict, object]:
 
 
 def default_bones(obj, mapping) -> list[str]:
-    """The deforming bones the action rotates (on Rigify, the `DEF-` bones)."""
-    bones = obj.data.bones
+    """The deforming bones the action rotates."""
     keyed = {t.dof.bone for t in mapping.representation.tracks if t.dof.bone is not None}
-    defs = [b.name for b in bones if b.name.startswith("DEF-")]
-    if defs:
-        return defs
-    return [b.name for b in bones if b.use_deform and b.name in keyed]
+    return [b.name for b in obj.data.bones if b.use_deform and b.name in keyed]
+
+
+def is_rigify(obj) -> bool:
+    names = obj.data.bones.keys()
+    return any(n.startswith("DEF-") for n in names) and any(n.startswith("ORG-") for n in names)
+
+
+def constrained(obj, bones) -> list[str]:
+    """The bones among `bones` whose pose constraints (other than Limit Rotation) move them, IK chains included:
+    keys on them could not hold a simulated pose."""
+    hit = set()
+    for pb in obj.pose.bones:
+        for con in pb.constraints:
+            if con.mute or con.influence == 0 or con.type == 'LIMIT_ROTATION' or not getattr(con, "enabled", True):
+                continue
+            hit.add(pb.name)
+            if con.type in ('IK', 'SPLINE_IK'):
+                bone, count = pb, con.chain_count or 255
+                for _ in range(count - 1):
+                    bone = bone.parent
+                    if bone is None:
+                        break
+                    hit.add(bone.name)
+    return [b for b in bones if b in hit]

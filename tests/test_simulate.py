@@ -201,3 +201,30 @@ def test_the_balance_controller_keeps_a_deep_lean_s_com_nearer_the_feet(scene, e
     _, off = _run(ext, obj, root_mode='STANDING', balance_gain=0.0)
     assert on.extra["stayed_standing"]
     assert off.extra["com_excursion"] > 0.03 and on.extra["com_excursion"] < 0.6 * off.extra["com_excursion"]
+
+
+def test_bones_posed_by_constraints_are_refused_with_their_names(scene, ext):
+    obj, _ = _bow()
+    con = obj.pose.bones["hand.L"].constraints.new('COPY_ROTATION')
+    con.target, con.subtarget = obj, "chest"
+    with bpy.context.temp_override(object=obj, active_object=obj), pytest.raises(
+            RuntimeError, match="'hand.L' are posed by constraints"):
+        bpy.ops.aesthetic.simulate()
+    assert "Bow [simulated]" not in bpy.data.actions
+    obj.pose.bones["hand.L"].constraints.new('LIMIT_ROTATION')  # limits are the joint's range, not a pose
+    obj.pose.bones["hand.L"].constraints.remove(con)
+    assert _simulate(obj) == {'FINISHED'}
+
+
+def test_a_rigify_rig_is_refused_clearly_and_nothing_is_written(scene, ext):
+    import rigs
+
+    rig = rigs.make_rigify_rig()
+    rig.pose.bones["upper_arm_fk.L"].rotation_mode = 'QUATERNION'
+    rig.pose.bones["upper_arm_fk.L"].keyframe_insert("rotation_quaternion", frame=1)
+    rig.pose.bones["upper_arm_fk.L"].keyframe_insert("rotation_quaternion", frame=20)
+    action = rig.animation_data.action
+    with bpy.context.temp_override(object=rig, active_object=rig), pytest.raises(RuntimeError,
+                                                                                  match="is a Rigify rig"):
+        bpy.ops.aesthetic.simulate()
+    assert f"{action.name} [simulated]" not in bpy.data.actions
