@@ -74,10 +74,22 @@ def progress(q: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     return np.clip(part @ whole / size, 0.0, 1.0)
 
 
+def carried(key_tension: np.ndarray, default: float = T.DEFAULT_TENSION) -> np.ndarray:
+    """Each element's tension: its own, else the last one set before it on the track (a hold stays as relaxed as
+    the move into it), else the default."""
+    t = np.asarray(key_tension, float).copy()
+    known = ~np.isnan(t)
+    if known.any():
+        idx = np.where(known, np.arange(len(t)), -1)
+        idx = np.maximum.accumulate(idx)
+        t = np.where(idx >= 0, t[np.maximum(idx, 0)], np.nan)
+    return T.resolved(t, default)
+
+
 def element_tensions(key_tension: np.ndarray, settings: Settings) -> np.ndarray:
     if settings.tension is not None:
         return np.full(len(key_tension), float(settings.tension))
-    return np.clip(T.resolved(np.asarray(key_tension, float)) * settings.tension_scale, 0.0, 1.0)
+    return np.clip(carried(key_tension) * settings.tension_scale, 0.0, 1.0)
 
 
 def bone_schedule(times: np.ndarray, q: np.ndarray, key_times: np.ndarray, key_tension: np.ndarray,

@@ -166,3 +166,8 @@ def test_support_polygon_hull_and_depth():
     assert depth == pytest.approx(-0.5) and np.allclose(nearest, [1.0, 0.5])
     assert B.outside(np.array([1.5, 0.5]), square) == pytest.approx(0.5)
     assert B.outside(np.array([0.5, 0.5]), square) == 0.0
+
+
+def test_an_element_without_tension_keeps_the_one_before_it():
+    assert np.allclose(C.carried(np.array([np.nan, 0.1, np.nan, 0.9, np.nan])), [0.5, 0.1, 0.1, 0.9, 0.9])
+    assert np.allclose(C.carried(np.full(3, np.nan)), 0.5)
