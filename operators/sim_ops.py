@@ -262,6 +262,8 @@ class Job:
             from ..sim import balance as sim_balance
             balance = sim_balance.Controller
         self.obj, self.action, self.frames = obj, action, frames
+        self.arrays = dict(names=names, parents=parents, rest=rest, pose=pose, world=world,
+                           scale=sim_rig.metres_per_unit(obj, scene))
         self.steps = simulate.steps(rig, ref, settings, bones, balance)
         self.result = None
 
@@ -287,7 +289,7 @@ class Job:
     def finish(self) -> str:
         """Bake the finished simulation; the report."""
         result, options, frames, fps = self.result, self.options, self.frames, self.fps
-        kept, total, worst = bake(self.obj, self.action, result, options)
+        kept, total, worst = bake(self.obj, self.action, result, options, self.arrays)
         seconds = time.perf_counter() - self.clock
         i = int(np.argmax(result.error_rms))
         text = (f"Simulated {len(result.bones)} bones over {len(frames)} frames in {seconds:.2f} s "
@@ -317,16 +319,40 @@ def run(context, options: dict, progress=None, tension: float | None = None):
     return job.finish(), job.result
 
 
-def bake(obj, action, result, options) -> tuple[int, int, float]:
-    """Write the simulated bones into `<action> [simulated]`: (keys kept, keys sampled, largest deviation)."""
+def root_basis(arrays: dict, name: str, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation quaternions (F, 4), location in armature units (F, 3)) of a bone's basis that puts it at the world
+    poses `world` (F, 4, 4, metres), under its parent's pose as sampled."""
+    from ..sim import quat as Q
+
+    i = arrays["names"].index(name)
+    arm = np.linalg.inv(arrays["world"]) @ world  # armature space, metres
+    p = int(arrays["parents"][i])
+    rest = arrays["rest"]
+    if p >= 0:
+        under = arrays["pose"][:, p] @ (np.linalg.inv(rest[p]) @ rest[i])
+    else:
+        under = np.broadcast_to(rest[i], arm.shape)
+    basis = np.linalg.inv(under) @ arm
+    return Q.continuous(Q.from_matrix(basis[:, :3, :3])), basis[:, :3, 3] / arrays["scale"]
+
+
+def bake(obj, action, result, options, arrays=None) -> tuple[int, int, float]:
+    """Write the simulated bones into `<action> [simulated]`: (keys kept, keys sampled, largest deviation).
+    A standing root's rotation and location are written too."""
     from ..sim import keys as sim_keys
 
     target, cb = baked_action(obj, action)
     pbs = obj.pose.bones
     kept_total, total, worst = 0, 0, 0.0
-    for b, name in enumerate(result.bones):
+    rows = [(name, result.local[:, b], None) for b, name in enumerate(result.bones)]
+    for name, world in result.root_world.items():
+        rows.append((name, *root_basis(arrays, name, world)))
+    for name, rotation, location in rows:
         pb = pbs[name]
-        prop, values, to_q = channel_values(pb.rotation_mode, result.local[:, b])
+        if location is not None:
+            frames_ = fa.action_frames(obj, result.frames)
+            fa.write_samples(cb, fa.bone_path(name, "location"), [frames_] * 3, list(location.T), group_name=name)
+        prop, values, to_q = channel_values(pb.rotation_mode, rotation)
         if options["reduce_keys"]:
             idx, dev = sim_keys.reduce(result.frames, values, float(options["tolerance"]), to_q)
         else:

@@ -39,6 +39,7 @@ class Result:
     help_force: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (F,) N of non-physical help (standing)
     notes: list[str] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+    root_world: dict = field(default_factory=dict)  # standing: bone -> (F, 4, 4) simulated world pose, metres
 
     def error(self, bone: str) -> tuple[float, float]:
         i = self.bones.index(bone)
@@ -195,6 +196,7 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
     root_quat = Q.slerp_samples(times, Q.from_matrix(root_m[..., :3, :3]), ticks)
 
     # the first pose, and each joint's effective inertia there
+    shift = 0.0
     free = [(n, jt) for n, (i, _) in enumerate(roots) for jt in ch.joints if jt.bone == i and jt.kind == "free"]
 
     def pose_at(k, d):
@@ -211,7 +213,8 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
         from . import balance as B
         # MuJoCo keeps the world's geoms where they were compiled, so the character is moved instead: its
         # soles a little into the floor at z = 0 (the root is not baked, so this changes no key)
-        root_pos[..., 2] -= _lowest(ch, model, data, B.feet(ch)) + B.PRELOAD
+        shift = _lowest(ch, model, data, B.feet(ch)) + B.PRELOAD
+        root_pos[..., 2] -= shift
         pose_at(0, data)
         mujoco.mj_forward(model, data)
     full = np.zeros((model.nv, model.nv))
@@ -338,6 +341,14 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
     err = np.degrees(Q.angle_between(local, reference))
     res = Result(ch, np.asarray(ref.frames), local, names, reference, np.sqrt((err ** 2).mean(axis=0)),
                  err.max(axis=0), settings.preroll + ticks[-1], notes=list(ch.notes))
+    for n, jt in free:  # a standing root moves on its own: its world pose is baked too
+        p = states[idx, jt.qpos:jt.qpos + 3] * (1 - u[:, None]) + states[nxt, jt.qpos:jt.qpos + 3] * u[:, None]
+        a, b = states[idx, jt.qpos + 3:jt.qpos + 7], states[nxt, jt.qpos + 3:jt.qpos + 7]
+        b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -b, b)
+        world = np.tile(np.eye(4), (len(times), 1, 1))
+        world[:, :3, :3] = Q.to_matrix(Q.normalised(a + (b - a) * u[:, None]))
+        world[:, :3, 3] = p + np.array([0.0, 0.0, shift])
+        res.root_world[ch.names[jt.bone]] = world
     if controller is not None:
         res.help_force = np.interp(times, ticks, help_force)
         res.extra.update(controller.report(times))

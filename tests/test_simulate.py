@@ -228,3 +228,19 @@ def test_a_rigify_rig_is_refused_clearly_and_nothing_is_written(scene, ext):
                                                                                   match="is a Rigify rig"):
         bpy.ops.aesthetic.simulate()
     assert f"{action.name} [simulated]" not in bpy.data.actions
+
+
+def test_a_standing_bake_puts_the_root_where_the_simulation_had_it(scene, ext):
+    import blendutil as bu
+
+    obj, _ = _bow()
+    _, result = _run(ext, obj, root_mode='STANDING', assign=True)
+    assert obj.animation_data.action.name == "Bow [simulated]"
+    frames = [1, 30, 60, 80]
+    got = bu.evaluated_matrices(obj, frames, ["hips", "foot.L"])
+    want = result.root_world["hips"][[f - 1 for f in frames]]
+    world = np.array(obj.matrix_world)
+    hips = world @ got[:, 0]
+    assert np.allclose(hips[:, :3, 3], want[:, :3, 3], atol=1e-4)
+    assert np.allclose(hips[:, :3, :3], want[:, :3, :3], atol=1e-4)
+    assert result.root_world["hips"][:, 2, 3].min() > 0.85  # stood: the hips stayed near their 0.95 m
