@@ -598,6 +598,8 @@ def main(argv: list[str] | None = None) -> int:
         progress("contacts: foot slide on the shared walks, contacts off and on")
         lines += bench_slide(bpy, ext)
         lines.append("")
+    from .simulate import bench_simulate  # section 5: the simulate pass (issue 11)
+    lines += bench_simulate(bpy, ext, progress) + [""]
     ratio_text, ratios = ratio_lines(mapping, edits)
     lines += ratio_text
     lines += ["", "Notes: ours amplitude scales rotation channels only (its default); Blender's operators scale every "

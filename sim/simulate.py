@@ -290,14 +290,19 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
     mujoco.mj_resetData(model, data)
     pose_at(0, data)
     mujoco.mj_forward(model, data)
-    gain, bias = model.actuator_gainprm, model.actuator_biasprm
+    # the loop's Python work per control step is a few array copies into MuJoCo's own arrays (views kept)
+    gain, bias = model.actuator_gainprm[:, 0], model.actuator_biasprm[:, 1:3]
+    bias_k = np.stack([-kp, -kv], axis=-1)
+    d_ctrl, d_qpos, m_pos, m_quat = data.ctrl, data.qpos, data.mocap_pos, data.mocap_quat
+    mids = np.array([mid for _, mid in roots], dtype=np.int64)
 
     def apply(k):
-        gain[:, 0] = kp[k]
-        bias[:, 1] = -kp[k]
-        bias[:, 2] = -kv[k]
-        data.ctrl[:] = ctrl[k]
-        _set_mocap(ch, data, roots, root_pos, root_quat, k)
+        gain[:] = kp[k]
+        bias[:] = bias_k[k]
+        d_ctrl[:] = ctrl[k]
+        if len(mids):
+            m_pos[mids] = root_pos[k]
+            m_quat[mids] = root_quat[k]
 
     controller = balance(ch, data, plan, ref, settings) if (balance is not None and standing) else None
 
@@ -324,7 +329,7 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
         if controller is not None:
             help_force[k] = controller.update(k, data)
         mujoco.mj_step(model, data, settings.substeps)
-        states[k] = data.qpos
+        states[k] = d_qpos
         if k % every == 0:
             check_at(ticks[k])
             yield k / nticks
