@@ -126,6 +126,8 @@ class AESTHETIC_OT_simulate(bpy.types.Operator):
                               description="Keep only the keys needed to stay within the tolerance")
     tolerance: FloatProperty(name="Tolerance", default=0.5, min=0.0, max=20.0,
                              description="Largest deviation of the reduced keys from the simulation, degrees")
+    mjcf_path: StringProperty(name="Write MJCF", default="", subtype='FILE_PATH',
+                              description="Also write the MuJoCo model to this file, for inspection (empty: no file)")
     assign: BoolProperty(name="Assign Result", default=True,
                          description="Assign the baked action to the armature (the original stays as it is)")
 
@@ -196,7 +198,7 @@ class AESTHETIC_OT_simulate(bpy.types.Operator):
     def _settings(self) -> dict:
         return {name: getattr(self, name) for name in (
             "rate", "substeps", "tension_scale", "root_mode", "frame_start", "frame_end", "bones", "character_mass",
-            "gravity_compensation", "preroll", "reduce_keys", "tolerance", "assign")}
+            "gravity_compensation", "preroll", "reduce_keys", "tolerance", "assign", "mjcf_path")}
 
 
 class SimulateError(Exception):
@@ -289,6 +291,13 @@ class Job:
     def finish(self) -> str:
         """Bake the finished simulation; the report."""
         result, options, frames, fps = self.result, self.options, self.frames, self.fps
+        if options.get("mjcf_path"):
+            path = bpy.path.abspath(options["mjcf_path"])
+            try:
+                with open(path, "w", encoding="utf-8") as f:
+                    f.write(result.character.mjcf())
+            except OSError as error:
+                raise SimulateError(f"Could not write the MJCF file {path}: {error}; nothing was baked") from None
         kept, total, worst = bake(self.obj, self.action, result, options, self.arrays)
         seconds = time.perf_counter() - self.clock
         i = int(np.argmax(result.error_rms))

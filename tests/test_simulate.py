@@ -244,3 +244,32 @@ def test_a_standing_bake_puts_the_root_where_the_simulation_had_it(scene, ext):
     assert np.allclose(hips[:, :3, 3], want[:, :3, 3], atol=1e-4)
     assert np.allclose(hips[:, :3, :3], want[:, :3, :3], atol=1e-4)
     assert result.root_world["hips"][:, 2, 3].min() > 0.85  # stood: the hips stayed near their 0.95 m
+
+
+def test_the_baked_keys_play_the_simulated_pose_in_quaternion_and_euler_bones(scene, ext, tmp_path):
+    """The bake is what was simulated: the evaluated pose of the baked action, bone by bone, is the simulation's
+    (quaternion bones and an Euler XYZ forearm); and the model can be written as MJCF."""
+    import blendutil as bu
+    import mujoco
+    from test_live import arm_rig
+
+    obj = arm_rig(bu)
+    path = tmp_path / "arms.xml"
+    _, result = _run(ext, obj, assign=True, mjcf_path=str(path))
+    assert obj.pose.bones["forearm.L"].rotation_mode == 'XYZ'
+    baked = obj.animation_data.action
+    cb = ext.operators.fcurve_adapter.channelbag_for_slot(baked, obj.animation_data.action_slot)
+    assert {f.array_index for f in cb.fcurves if f.data_path == 'pose.bones["forearm.L"].rotation_euler'} == {0, 1, 2}
+    frames = [1, 17, 40, 64]
+    got = bu.evaluated_matrices(obj, frames)
+    names = [b.name for b in obj.data.bones]
+    local = ext.operators.sim_rig.local_rotations(np.array([names.index(b.parent.name) if b.parent else -1
+                                                             for b in obj.data.bones]),
+                                                   np.array([np.array(b.matrix_local) for b in obj.data.bones]),
+                                                   got)
+    for bone in result.bones:
+        want = result.local[[f - 1 for f in frames], result.bones.index(bone)]
+        have = local[:, names.index(bone)]
+        assert np.all(np.abs(np.sum(want * have, axis=1)) > 1 - 1e-6), bone
+    model = mujoco.MjModel.from_xml_string(path.read_text())
+    assert model.nbody == result.character.model.nbody
