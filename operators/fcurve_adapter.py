@@ -226,6 +226,11 @@ def _rotation_mode_channel(mode: str) -> str:
     return {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(mode, "rotation_euler")
 
 
+def rotation_channel(mode: str) -> str:
+    """The rotation property a pose bone's rotation mode reads (rotation_quaternion, _axis_angle or _euler)."""
+    return _rotation_mode_channel(mode)
+
+
 def bone_of_path(data_path: str) -> tuple[str | None, str | None]:
     """(bone name, property) of a `pose.bones["..."].prop` path, unescaped as Blender escapes names (any name a bone
     may have: quotes, backslashes, dots, brackets, spaces, unicode); (None, None) for other paths."""

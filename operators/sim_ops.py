@@ -15,7 +15,7 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from . import fcurve_adapter as fa
-from . import sim_rig
+from . import sim_rig, sim_rigify
 
 SUFFIX = " [simulated]"
 SOURCE_PROP = "aesthetic_simulated_from"
@@ -227,11 +227,14 @@ class Job:
         missing_bones = [b for b in wanted if b not in names]
         if missing_bones:
             raise SimulateError(f"No bone named {', '.join(repr(b) for b in missing_bones[:4])} in '{obj.name}'")
-        if sim_rig.is_rigify(obj):
-            raise SimulateError(f"'{obj.name}' is a Rigify rig: baking the simulation onto its FK controls is not "
-                                "supported yet (its DEF- bones follow constraints, so their keys would do nothing)")
-        bones = wanted or sim_rig.default_bones(obj, mapping)
-        posed = sim_rig.constrained(obj, bones)
+        self.rigify = sim_rigify.is_rigify(obj)
+        if self.rigify:  # simulate the DEF- chain as one tree, bake onto the FK controls
+            bones = wanted or sim_rigify.default_bones(obj)
+            parents = sim_rigify.logical_parents(names, parents)
+            keys = sim_rigify.key_tensions(obj, mapping, bones)
+        else:
+            bones = wanted or sim_rig.default_bones(obj, mapping)
+        posed = [] if self.rigify else sim_rig.constrained(obj, bones)
         if posed:
             raise SimulateError(f"{', '.join(repr(b) for b in posed[:4])}{' and more' if len(posed) > 4 else ''} "
                                 "are posed by constraints (IK, Copy Rotation...): keys could not hold a simulated "
@@ -298,7 +301,10 @@ class Job:
                     f.write(result.character.mjcf())
             except OSError as error:
                 raise SimulateError(f"Could not write the MJCF file {path}: {error}; nothing was baked") from None
-        kept, total, worst = bake(self.obj, self.action, result, options, self.arrays)
+        if self.rigify:
+            kept, total, worst = bake_rigify(self.obj, self.action, result, options, self.arrays)
+        else:
+            kept, total, worst = bake(self.obj, self.action, result, options, self.arrays)
         seconds = time.perf_counter() - self.clock
         i = int(np.argmax(result.error_rms))
         text = (f"Simulated {len(result.bones)} bones over {len(frames)} frames in {seconds:.2f} s "
@@ -345,6 +351,33 @@ def root_basis(arrays: dict, name: str, world: np.ndarray) -> tuple[np.ndarray, 
     return Q.continuous(Q.from_matrix(basis[:, :3, :3])), basis[:, :3, 3] / arrays["scale"]
 
 
+def _assign(obj, target) -> None:
+    ad = obj.animation_data
+    handle = ad.action_slot.handle
+    ad.action = target
+    for candidate in target.slots:
+        if candidate.handle == handle:
+            ad.action_slot = candidate
+            break
+
+
+def bake_rigify(obj, action, result, options, arrays) -> tuple[int, int, float]:
+    """Bake onto a Rigify rig's FK controls (the baked action is played while it is baked, then assigned or
+    not as asked)."""
+    import bpy
+
+    target, cb = baked_action(obj, action)
+    original = obj.animation_data.action
+    _assign(obj, target)
+    try:
+        controls = sim_rigify.bake(obj, bpy.context.scene, cb, result, arrays)
+    finally:
+        if not (options["assign"] and fa.tweaked_strip(obj) is None):
+            _assign(obj, original)
+    n = len(controls) * len(result.frames)
+    return n, n, 0.0
+
+
 def bake(obj, action, result, options, arrays=None) -> tuple[int, int, float]:
     """Write the simulated bones into `<action> [simulated]`: (keys kept, keys sampled, largest deviation).
     A standing root's rotation and location are written too."""
@@ -374,14 +407,7 @@ def bake(obj, action, result, options, arrays=None) -> tuple[int, int, float]:
         fa.write_samples(cb, path, [frames_] * values.shape[1], [values[idx, c] for c in range(values.shape[1])],
                          group_name=name)
     if options["assign"] and fa.tweaked_strip(obj) is None:
-        ad = obj.animation_data
-        slot = ad.action_slot
-        handle = slot.handle
-        ad.action = target
-        for candidate in target.slots:
-            if candidate.handle == handle:
-                ad.action_slot = candidate
-                break
+        _assign(obj, target)
     return kept_total, total, worst
 
 

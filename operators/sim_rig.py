@@ -105,10 +105,6 @@ def default_bones(obj, mapping) -> list[str]:
     return [b.name for b in obj.data.bones if b.use_deform and b.name in keyed]
 
 
-def is_rigify(obj) -> bool:
-    names = obj.data.bones.keys()
-    return any(n.startswith("DEF-") for n in names) and any(n.startswith("ORG-") for n in names)
-
 
 def constrained(obj, bones) -> list[str]:
     """The bones among `bones` whose pose constraints (other than Limit Rotation) move them, IK chains included:

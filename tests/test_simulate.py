@@ -216,18 +216,66 @@ def test_bones_posed_by_constraints_are_refused_with_their_names(scene, ext):
     assert _simulate(obj) == {'FINISHED'}
 
 
-def test_a_rigify_rig_is_refused_clearly_and_nothing_is_written(scene, ext):
+def _rigify_with_an_arm_swing():
     import rigs
 
     rig = rigs.make_rigify_rig()
-    rig.pose.bones["upper_arm_fk.L"].rotation_mode = 'QUATERNION'
-    rig.pose.bones["upper_arm_fk.L"].keyframe_insert("rotation_quaternion", frame=1)
-    rig.pose.bones["upper_arm_fk.L"].keyframe_insert("rotation_quaternion", frame=20)
+    for side in ".L", ".R":
+        rig.pose.bones["upper_arm_parent" + side]["IK_FK"] = 0.0  # the rig starts on IK; the bake switches to FK
+    upper, fore, chest = (rig.pose.bones[n] for n in ("upper_arm_fk.L", "forearm_fk.L", "chest"))
+    for frame, angle in ((1, 0.0), (20, 0.8), (40, 0.2), (60, 0.2)):
+        for pb, share in ((upper, 1.0), (fore, 1.0), (chest, 0.5)):
+            pb.rotation_quaternion = (np.cos(share * angle / 2), np.sin(share * angle / 2), 0, 0)
+            pb.keyframe_insert("rotation_quaternion", frame=frame)
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 60
+    return rig
+
+
+def test_a_rigify_rig_simulates_its_def_chain_and_bakes_onto_the_fk_controls(scene, ext):
+    """The DEF- chain is simulated as one tree, driven by the controls' evaluated pose; the result is baked onto
+    the FK controls with the limbs switched to FK, and the baked action plays the simulated pose (not the keys)."""
+    import blendutil as bu
+
+    rig = _rigify_with_an_arm_swing()
     action = rig.animation_data.action
-    with bpy.context.temp_override(object=rig, active_object=rig), pytest.raises(RuntimeError,
-                                                                                  match="is a Rigify rig"):
-        bpy.ops.aesthetic.simulate()
-    assert f"{action.name} [simulated]" not in bpy.data.actions
+    before = bu.snapshot(action)
+    _, result = _run(ext, rig, tension=0.0, assign=True)
+    assert {"DEF-upper_arm.L", "DEF-forearm.L", "DEF-hand.L", "DEF-thigh.R", "DEF-spine.003"} <= set(result.bones)
+    assert result.character.parents[result.character.names.index("DEF-upper_arm.L")] == \
+        result.character.names.index("DEF-shoulder.L")  # one tree through the ORG- bones' DEF twins
+    assert not bu.differences(before, bu.snapshot(action))
+    baked = rig.animation_data.action
+    assert baked.name == f"{action.name} [simulated]"
+    cb = ext.operators.fcurve_adapter.channelbag_for_slot(baked, rig.animation_data.action_slot)
+    paths = {f.data_path for f in cb.fcurves}
+    assert {'pose.bones["upper_arm_parent.L"]["IK_FK"]', 'pose.bones["hand_fk.L"].rotation_quaternion',
+            'pose.bones["forearm_fk.L"].rotation_quaternion'} <= paths
+    names = [b.name for b in rig.data.bones]
+    sim_rigify = ext.operators.sim_rigify
+    parents = sim_rigify.logical_parents(names, np.array([names.index(b.parent.name) if b.parent else -1
+                                                          for b in rig.data.bones]))
+    rest = np.array([np.array(b.matrix_local) for b in rig.data.bones])  # the rig is in metres
+    frames = [1, 20, 30, 45, 60]
+    baked_pose = bu.evaluated_matrices(rig, frames)
+    _assign = ext.operators.sim_ops._assign
+    _assign(rig, action)
+    keyed = bu.evaluated_matrices(rig, list(range(1, 61)))  # the reference the simulation was driven by
+    keyed_pose = keyed[[f - 1 for f in frames]]
+    _assign(rig, baked)
+    simulated = sim_rigify.simulated_poses(dict(names=names, parents=parents, rest=rest, pose=keyed), result)
+
+    def degrees(a, b):  # between (F, 3, 3) rotations
+        r = np.einsum("fji,fjk->fik", a[:, :3, :3], b[:, :3, :3])
+        return np.degrees(np.arccos(np.clip((np.trace(r, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    idx = [f - 1 for f in frames]
+    for bone in ("DEF-upper_arm.L", "DEF-forearm.L", "DEF-hand.L", "DEF-spine.003", "DEF-shoulder.R"):
+        i = names.index(bone)
+        assert degrees(baked_pose[:, i], simulated[bone][idx]).max() < 1.0, bone
+    i = names.index("DEF-spine")  # the pinned root stays as keyed
+    assert degrees(baked_pose[:, i], keyed_pose[:, i]).max() < 0.5
+    i = names.index("DEF-hand.L")
+    assert degrees(baked_pose[:, i], keyed_pose[:, i]).max() > 3.0  # the bake plays the simulation, not the keys
+
 
 
 def test_a_standing_bake_puts_the_root_where_the_simulation_had_it(scene, ext):
