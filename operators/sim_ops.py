@@ -370,12 +370,11 @@ def bake_rigify(obj, action, result, options, arrays) -> tuple[int, int, float]:
     original = obj.animation_data.action
     _assign(obj, target)
     try:
-        controls = sim_rigify.bake(obj, bpy.context.scene, cb, result, arrays)
+        tolerance = float(options["tolerance"]) if options["reduce_keys"] else 0.0
+        return sim_rigify.bake(obj, bpy.context.scene, cb, result, arrays, tolerance)
     finally:
         if not (options["assign"] and fa.tweaked_strip(obj) is None):
             _assign(obj, original)
-    n = len(controls) * len(result.frames)
-    return n, n, 0.0
 
 
 def bake(obj, action, result, options, arrays=None) -> tuple[int, int, float]:

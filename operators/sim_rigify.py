@@ -115,9 +115,9 @@ def simulated_poses(arrays: dict, result) -> dict[str, np.ndarray]:
     return out
 
 
-def bake(obj, scene, cb, result, arrays) -> list[str]:
-    """Bake the simulated `DEF-` pose onto the FK controls of the assigned (baked) action, limbs switched to FK.
-    Returns the controls written."""
+def bake(obj, scene, cb, result, arrays, tolerance: float = 0.0) -> tuple[int, int, float]:
+    """Bake the simulated `DEF-` pose onto the FK controls of the assigned (baked) action, limbs switched to FK;
+    with a tolerance (degrees) the keys are reduced. Returns (keys kept, keys sampled, largest deviation)."""
     pbs = obj.pose.bones
     frames = np.asarray(result.frames, float)
     action_frames = fa.action_frames(obj, frames)
@@ -167,14 +167,21 @@ def bake(obj, scene, cb, result, arrays) -> list[str]:
                 values[control][f] = tuple(getattr(pb, channels[control]))
     finally:
         scene.frame_set(keep[0], subframe=keep[1])
+    from ..sim import keys as sim_keys
+    from ..sim import quat as Q
+    from .sim_ops import channel_values
+
+    kept, total, worst = 0, 0, 0.0
     for control, _ in pairs:
         v = values[control]
+        _, _, to_q = channel_values(pbs[control].rotation_mode, np.tile([1.0, 0, 0, 0], (1, 1)))
         if channels[control] == "rotation_quaternion":
-            from ..sim import quat as Q
             v = Q.continuous(v)
-        fa.write_samples(cb, fa.bone_path(control, channels[control]), [action_frames] * v.shape[1],
-                         list(v.T), group_name=control)
-    return [c for c, _ in pairs]
+        idx, dev = sim_keys.reduce(frames, v, tolerance, to_q) if tolerance > 0 else (np.arange(len(frames)), 0.0)
+        kept, total, worst = kept + len(idx) * v.shape[1], total + v.size, max(worst, dev)
+        fa.write_samples(cb, fa.bone_path(control, channels[control]), [action_frames[idx]] * v.shape[1],
+                         list(v[idx].T), group_name=control)
+    return kept, total, worst
 
 
 def _matrix(m):

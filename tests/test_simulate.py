@@ -321,3 +321,8 @@ def test_the_baked_keys_play_the_simulated_pose_in_quaternion_and_euler_bones(sc
         assert np.all(np.abs(np.sum(want * have, axis=1)) > 1 - 1e-6), bone
     model = mujoco.MjModel.from_xml_string(path.read_text())
     assert model.nbody == result.character.model.nbody
+    _assign(rig, action)
+    text, _ = _run(ext, rig, tension=0.0, reduce_keys=True, tolerance=0.5)
+    assert f"{action.name} [simulated].001" not in bpy.data.actions  # the earlier bake is reused
+    kept, total = (int(x) for x in text.split(" keys kept")[0].rsplit("(", 1)[1].split(" of "))
+    assert kept < total / 2 and float(text.split("largest deviation ")[1].split(" deg")[0]) <= 0.5
