@@ -230,6 +230,10 @@ class Job:
         self.rigify = sim_rigify.is_rigify(obj)
         if self.rigify:  # simulate the DEF- chain as one tree, bake onto the FK controls
             bones = wanted or sim_rigify.default_bones(obj)
+            others = [b for b in bones if not b.startswith("DEF-")]
+            if others:
+                raise SimulateError(f"On a Rigify rig the simulated bones are DEF- bones (baked onto the FK "
+                                    f"controls): {', '.join(repr(b) for b in others[:4])} is not one")
             parents = sim_rigify.logical_parents(names, parents)
             keys = sim_rigify.key_tensions(obj, mapping, bones)
         else:

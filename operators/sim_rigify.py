@@ -60,6 +60,8 @@ def control_of(obj, bone: str) -> str | None:
     if bone in SPECIAL:
         return SPECIAL[bone] if SPECIAL[bone] in pbs else None
     m = re.match(r"^DEF-(.+?)(\.[LR])?$", bone)
+    if m is None:
+        return None
     stem, side = m.group(1), m.group(2) or ""
     if re.search(r"\.\d+$", stem) and not stem.startswith("spine"):
         return None  # a B-bone segment of a limb bone: it follows

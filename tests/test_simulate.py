@@ -322,6 +322,8 @@ def test_the_baked_keys_play_the_simulated_pose_in_quaternion_and_euler_bones(sc
     model = mujoco.MjModel.from_xml_string(path.read_text())
     assert model.nbody == result.character.model.nbody
     _assign(rig, action)
+    with pytest.raises(ext.operators.sim_ops.SimulateError, match="'upper_arm_fk.L' is not one"):
+        _run(ext, rig, bones="DEF-upper_arm.L, upper_arm_fk.L")
     text, _ = _run(ext, rig, tension=0.0, reduce_keys=True, tolerance=0.5)
     assert f"{action.name} [simulated].001" not in bpy.data.actions  # the earlier bake is reused
     kept, total = (int(x) for x in text.split(" keys kept")[0].rsplit("(", 1)[1].split(" of "))
