@@ -7,6 +7,7 @@ mujoco is imported only when the operator runs (or polls), so the rest of the ex
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import time
 
@@ -21,9 +22,14 @@ SUFFIX = " [simulated]"
 SOURCE_PROP = "aesthetic_simulated_from"
 
 
+@functools.lru_cache(maxsize=1)
+def _mujoco_found() -> bool:
+    return importlib.util.find_spec("mujoco") is not None  # looked up once: the sidebar asks on every redraw
+
+
 def mujoco_missing() -> str | None:
     """Why the simulate pass cannot run here (None if it can)."""
-    if importlib.util.find_spec("mujoco") is None:
+    if not _mujoco_found():
         return "MuJoCo is not installed in Blender's Python: the simulate pass needs the 'mujoco' package"
     return None
 

@@ -273,6 +273,13 @@ def test_a_rigify_rig_simulates_its_def_chain_and_bakes_onto_the_fk_controls(sce
         assert degrees(baked_pose[:, i], simulated[bone][idx]).max() < 1.0, bone
     i = names.index("DEF-spine")  # the pinned root stays as keyed
     assert degrees(baked_pose[:, i], keyed_pose[:, i]).max() < 0.5
+    _assign(rig, action)
+    with pytest.raises(ext.operators.sim_ops.SimulateError, match="'upper_arm_fk.L' is not one"):
+        _run(ext, rig, bones="DEF-upper_arm.L, upper_arm_fk.L")
+    text, _ = _run(ext, rig, tension=0.0, reduce_keys=True, tolerance=0.5)
+    assert f"{action.name} [simulated].001" not in bpy.data.actions  # the earlier bake is reused
+    kept, total = (int(x) for x in text.split(" keys kept")[0].rsplit("(", 1)[1].split(" of "))
+    assert kept < total / 2 and float(text.split("largest deviation ")[1].split(" deg")[0]) <= 0.5
     i = names.index("DEF-hand.L")
     assert degrees(baked_pose[:, i], keyed_pose[:, i]).max() > 3.0  # the bake plays the simulation, not the keys
 
@@ -321,10 +328,3 @@ def test_the_baked_keys_play_the_simulated_pose_in_quaternion_and_euler_bones(sc
         assert np.all(np.abs(np.sum(want * have, axis=1)) > 1 - 1e-6), bone
     model = mujoco.MjModel.from_xml_string(path.read_text())
     assert model.nbody == result.character.model.nbody
-    _assign(rig, action)
-    with pytest.raises(ext.operators.sim_ops.SimulateError, match="'upper_arm_fk.L' is not one"):
-        _run(ext, rig, bones="DEF-upper_arm.L, upper_arm_fk.L")
-    text, _ = _run(ext, rig, tension=0.0, reduce_keys=True, tolerance=0.5)
-    assert f"{action.name} [simulated].001" not in bpy.data.actions  # the earlier bake is reused
-    kept, total = (int(x) for x in text.split(" keys kept")[0].rsplit("(", 1)[1].split(" of "))
-    assert kept < total / 2 and float(text.split("largest deviation ")[1].split(" deg")[0]) <= 0.5
