@@ -2,8 +2,8 @@
 """Bench section: the simulate pass's real-time factor (simulated seconds per wall second) for simulate + bake.
 
 Cases (issue 11): the 20-bone default character, 10 s of motion (frames 1-241 of the Bow played three times, 24 fps)
-at 1 kHz with 4 substeps, pinned root; the same standing (floor contacts, balance controller); a 60-bone rig (the default
-character with three-segment fingers on both hands and two five-bone braids from the head, 59 joints), pinned.
+at 1 kHz with 4 substeps, pinned root; the same standing (floor contacts, balance controller); a 60-bone rig (the
+default character with three-segment fingers on both hands and two five-bone braids from the head, 59 joints), pinned.
 Each case is run `reps` times; the median is reported, split into sampling the pose from Blender, the simulation,
 and the bake."""
 

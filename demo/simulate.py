@@ -72,7 +72,7 @@ def section(ext, bpy, obj, bow, bow_edit, out, step, picture, summary, problems)
     # an arm joint at two tensions, set on the transitions by the Tension edit
     figures = {}
     for label, value in (("relaxed", 0.1), ("stiff", 1.0)):
-        act = _copy(obj, bow, f"Bow {label}")
+        _copy(obj, bow, f"Bow {label}")
         with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
             bpy.ops.aesthetic.tension(only_selected=False, value=value, value_to=value)
         _, res = _report(ext, bpy, obj)
@@ -80,7 +80,8 @@ def section(ext, bpy, obj, bow, bow_edit, out, step, picture, summary, problems)
         figures[label] = (value, res.error_rms[i], res.error_max[i])
         _simulate(bpy, obj, step, problems)
     path = out / "bow_arm_tension.png"
-    pictures.curve_plot(obj, [bow, bpy.data.actions["Bow relaxed [simulated]"], bpy.data.actions["Bow stiff [simulated]"]],
+    simulated = [bpy.data.actions["Bow relaxed [simulated]"], bpy.data.actions["Bow stiff [simulated]"]]
+    pictures.curve_plot(obj, [bow, *simulated],
                         [("upper_arm.R", "angle"), ("forearm.R", "angle"), ("hand.R", "angle")], str(path),
                         labels=["reference (keys)", "simulated, tension 0.1", "simulated, tension 1.0"],
                         title="Bow, right arm: the reference and the simulation at two tensions (deg from rest)")

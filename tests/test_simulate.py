@@ -231,6 +231,7 @@ def _rigify_with_an_arm_swing():
     return rig
 
 
+@pytest.mark.slow
 def test_a_rigify_rig_simulates_its_def_chain_and_bakes_onto_the_fk_controls(scene, ext):
     """The DEF- chain is simulated as one tree, driven by the controls' evaluated pose; the result is baked onto
     the FK controls with the limbs switched to FK, and the baked action plays the simulated pose (not the keys)."""
@@ -282,7 +283,6 @@ def test_a_rigify_rig_simulates_its_def_chain_and_bakes_onto_the_fk_controls(sce
     assert kept < total / 2 and float(text.split("largest deviation ")[1].split(" deg")[0]) <= 0.5
     i = names.index("DEF-hand.L")
     assert degrees(baked_pose[:, i], keyed_pose[:, i]).max() > 3.0  # the bake plays the simulation, not the keys
-
 
 
 def test_a_standing_bake_puts_the_root_where_the_simulation_had_it(scene, ext):
