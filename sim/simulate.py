@@ -166,6 +166,22 @@ def steps(rig: M.Rig, ref: C.Reference, settings: C.Settings | None = None, bone
     interface can step it between events (and cancel by dropping it)."""
     import mujoco
 
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_quiet)
+    try:
+        return (yield from _steps(rig, ref, settings, bones, balance))
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _quiet(message: str) -> None:
+    """MuJoCo's warnings are read from its counters and reported with the frame and bone; without this, MuJoCo
+    would also write them to a MUJOCO_LOG.TXT in Blender's working folder."""
+
+
+def _steps(rig, ref, settings, bones, balance):
+    import mujoco
+
     settings = settings or C.Settings()
     standing = settings.root == "STANDING"
     ch = M.build(rig, bones, settings.total_mass, floor=standing, timestep=1.0 / settings.rate)

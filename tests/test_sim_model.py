@@ -133,9 +133,10 @@ def test_a_nan_in_the_reference_is_refused_with_its_frame_and_bone():
         S.simulate(rig, reference(rig, local))
 
 
-def test_a_blow_up_is_reported_with_its_frame_and_bone():
+def test_a_blow_up_is_reported_with_its_frame_and_bone(tmp_path, monkeypatch):
     """A NaN control makes MuJoCo drop every actuator force (BADCTRL) without an error: the check catches it and
     names the frame and the actuator's bone."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo's own log of the warning lands here, not in the checkout
     ch = M.build(arm_rig())
     data = mujoco.MjData(ch.model)
     S.check(ch.model, data, 0.0, 24.0, 1.0)  # a healthy state passes
@@ -171,3 +172,21 @@ def test_support_polygon_hull_and_depth():
 def test_an_element_without_tension_keeps_the_one_before_it():
     assert np.allclose(C.carried(np.array([np.nan, 0.1, np.nan, 0.9, np.nan])), [0.5, 0.1, 0.1, 0.9, 0.9])
     assert np.allclose(C.carried(np.full(3, np.nan)), 0.5)
+
+
+def test_a_simulation_leaves_no_mujoco_log_behind(tmp_path, monkeypatch):
+    """MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working folder; the simulation reports them itself."""
+    import mujoco
+
+    monkeypatch.chdir(tmp_path)
+    rig = arm_rig()
+    local = np.tile([1.0, 0, 0, 0], (24, 4, 1))
+    run = S.steps(rig, reference(rig, local), C.Settings())
+    next(run)
+    ch = M.build(rig)
+    data = mujoco.MjData(ch.model)
+    data.ctrl[:] = np.nan
+    mujoco.mj_step(ch.model, data)  # warns while a simulation runs
+    run.close()
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    assert mujoco.get_mju_user_warning() is None  # put back afterwards
