@@ -62,7 +62,6 @@ class _Plan:
     def __init__(self, ch: M.Character):
         m = ch.model
         self.jointed = [jt for jt in ch.joints if jt.kind in ("ball", "hinge")]
-        self.nact = m.nu if not hasattr(m, "nactuator") else m.nactuator
         self.ctrladr = np.asarray(m.actuator_ctrladr) if hasattr(m, "actuator_ctrladr") else None
 
     def set_qpos(self, qpos: np.ndarray, q: np.ndarray) -> None:
@@ -228,7 +227,7 @@ def _steps(rig, ref, settings, bones, balance):
     if standing:  # the floor under the lowest foot of the first pose
         from . import balance as B
         # MuJoCo keeps the world's geoms where they were compiled, so the character is moved instead: its
-        # soles a little into the floor at z = 0 (the root is not baked, so this changes no key)
+        # soles a little into the floor at z = 0 (the baked root gets the shift back)
         shift = _lowest(ch, model, data, B.feet(ch)) + B.PRELOAD
         root_pos[..., 2] -= shift
         pose_at(0, data)
@@ -264,8 +263,7 @@ def _steps(rig, ref, settings, bones, balance):
             if standing:  # the floor carries the weight through the feet
                 gravity[float(s)] -= B.ground_share(ch, model, scratch)
 
-    nact = model.nu
-    kp = np.zeros((nticks, model.nactuator if hasattr(model, "nactuator") else len(plan.jointed)))
+    nact = model.nu  # control inputs (4 per orientation servo)
     nactuators = sum(len(jt.actuators) for jt in plan.jointed)
     kp = np.zeros((nticks, nactuators))
     kv = np.zeros((nticks, nactuators))
