@@ -136,6 +136,16 @@ def scene_frames(obj, action_frames: np.ndarray) -> np.ndarray:
     return strip.frame_start + (frames - strip.action_frame_start) * strip.scale
 
 
+def action_frames(obj, frames) -> np.ndarray:
+    """The inverse of `scene_frames`: the action frames the assigned action plays at these scene frames (a tweaked
+    strip's first repetition, as `scene_frames` maps it)."""
+    strip = tweaked_strip(obj)
+    frames = np.asarray(frames, dtype=np.float64)
+    if strip is None or strip.scale == 0:
+        return frames
+    return strip.action_frame_start + (frames - strip.frame_start) / strip.scale
+
+
 def action_intervals(obj, first: float, last: float) -> list[tuple[float, float]]:
     """The action frames the assigned action plays during scene frames `first`..`last`: the same range, except in
     NLA tweak mode, where the tweaked strip maps it (its start, action range, scale, repeats and reversal), as one
@@ -240,6 +250,11 @@ def _read_keys(fc, lazy: bool = False) -> dict[str, np.ndarray]:
 
 def _rotation_mode_channel(mode: str) -> str:
     return {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(mode, "rotation_euler")
+
+
+def rotation_channel(mode: str) -> str:
+    """The rotation property a pose bone's rotation mode reads (rotation_quaternion, _axis_angle or _euler)."""
+    return _rotation_mode_channel(mode)
 
 
 def bone_of_path(data_path: str) -> tuple[str | None, str | None]:
@@ -738,3 +753,30 @@ def loop_hint(mapping: Mapping) -> tuple[tuple[float, float] | None, str] | None
         if any(m.type == 'CYCLES' and not m.mute for m in fc.modifiers):
             return None, f"F-curve {fc.data_path}[{fc.array_index}] has a Cycles modifier"
     return None
+
+
+# -- baked samples (the simulate pass) -------------------------------------------------------------------------
+_LINEAR = 1  # KeyframePoint.interpolation enum value of 'LINEAR'
+
+
+def write_samples(channelbag, data_path: str, frames: list[np.ndarray], values: list[np.ndarray],
+                  group_name: str = "") -> None:
+    """Make the curves of `data_path` exactly these samples: curve `c` gets keys at `frames[c]` with `values[c]`,
+    linear, handles on the keys; curves of the path are made if missing, in the named group. Bulk foreach_set."""
+    have = {f.array_index: f for f in channelbag.fcurves if f.data_path == data_path}
+    for c, (f, v) in enumerate(zip(frames, values)):
+        fc = have.get(c)
+        if fc is None:
+            fc = compat.new_fcurve(channelbag, data_path, c, group_name)
+        kp = fc.keyframe_points
+        kp.clear()
+        n = len(f)
+        kp.add(n)
+        co = np.empty(2 * n, dtype=np.float32)
+        co[0::2] = f
+        co[1::2] = v
+        kp.foreach_set("co", co)
+        kp.foreach_set("handle_left", co)
+        kp.foreach_set("handle_right", co)
+        kp.foreach_set("interpolation", np.full(n, _LINEAR, dtype=np.int32))
+        fc.update()

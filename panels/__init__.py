@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The sidebar tab "Aesthetic" in the 3D View, the Graph Editor and the Dope Sheet, the same content in each: the
 active armature's rig profile, the live sliders and one-shot edits, the edit stack (panels/stack_ui.py) with Apply,
-Revert and presets, contacts, and the simulate pass to come. Buttons are greyed out by their operators' polls, which say why in their tooltips."""
+Revert and presets, contacts, and the simulate pass (panels/simulate_ui.py). Buttons are greyed out by their operators' polls, which say why in their tooltips."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import bpy
 from ..operators import fcurve_adapter as fa
 from ..operators import profile
 from ..operators.run import nla_message
-from . import stack_ui
+from . import simulate_ui, stack_ui
 
 # (live slider, one-shot edit, icon), in the documented stage order
 EDITS = (("aesthetic.tension_slide", "aesthetic.tension", 'FORCE_HARMONIC'),
@@ -47,9 +47,7 @@ def draw_sidebar(layout, context) -> None:
     row = layout.row(align=True)  # pin the active bone (a hand on a table) over the preview range
     row.operator("aesthetic.add_contact", icon='PINNED')
     row.operator("aesthetic.clear_contacts", text="", icon='UNPINNED')
-    row = layout.row()
-    row.enabled = False  # the simulate pass (MuJoCo) is not built yet
-    row.label(text="Simulate Pass (to come)", icon='PHYSICS')
+    simulate_ui.draw_simulate(layout, context)  # the simulate pass's row, or why it cannot run
 
 
 def _draw_profile(layout, obj) -> None:

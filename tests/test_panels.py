@@ -89,7 +89,7 @@ def test_one_aesthetic_tab_in_three_editors(ext, scene, blender, panels):
         assert cls.draw is panels._Sidebar.draw  # the same content in each
 
 
-def test_the_sidebar_shows_the_edits_the_profile_and_the_placeholder(ext, scene, blender, panels, bu):
+def test_the_sidebar_shows_the_edits_the_profile_and_the_simulate_pass(ext, scene, blender, panels, bu):
     obj = arm_rig(bu)
     log = drawn(panels, blender, obj)
     ops = [entry[1] for entry in log if entry[0] == "operator"]
@@ -104,7 +104,7 @@ def test_the_sidebar_shows_the_edits_the_profile_and_the_placeholder(ext, scene,
     assert "Gesture" in labels
     assert "Root: hips" in labels
     assert any(t.startswith("Arm L: shoulder.L > upper_arm.L > forearm.L > hand.L") for t in labels), labels
-    assert "Simulate Pass (to come)" in labels
+    assert "aesthetic.simulate" in ops and ("operator", "aesthetic.simulate", 'INVOKE_DEFAULT', True) in log
     assert ("prop", "aesthetic_arm_chains") in log
     assert ("menu", "AESTHETIC_MT_stack_presets") in log  # the edit stack is drawn (panels/stack_ui.py)
     assert "aesthetic.stack_add" in ops
@@ -191,3 +191,12 @@ def test_the_profile_follows_renames_and_checks_overrides_as_the_edits_do(ext, s
         with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
             with pytest.raises(RuntimeError):
                 blender.ops.aesthetic.extent(only_selected=False, factor=1.3)
+
+
+def test_without_mujoco_the_simulate_row_says_why(ext, scene, blender, panels, bu, monkeypatch):
+    obj = arm_rig(bu)
+    sim_ops = importlib.import_module(ext.__name__ + ".operators.sim_ops")
+    monkeypatch.setattr(sim_ops, "mujoco_missing", lambda: "MuJoCo is not installed (test)")
+    log = drawn(panels, blender, obj)
+    assert ("operator", "aesthetic.simulate", 'INVOKE_DEFAULT', True) in log  # greyed by its row, still listed
+    assert ("label", "MuJoCo is not installed (test)", 'ERROR') in log
