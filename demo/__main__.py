@@ -345,6 +345,12 @@ def main(argv: list[str] | None = None) -> int:
     picture(path)
     summary.append("Live slider: a drag, Shift, typing, Esc (keys back bit for bit), E, Ctrl and Enter")
 
+    # -- 3d: the simulate pass -------------------------------------------------------------------------------------
+    header("3d. The simulate pass: the edited bow in MuJoCo, with the paper's tension actuators")
+    from . import simulate
+
+    simulate.section(ext, bpy, obj, bow, bow_edit, out, step, picture, summary, problems)
+
     # -- 4: save -------------------------------------------------------------------------------------------------
     header("4. Saving")
     assign(obj, bow_edit)
