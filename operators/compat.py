@@ -82,3 +82,10 @@ def registered_group(id_data, name: str):
     if not _REGISTERED_PROPS_APART and name not in id_data.keys():
         return None
     return getattr(id_data, name, None)
+
+
+def forget_registered_group(id_data, name: str) -> None:
+    """Take away an emptied registered group where it is stored as a custom property (4.4 and 4.5), so an ID that
+    had none before is as it was; 5.0 keeps such groups apart, and there it is left."""
+    if not _REGISTERED_PROPS_APART and name in id_data.keys():
+        del id_data[name]

@@ -769,6 +769,8 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None, s
         if created:
             base, original = stack.base, stack.original
             _remove(action, stack)
+            if not len(action.aesthetic_stack.stacks) and not action.aesthetic_stack.outcome:
+                compat.forget_registered_group(action, "aesthetic_stack")  # as it was: no stack stored
             if base is not None and base != original:
                 bpy.data.actions.remove(base)
             if not had_original and original is not None:
