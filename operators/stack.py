@@ -537,6 +537,13 @@ def _state(action, cb, slot) -> tuple:
     return curves, fa.tension_entries(action, slot), fa.read_structure(action, slot)
 
 
+_END_NOTES = ("end moved", "now runs to frame", "now plays action frames", "moved later to make room")
+
+
+def _end(cb) -> float:
+    return max((fc.range()[1] for fc in cb.fcurves), default=0.0)
+
+
 def _as_left(cb, state) -> None:
     """After a recompute: the curves the user locked keep their keys (edits leave locked curves alone, and so does
     the stack), and every curve keeps the selection its keys had, not the base's."""
@@ -609,6 +616,7 @@ def recompute(obj, check: bool = True) -> list[str]:
     r = _reedit
     signatures = [_signature(e) for e in stack.entries]
     before = _state(action, cb, slot)  # to put back if an entry fails
+    end_before = _end(cb)
     notes, start = [], 0
     try:
         if check and r["state"] is not None and r["fingerprint"] == stack.fingerprint and \
@@ -638,6 +646,8 @@ def recompute(obj, check: bool = True) -> list[str]:
         forget_reedit()
         raise
     _as_left(cb, before)
+    if abs(_end(cb) - end_before) < 1e-6:  # the end did not move since the stack last ran: nothing new to say
+        notes = [n for n in notes if not any(w in n for w in _END_NOTES)]
     _record_keys(obj, stack)
     r["fingerprint"] = stack.fingerprint
     stack.message = ""
