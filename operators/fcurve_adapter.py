@@ -686,14 +686,16 @@ def _all_keys(fc) -> list[np.ndarray]:
 _KEEP_BYTES = 64 * 2 ** 20  # at most this many bytes of key arrays kept between an edit's two fingerprints
 
 
-def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=frozenset()) -> str:
+def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=frozenset(), path_of=None) -> str:
     """A digest of every key of every F-curve of a channelbag (paths, indices, every key array, extrapolation),
     read in bulk: equal fingerprints mean the keys are the same to the bit.
 
     `keep`, if given, is filled with each curve's key arrays, {(data_path, index): arrays}; `known` gives arrays
     read by an earlier call for curves that have not been written since (all but those in `stale`), so they are not
     read again (an edit fingerprints before and after its write: the second pass reads only the written curves).
-    At most `_KEEP_BYTES` are kept (about 1.5 M keys), so a huge action does not hold a second copy of its keys."""
+    At most `_KEEP_BYTES` are kept (about 1.5 M keys), so a huge action does not hold a second copy of its keys.
+    `path_of`, if given, maps each curve's data path to the one digested (the keys as they were before bones were
+    renamed)."""
     digest = hashlib.blake2b(digest_size=16)
     if cb is None:
         return ""
@@ -707,7 +709,8 @@ def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=f
         if keep is not None and kept < _KEEP_BYTES:  # bounded: huge actions read again rather than double up
             keep[key] = arrays
             kept += sum(a.nbytes for a in arrays)
-        digest.update(f"{fc.data_path}\0{fc.array_index}\0{fc.extrapolation}\0{n}\0".encode())
+        path = fc.data_path if path_of is None else path_of(fc.data_path)
+        digest.update(f"{path}\0{fc.array_index}\0{fc.extrapolation}\0{n}\0".encode())
         for buf in arrays:
             digest.update(buf.tobytes())
     return digest.hexdigest()

@@ -288,6 +288,9 @@ def _bone_and_rest(data_path: str):
     return (bpy.utils.unescape_identifier(match.group(1)), match.group(2)) if match else (None, None)
 
 
+bone_and_rest = _bone_and_rest  # (bone, the rest of the path) of a pose bone's data path: for operators/stack.py
+
+
 def _curves_by_bone(cb) -> dict[str, list[tuple[int, str, int]]]:
     out: dict[str, list] = {}
     for position, fc in enumerate(cb.fcurves):
@@ -354,6 +357,9 @@ def _apply_renames(original, slot, original_cb, renames: dict[str, str]) -> list
         fa.write_structure(original, structure, slot)
     return [f"bone '{o}' was renamed '{n}' since the original was kept: its original keys follow the new name"
             for o, n in renames.items()]
+
+
+apply_renames = _apply_renames  # an action's curves, groups, tension and pose record take the bones' new names
 
 
 def _follow_renames(obj, slot, current_cb, original) -> list[str]:

@@ -365,10 +365,61 @@ def _fresh_base(obj) -> object | None:
 
 
 def hand_edited(obj, stack) -> bool:
-    """Whether the keys differ from what the stack last produced."""
+    """Whether the keys differ from what the stack last produced (bones renamed since are no hand edit: see
+    `follow_renames`)."""
     if not stack.fingerprint:
         return False
-    return fa.fingerprint(fa.channelbag_of(obj)[1]) != stack.fingerprint
+    cb = fa.channelbag_of(obj)[1]
+    return fa.fingerprint(cb) != stack.fingerprint and _renames(obj, stack, cb) is None
+
+
+def _renames(obj, stack, cb) -> dict[str, str] | None:
+    """{old: new} for bones renamed since the stack last ran, when the renames alone explain why the keys differ
+    from its fingerprint (Blender renames the curves with the bone); otherwise None."""
+    slot = obj.animation_data.action_slot
+    base_cb = fa.channelbag_for_slot(stack.base, slot) if stack.base is not None else None
+    if base_cb is None:
+        return None
+    try:
+        renames = originals.renamed_bones(obj, cb, base_cb)
+    except fa.MappingError:
+        return None
+    if not renames:
+        return None
+    back = {new: old for old, new in renames.items()}
+
+    def before(path: str) -> str:
+        bone, rest = originals.bone_and_rest(path)
+        return fa.bone_path(back[bone], "")[:-1] + rest if bone in back else path
+
+    return renames if fa.fingerprint(cb, path_of=before) == stack.fingerprint else None
+
+
+def follow_renames(obj, stack) -> list[str]:
+    """Bones renamed since the stack last ran: its base and original, and its entries' bones, take the new names,
+    so the stack runs on as before. Returns notes (none when nothing was renamed)."""
+    action, cb = fa.channelbag_of(obj)
+    slot = obj.animation_data.action_slot
+    base_cb = fa.channelbag_for_slot(stack.base, slot) if stack.base is not None else None
+    bones = {b.name for b in obj.data.bones}
+    if not stack.fingerprint or base_cb is None or all(  # no bone of the base is gone: nothing was renamed
+            originals.bone_and_rest(fc.data_path)[0] in bones for fc in base_cb.fcurves
+            if originals.bone_and_rest(fc.data_path)[0] is not None):
+        return []
+    if fa.fingerprint(cb) == stack.fingerprint:
+        return []
+    renames = _renames(obj, stack, cb)
+    if not renames:
+        return []
+    for kept in {a for a in (stack.base, stack.original) if a is not None}:
+        originals.apply_renames(kept, slot, fa.channelbag_for_slot(kept, slot), renames)
+    with quiet():
+        for entry in stack.entries:
+            if not entry.all_bones:
+                entry.bones = json.dumps(sorted(renames.get(b, b) for b in json.loads(entry.bones or "[]")))
+    _record_keys(obj, stack)
+    forget_reedit()
+    return [f"the edit stack follows bone '{o}', renamed '{n}'" for o, n in renames.items()]
 
 
 _seen: dict = {}  # (action name, slot handle) -> (the stack's fingerprint, hand edited?, when): for the panel
@@ -404,14 +455,17 @@ class Recorder:
     recorded, and keeps them as `[hand edits]`): that copy becomes the base, the stack so far baked into it."""
 
     def __init__(self, obj) -> None:
-        self.obj, self.base_copy = obj, None
+        self.obj, self.base_copy, self.renamed = obj, None, []
         ad = getattr(obj, "animation_data", None)
         if ad is None or ad.action is None or ad.action_slot is None or ad.action.library is not None:
             self.obj = None
             return
         try:
-            if own_stack(ad.action, ad.action_slot) is None:
+            stack = own_stack(ad.action, ad.action_slot)
+            if stack is None:
                 self.base_copy = _fresh_base(obj)
+            else:
+                self.renamed = follow_renames(obj, stack)  # renamed bones are no hand edits: it takes the new names
         except fa.MappingError:
             self.obj = None
 
@@ -429,6 +483,7 @@ class Recorder:
         obj, self.obj = self.obj, None
         if obj is None:
             return []
+        renamed, self.renamed = self.renamed, []
         action, slot = obj.animation_data.action, obj.animation_data.action_slot
         stack = stack_of(action, slot)
         notes = []
@@ -475,7 +530,7 @@ class Recorder:
                 _record_keys(obj, stack)
         stack.message = ""
         _remember(action, stack)
-        return notes
+        return renamed + notes
 
 
 def insert(stack, edit: str, values: dict, bones, at: int | None = None, scope: dict | None = None) -> int:
@@ -600,6 +655,7 @@ def recompute(obj, check: bool = True) -> list[str]:
             raise fa.MappingError(f"The edit stack's original of '{action.name}' was deleted, so the stack cannot "
                                   "run: Apply clears it and keeps the keys")
         raise fa.MappingError(f"Action '{action.name}' has no edit stack")
+    renamed = follow_renames(obj, stack) if check else []
     if check and hand_edited(obj, stack):
         raise HandEdited(f"The keys of '{action.name}' were changed by hand since the edit stack last ran: keep your "
                          "edits as the new original, or apply the stack, before changing the stack")
@@ -653,7 +709,7 @@ def recompute(obj, check: bool = True) -> list[str]:
     stack.message = ""
     _remember(action, stack)
     obj.update_tag(refresh={'OBJECT'})
-    return notes
+    return renamed + notes
 
 
 # -- apply, revert, hand edits -------------------------------------------------------------------------------------

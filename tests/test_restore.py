@@ -57,10 +57,12 @@ def test_restore_follows_a_bone_renamed_after_the_edit(ext, bu, blender, capfd, 
     obj.data.bones["forearm.L"].name = "lower_arm.L"
     assert 'pose.bones["lower_arm.L"].rotation_euler' in paths(bu, obj)  # Blender renamed the action's paths
     capfd.readouterr()
-    if then != "restore":
+    if then != "restore":  # the edit stack takes the new name at the next edit, and says so there
         assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+        assert "the edit stack follows bone 'forearm.L', renamed 'lower_arm.L'" in capfd.readouterr().out
     assert call(blender, "restore_original", obj) == {"FINISHED"}
-    assert "bone 'forearm.L' was renamed 'lower_arm.L'" in capfd.readouterr().out
+    if then == "restore":
+        assert "bone 'forearm.L' was renamed 'lower_arm.L'" in capfd.readouterr().out
     assert 'pose.bones["forearm.L"].rotation_euler' not in paths(bu, obj)
     old, new = 'pose.bones["forearm.L"].rotation_euler', 'pose.bones["lower_arm.L"].rotation_euler'
     expected = {(k[0], new if k[1] == old else k[1], k[2]) if isinstance(k, tuple) else k: v

@@ -152,3 +152,25 @@ def test_an_edit_narrowed_in_time_goes_last_where_its_frames_mean_what_they_mean
     scene.frame_preview_start, scene.frame_preview_end = 25, 40
     assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, time_scope='PREVIEW') == {"FINISHED"}
     assert [e.edit for e in stack(obj).entries] == ["succession", "amplitude"]
+
+
+def test_the_stack_follows_a_bone_renamed_after_its_entries(ext, bu, blender, st):
+    obj = keyed(bu)
+    assert call(blender, "amplitude", obj, ["forearm.L", "spine"], factor=1.5) == {"FINISHED"}
+    original = bu.snapshot(stack(obj).original)
+    obj.data.bones["forearm.L"].name = "lower_arm.L"  # Blender renames the curves with it
+    assert not st.hand_edited(obj, stack(obj)), "a rename is no hand edit"
+    entry = stack(obj).entries[0]
+    entry.amplitude.factor = 0.8
+    assert stack(obj).message == "" and st.bones_of(entry) == {"lower_arm.L", "spine"}
+    paths = {fc.data_path for fc in bu.channelbag(obj).fcurves}
+    assert 'pose.bones["lower_arm.L"].rotation_euler' in paths or any("lower_arm.L" in p for p in paths)
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    back = bu.snapshot(obj.animation_data.action)
+    renamed = {(k[0], k[1].replace('"forearm.L"', '"lower_arm.L"'), k[2]) if isinstance(k, tuple) else k: v
+               for k, v in original.items()}
+    for key, keys_ in renamed.items():
+        if isinstance(key, tuple) and "lower_arm.L" in key[1]:
+            keys_["group"] = "lower_arm.L"  # Blender renames the bone's group too
+    assert bu.differences(renamed, back, ignore_props=True) == [], "Revert gives the original, bones renamed"
+    assert not any("[hand edits]" in a.name for a in blender.data.actions)
