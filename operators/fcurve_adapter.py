@@ -764,22 +764,40 @@ _LINEAR = 1  # KeyframePoint.interpolation enum value of 'LINEAR'
 
 def write_samples(channelbag, data_path: str, frames: list[np.ndarray], values: list[np.ndarray],
                   group_name: str = "") -> None:
-    """Make the curves of `data_path` exactly these samples: curve `c` gets keys at `frames[c]` with `values[c]`,
-    linear, handles on the keys; curves of the path are made if missing, in the named group. Bulk foreach_set."""
+    """Make the curves of `data_path` these samples over their frames: curve `c` gets keys at `frames[c]` with
+    `values[c]`, linear, handles on the keys; its keys before and after those frames are kept exactly (a bake of
+    part of the action leaves the rest), and its F-curve modifiers are removed (the samples are the motion as
+    played: a Noise modifier would add its noise a second time). Curves of the path are made if missing, in the
+    named group. Bulk foreach_set."""
+    names = list(_KEY_FLOATS) + list(_KEY_INTS) + [k for k, _ in _KEY_EXTRA]
+    widths = [2] * len(_KEY_FLOATS) + [1] * (len(_KEY_INTS) + len(_KEY_EXTRA))
     have = {f.array_index: f for f in channelbag.fcurves if f.data_path == data_path}
     for c, (f, v) in enumerate(zip(frames, values)):
         fc = have.get(c)
         if fc is None:
             fc = compat.new_fcurve(channelbag, data_path, c, group_name)
-        kp = fc.keyframe_points
-        kp.clear()
+        for modifier in list(fc.modifiers):
+            fc.modifiers.remove(modifier)
+        f = np.asarray(f, dtype=np.float64)
         n = len(f)
-        kp.add(n)
+        old = _all_keys(fc)
+        times = old[0][0::2]
+        outside = (times < f[0] - 1e-4) | (times > f[-1] + 1e-4) if n else np.ones(len(times), dtype=bool)
         co = np.empty(2 * n, dtype=np.float32)
         co[0::2] = f
         co[1::2] = v
-        kp.foreach_set("co", co)
-        kp.foreach_set("handle_left", co)
-        kp.foreach_set("handle_right", co)
-        kp.foreach_set("interpolation", np.full(n, _LINEAR, dtype=np.int32))
+        fresh = [co, co, co, np.full(n, _LINEAR, np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32),
+                 np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros(n, np.float32), np.zeros(n, np.float32),
+                 np.zeros(n, np.float32)]
+        before, after = outside & (times < (f[0] if n else np.inf)), outside & (times > (f[-1] if n else -np.inf))
+        kp = fc.keyframe_points
+        kp.clear()
+        kp.add(int(before.sum()) + n + int(after.sum()))
+        for name, width, was, new in zip(names, widths, old, fresh):
+            if width == 2:
+                was = was.reshape(-1, 2)
+                joined = np.concatenate([was[before], new.reshape(-1, 2), was[after]]).ravel()
+            else:
+                joined = np.concatenate([was[before], new, was[after]])
+            kp.foreach_set(name, np.ascontiguousarray(joined, dtype=was.dtype))
         fc.update()

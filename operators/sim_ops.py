@@ -15,7 +15,9 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
+from . import compat
 from . import fcurve_adapter as fa
+from . import originals
 from . import sim_rig, sim_rigify
 
 SUFFIX = " [simulated]"
@@ -83,22 +85,44 @@ def channel_values(mode: str, q: np.ndarray) -> tuple[str, np.ndarray, object]:
     return "rotation_euler", np.array(rows), lambda v: _euler_order_to_quat(v, mode)
 
 
-def baked_action(obj, action):
+BAKED_PROP = "aesthetic_simulated_keys"  # on a baked action: the fingerprint of the keys the last bake wrote
+
+
+def baked_action(obj, action, notes: list[str] | None = None):
     """The action to bake into: the earlier bake of this action (named after it and marked), synced again to the
-    original's curves, else a new copy; the kept originals, tension and stack records are not copied."""
+    original's curves, else a new copy; the kept originals, tension and edit stack are not copied. A bake that was
+    edited by hand since it was made is first kept as `<bake> [hand edits]` (said in `notes`)."""
     name = action.name + SUFFIX
     target = bpy.data.actions.get(name)
+    slot = obj.animation_data.action_slot
     if target is None or target.get(SOURCE_PROP) != action.name or target.library is not None:
         target = action.copy()
-        target.name = name
+        target.name = name  # Blender adds .001 when a foreign action has the name: the report says which it is
+        target.use_fake_user = False
+    else:
+        cb = fa.channelbag_for_slot(target, slot)
+        recorded = target.get(BAKED_PROP, "")
+        if cb is not None and recorded and fa.fingerprint(cb) != recorded:
+            kept = originals.plain_copy(target, f"{target.name} [hand edits]")
+            if notes is not None:
+                notes.append(f"'{target.name}' was changed by hand since it was baked: kept as '{kept.name}'")
     for key in [k for k in target.keys() if k.startswith("aesthetic_")]:
         del target[key]
+    stacks = compat.registered_group(target, "aesthetic_stack")  # the bake is no edit of the original's
+    if stacks is not None:
+        stacks.stacks.clear()
+        stacks.outcome = ""
     target[SOURCE_PROP] = action.name
-    slot = obj.animation_data.action_slot
     src = fa.channelbag_for_slot(action, slot)
     dst = fa.channelbag_for_slot(target, slot)
     fa.copy_channelbag(src, dst)
     return target, dst
+
+
+def _record_bake(obj, target) -> None:
+    cb = fa.channelbag_for_slot(target, obj.animation_data.action_slot)
+    if cb is not None:
+        target[BAKED_PROP] = fa.fingerprint(cb)
 
 
 class AESTHETIC_OT_simulate(bpy.types.Operator):
@@ -211,6 +235,24 @@ class SimulateError(Exception):
     """Why the simulate pass stopped; nothing was written."""
 
 
+# (name, lowest, highest): what `run` accepts from scripts, as the operator's properties allow
+_LIMITS = (("rate", 100, 10000), ("substeps", 1, 50), ("tension_scale", 0.0, 4.0), ("character_mass", 1.0, 1000.0),
+           ("preroll", 0.0, 5.0), ("tolerance", 0.0, 20.0))
+
+
+def _check(options: dict) -> None:
+    """Every number finite and within the operator's limits, before anything is read or built."""
+    for name, low, high in _LIMITS:
+        value = options.get(name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or \
+                not low <= value <= high:
+            raise SimulateError(f"{name} must be a number from {low:g} to {high:g}, not {value!r}; nothing was "
+                                "written")
+    for name in ("frame_start", "frame_end"):
+        if isinstance(options.get(name), bool) or not isinstance(options.get(name), int):
+            raise SimulateError(f"{name} must be a whole frame number, not {options.get(name)!r}")
+
+
 class Job:
     """One simulate pass: prepared (the rig read, the reference sampled), stepped, then baked."""
 
@@ -220,6 +262,7 @@ class Job:
             raise SimulateError(missing)
         from ..sim import control, simulate
 
+        _check(options)
         self.options, self.clock = options, time.perf_counter()
         obj, scene = context.active_object, context.scene
         context.view_layer.update()  # the object's world matrix as set, before it is read
@@ -258,6 +301,10 @@ class Job:
             start, end = int(np.floor(lo)), int(np.ceil(hi))
         if end <= start:
             raise SimulateError(f"The frame range {start}-{end} is empty")
+        lo, hi = fa.scene_frames(obj, np.asarray(action.frame_range, float))
+        if end < lo or start > hi:
+            raise SimulateError(f"The frame range {start}-{end} misses the action, which plays frames {lo:g}-{hi:g}; "
+                                "nothing was written")
         frames = np.arange(start, end + 1, dtype=float)
         self.fps = scene.render.fps / scene.render.fps_base
         pose, world = sim_rig.sample_pose(obj, scene, frames)
@@ -311,23 +358,30 @@ class Job:
                     f.write(result.character.mjcf())
             except OSError as error:
                 raise SimulateError(f"Could not write the MJCF file {path}: {error}; nothing was baked") from None
-        if self.rigify:
-            kept, total, worst = bake_rigify(self.obj, self.action, result, options, self.arrays)
-        else:
-            kept, total, worst = bake(self.obj, self.action, result, options, self.arrays)
+        pose = _pose_state(self.obj)
+        note = sim_rig.scale_note(self.obj, bpy.context.scene)
+        options = dict(options, notes=[note] if note else [])
+        try:
+            if self.rigify:
+                kept, total, worst = bake_rigify(self.obj, self.action, result, options, self.arrays)
+            else:
+                kept, total, worst = bake(self.obj, self.action, result, options, self.arrays)
+        finally:
+            _put_pose(pose)
+            self.obj.update_tag(refresh={'OBJECT', 'DATA'})
         seconds = time.perf_counter() - self.clock
         i = int(np.argmax(result.error_rms))
         text = (f"Simulated {len(result.bones)} bones over {len(frames)} frames in {seconds:.2f} s "
                 f"({(frames[-1] - frames[0]) / fps / max(seconds, 1e-9):.0f}x real time); tracking RMS "
                 f"{float(np.sqrt(np.mean(result.error_rms ** 2))):.1f} deg, worst {result.bones[i]} "
                 f"{result.error_rms[i]:.1f} deg RMS / {result.error_max[i]:.1f} max; baked into "
-                f"'{self.action.name}{SUFFIX}'")
+                f"'{options.get('baked', self.action.name + SUFFIX)}'")
         if options["reduce_keys"]:
             text += f" ({kept} of {total} keys kept, largest deviation {worst:.2f} deg)"
         for key, value in result.extra.items():
             if isinstance(value, str):
                 text += f"; {key}: {value}"
-        for note in result.notes:
+        for note in list(result.notes) + options["notes"]:
             text += f"; {note}"
         return text
 
@@ -376,12 +430,15 @@ def bake_rigify(obj, action, result, options, arrays) -> tuple[int, int, float]:
     not as asked)."""
     import bpy
 
-    target, cb = baked_action(obj, action)
+    target, cb = baked_action(obj, action, options.setdefault("notes", []))
     original = obj.animation_data.action
     _assign(obj, target)
     try:
         tolerance = float(options["tolerance"]) if options["reduce_keys"] else 0.0
-        return sim_rigify.bake(obj, bpy.context.scene, cb, result, arrays, tolerance)
+        out = sim_rigify.bake(obj, bpy.context.scene, cb, result, arrays, tolerance)
+        _record_bake(obj, target)
+        options["baked"] = target.name
+        return out
     finally:
         if not (options["assign"] and fa.tweaked_strip(obj) is None):
             _assign(obj, original)
@@ -392,7 +449,7 @@ def bake(obj, action, result, options, arrays=None) -> tuple[int, int, float]:
     A standing root's rotation and location are written too."""
     from ..sim import keys as sim_keys
 
-    target, cb = baked_action(obj, action)
+    target, cb = baked_action(obj, action, options.setdefault("notes", []))
     pbs = obj.pose.bones
     kept_total, total, worst = 0, 0, 0.0
     rows = [(name, result.local[:, b], None) for b, name in enumerate(result.bones)]
@@ -415,9 +472,35 @@ def bake(obj, action, result, options, arrays=None) -> tuple[int, int, float]:
         frames_ = fa.action_frames(obj, result.frames[idx])
         fa.write_samples(cb, path, [frames_] * values.shape[1], [values[idx, c] for c in range(values.shape[1])],
                          group_name=name)
+    _record_bake(obj, target)
+    options["baked"] = target.name
     if options["assign"] and fa.tweaked_strip(obj) is None:
         _assign(obj, target)
+    elif options["assign"]:
+        options["notes"].append("not assigned: the armature is in NLA tweak mode (assign the baked action to a strip "
+                                "to play it)")
     return kept_total, total, worst
+
+
+def _pose_state(obj) -> list:
+    """Every pose bone's transform channels and number custom properties (a Rigify switch such as IK_FK)."""
+    out = []
+    for pb in obj.pose.bones:
+        props = {k: pb[k] for k in pb.keys() if isinstance(pb[k], (int, float)) and not isinstance(pb[k], bool)}
+        out.append((pb, tuple(pb.location), tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
+                    tuple(pb.rotation_axis_angle), tuple(pb.scale), props))
+    return out
+
+
+def _put_pose(state) -> None:
+    """The pose as it was before the bake: a channel the original action does not key (a standing root's location,
+    a Rigify switch) must not keep the value the bake left in it."""
+    for pb, loc, quat, euler, axis_angle, scale, props in state:
+        pb.location, pb.rotation_quaternion, pb.rotation_euler = loc, quat, euler
+        pb.rotation_axis_angle, pb.scale = axis_angle, scale
+        for key, value in props.items():
+            if pb.get(key) != value:
+                pb[key] = value
 
 
 classes = (AESTHETIC_OT_simulate,)

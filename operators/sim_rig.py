@@ -14,10 +14,35 @@ from . import fcurve_adapter as fa
 ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
 
 
+TALLEST = 10.0  # metres: a character taller than this was made in centimetres (a BVH import at scale 1)
+
+
 def metres_per_unit(obj, scene) -> float:
-    """How many metres one armature-space unit is: the object's (uniform) scale times the scene's unit scale."""
+    """How many metres one armature-space unit is: the object's (uniform) scale times the scene's unit scale, and
+    0.01 more when that makes the character taller than `TALLEST` (motion capture in centimetres imported at scale
+    1, as Blender's BVH importer does by default: a 150 m character would be simulated otherwise)."""
     scale = np.abs(np.asarray(obj.matrix_world.to_scale(), float))
-    return float(scale.mean()) * float(scene.unit_settings.scale_length or 1.0)
+    metres = float(scale.mean()) * float(scene.unit_settings.scale_length or 1.0)
+    return metres * 0.01 if _height(obj) * metres > TALLEST else metres
+
+
+def _height(obj) -> float:
+    """The armature's extent in its own units: the tallest span of its bones' rest heads and tails."""
+    bones = obj.data.bones
+    if not len(bones):
+        return 0.0
+    points = np.array([p for b in bones for p in (b.head_local, b.tail_local)], dtype=np.float64)
+    return float(np.max(np.ptp(points, axis=0)))
+
+
+def scale_note(obj, scene) -> str | None:
+    """What the report says when the rig was taken to be in centimetres."""
+    scale = np.abs(np.asarray(obj.matrix_world.to_scale(), float))
+    metres = float(scale.mean()) * float(scene.unit_settings.scale_length or 1.0)
+    if _height(obj) * metres > TALLEST:
+        return (f"'{obj.name}' is {_height(obj) * metres:.0f} m tall in scene units: taken as centimetres (a "
+                f"{_height(obj) * metres / 100:.2f} m character); set the scene's unit scale to make it explicit")
+    return None
 
 
 def _world_rigid(obj, scene) -> np.ndarray:
@@ -27,7 +52,8 @@ def _world_rigid(obj, scene) -> np.ndarray:
     u, _, vt = np.linalg.svd(r)
     out = np.eye(4)
     out[:3, :3] = u @ vt
-    out[:3, 3] = m[:3, 3] * float(scene.unit_settings.scale_length or 1.0)
+    scale = float(np.abs(np.asarray(obj.matrix_world.to_scale(), float)).mean()) or 1.0
+    out[:3, 3] = m[:3, 3] * metres_per_unit(obj, scene) / scale  # scene units in metres (centimetres if taken so)
     return out
 
 

@@ -122,6 +122,11 @@ class Controller:
         self.ch, self.model, self.dt = ch, ch.model, settings.control_dt
         self.gain = float(settings.balance_gain)
         self.ankles = [i for i in feet(ch) if any(jt.bone == i and jt.kind == "ball" for jt in plan.jointed)]
+        if not feet(ch):
+            from .simulate import SimulationError
+
+            raise SimulationError("Standing needs feet to stand on, and no simulated bone is a foot (by name: foot, "
+                                  "ankle, Foot...): simulate with the Pinned root, or include the feet in Bones")
         self.joints = {jt.bone: jt for jt in plan.jointed}
         self.floor = int(self.model.geom("floor").id)
         self.root = int(ch.body_ids[0])

@@ -188,7 +188,8 @@ def _steps(rig, ref, settings, bones, balance):
     data = mujoco.MjData(model)
     plan = _Plan(ch)
     if not plan.jointed:
-        raise SimulationError("No simulatable bones: every chosen bone is pinned or locked")
+        raise SimulationError("No simulatable bones: every chosen bone is pinned or locked (the topmost chosen bone "
+                              "is the pinned root, which follows its keys: choose its parent too, or more bones)")
     sel = ch.rig_index
     jrig = np.array([sel[jt.bone] for jt in plan.jointed])
     names = [ch.names[jt.bone] for jt in plan.jointed]
