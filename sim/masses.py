@@ -77,4 +77,6 @@ def masses(names: list[str], lengths: np.ndarray, radii: np.ndarray, sides: np.n
             share *= 2.0
         w = weight[members]
         out[members] = share * w / w.sum()
+    # A segment the rig lacks (a take without hands, a simulation of the arms only) keeps its share out of the
+    # model: the bodies simulated weigh what those parts of a character of `total` kg weigh.
     return out, True

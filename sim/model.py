@@ -157,7 +157,7 @@ def build(rig: Rig, bones: list[str] | None = None, total_mass: float = 70.0, fl
     short = lengths < MIN_LENGTH
     if short.any():
         notes.append(f"{int(short.sum())} bone(s) shorter than {MIN_LENGTH * 100:.0f} cm given a minimum capsule: "
-                     + ", ".join(np.array(wanted)[short][:4]))
+                     + ", ".join(np.array(wanted)[short][:4]) + (" and more" if int(short.sum()) > 4 else ""))
     length = np.maximum(lengths, MIN_LENGTH)
     segments = [_masses.segment_of(n) for n in wanted]
     radius = np.array([min(_RADIUS.get(s, 0.12 * L), 0.45 * L) if s else 0.12 * L
