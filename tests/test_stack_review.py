@@ -13,19 +13,7 @@ import pytest
 
 from test_keeping_work import hand_edit
 from test_operators import call, keyed
-from test_stack import op, stack
-
-
-@pytest.fixture
-def bu(scene):
-    import blendutil
-
-    return blendutil
-
-
-@pytest.fixture
-def st(ext):
-    return importlib.import_module(ext.__name__ + ".operators.stack")
+from test_stack import bu, op, st, stack  # noqa: F401  (bu, st: the fixtures)
 
 
 def keys(bu, obj):
