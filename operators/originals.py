@@ -282,6 +282,13 @@ def _put_strips_back(obj, action, entry) -> list[str]:
     return notes
 
 
+def strips_as_kept(obj, action, slot) -> None:
+    """The NLA strips an edit lengthened (in tweak mode) put back as the original had them, with the strips Blender
+    pushed along the track: an edit stack's full run starts from the original, strips included (its entries
+    lengthen them again as far as they need)."""
+    _put_strips_back(obj, action, _own_entry(action, slot))
+
+
 # -- bones renamed since the original was kept --------------------------------------------------------------------
 def _bone_and_rest(data_path: str):
     match = _BONE_PREFIX.match(data_path)

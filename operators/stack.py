@@ -682,6 +682,7 @@ def recompute(obj, check: bool = True) -> list[str]:
         else:
             r["state"] = None
             fa.copy_channelbag(source, cb)
+            originals.strips_as_kept(obj, action, slot)  # a strip an earlier run lengthened: as long as it was
             fa.set_tension_entries(action, slot, fa.tension_entries(stack.base, slot))
             fa.write_structure(action, fa.read_structure(stack.base, slot), slot)
         with memo.session(r["memo"]):

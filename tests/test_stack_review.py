@@ -162,3 +162,26 @@ def test_the_stack_follows_a_bone_renamed_after_its_entries(ext, bu, blender, st
             keys_["group"] = "lower_arm.L"  # Blender renames the bone's group too
     assert bu.differences(renamed, back, ignore_props=True) == [], "Revert gives the original, bones renamed"
     assert not any("[hand edits]" in a.name for a in blender.data.actions)
+
+
+def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, blender, st):
+    from test_live import arm_rig
+
+    obj = arm_rig(bu)  # keys 1-64
+    ad = obj.animation_data
+    action = ad.action
+    track = ad.nla_tracks.new()
+    strip = track.strips.new("Main", 1, action)
+    later = track.strips.new("Later", 70, action)
+    ad.action = None
+    ad.nla_tracks.active = track
+    strip.select, later.select = True, False
+    ad.use_tweak_mode = True
+    spans = lambda: [(s.name, s.frame_start, s.frame_end, s.action_frame_end) for s in track.strips]  # noqa: E731
+    before = spans()
+    assert call(blender, "succession", obj, only_selected=False, offset=0.3) == {"FINISHED"}
+    assert spans() != before, "the succession did not lengthen the strip"
+    stack(obj).entries[0].succession.offset = 0.0  # a full run from the original: the strips as they were
+    assert stack(obj).message == "" and spans() == before
+    stack(obj).entries[0].succession.offset = 0.3
+    assert spans() != before
