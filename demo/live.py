@@ -17,19 +17,23 @@ def _event(kind: str, x: float = 0, value: str = "PRESS", shift: bool = False, c
     return SimpleNamespace(type=kind, value=value, mouse_x=x, shift=shift, ctrl=ctrl, unicode="")
 
 
-def _keys(obj) -> list[np.ndarray]:
-    ad = obj.animation_data
-    cb = ad.action.layers[0].strips[0].channelbag(ad.action_slot)
+def keys_of(action, slot) -> list[np.ndarray]:
+    """Every key's co of the slot's curves, in a fixed order: to compare two states of an action bit for bit."""
+    cb = action.layers[0].strips[0].channelbag(slot)
     out = []
-    for fc in cb.fcurves:
+    for fc in sorted(cb.fcurves, key=lambda f: (f.data_path, f.array_index)):
         buf = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
         fc.keyframe_points.foreach_get("co", buf)
         out.append(buf)
     return out
 
 
-def _same(a, b) -> bool:
+def same(a, b) -> bool:
     return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def _keys(obj) -> list[np.ndarray]:
+    return keys_of(obj.animation_data.action, obj.animation_data.action_slot)
 
 
 def drag_slider(ext, obj, step, problems: list[str]) -> list:
@@ -56,7 +60,7 @@ def drag_slider(ext, obj, step, problems: list[str]) -> list:
         tool.handle(_event(key))
     step(f"typed 1.5: {tool.header_text()}")
     tool.handle(_event("ESC"))
-    exact = _same(before, _keys(obj))
+    exact = same(before, _keys(obj))
     step(f"Esc: keys back as they were, bit for bit: {exact}")
     if not exact:
         problems.append("live slider: Esc did not put the keys back exactly")
@@ -70,7 +74,7 @@ def drag_slider(ext, obj, step, problems: list[str]) -> list:
     step(f"back to +80 px with Ctrl (snapped to 0.1): {tool.header_text()}")
     tool.handle(_event("RET"))
     step(f"Enter: kept; {'; '.join(tool.live.notes) or 'the original is kept for Restore Original'}")
-    if _same(before, _keys(obj)):
+    if same(before, _keys(obj)):
         problems.append("live slider: Enter after a drag left the keys unchanged")
     return states
 

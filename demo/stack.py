@@ -9,25 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from .live import keys_of, same
 
 EDITS = (("succession", dict(direction='FORWARD', offset=0.08)),
          ("amplitude", dict(factor=0.25, reference="open", include_location=True)),
          ("extent", dict(method='SHOULDER', factor=0.5)))
-
-
-def _keys(action, slot) -> list[np.ndarray]:
-    cb = action.layers[0].strips[0].channelbag(slot)
-    out = []
-    for fc in sorted(cb.fcurves, key=lambda f: (f.data_path, f.array_index)):
-        buf = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
-        fc.keyframe_points.foreach_get("co", buf)
-        out.append(buf)
-    return out
-
-
-def _same(a, b) -> bool:
-    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
 
 
 def stack_section(bpy, obj, source, run, step, problems: list[str]) -> tuple[list, list[str]]:
@@ -57,32 +43,32 @@ def stack_section(bpy, obj, source, run, step, problems: list[str]) -> tuple[lis
 
     for entry in stack.entries:
         entry.enabled = False  # each toggle recomputes the action from the original
-    if not _same(_keys(action, slot), _keys(source, source.slots[0])):
+    if not same(keys_of(action, slot), keys_of(source, source.slots[0])):
         problems.append("edit stack: every entry off did not give the original keys bit for bit")
     step("every entry off: the original, bit for bit: "
-         f"{_same(_keys(action, slot), _keys(source, source.slots[0]))}")
+         f"{same(keys_of(action, slot), keys_of(source, source.slots[0]))}")
     snap("original (every entry off)")
     done = []
     for entry in stack.entries:
         entry.enabled = True
         done.append(entry.edit)
         snap(" + ".join(done))
-    stacked = _keys(action, slot)
+    stacked = keys_of(action, slot)
     entry = stack.entries[0]
     entry.amplitude.factor = 0.6  # re-edit the first entry: the rest run again on its new result
     step(f"re-edited the amplitude entry to 0.6: the extent and succession entries ran again on top")
     entry.amplitude.factor = 0.25
-    back = _same(stacked, _keys(action, slot))
+    back = same(stacked, keys_of(action, slot))
     step(f"and back to 0.25: the same keys as before, bit for bit: {back}")
     if not back:
         problems.append("edit stack: re-editing an entry and back did not give the same keys")
     bpy.context.view_layer.objects.active = obj
     with bpy.context.temp_override(object=obj, active_object=obj):
         bpy.ops.aesthetic.stack_apply()
-    applied = _keys(action, slot)
+    applied = keys_of(action, slot)
     step(f"Apply: the stack is baked into plain keys ({len(action.aesthetic_stack.stacks)} stack left); "
-         f"the keys are the stack's: {_same(stacked, applied)}")
-    if not _same(stacked, applied):
+         f"the keys are the stack's: {same(stacked, applied)}")
+    if not same(stacked, applied):
         problems.append("edit stack: Apply changed the keys")
     snap("applied")
     return snapshots, labels

@@ -7,8 +7,6 @@ mode), runs headless with a context override, reports bad input and cancels with
 edit itself is the engine's; these classes only gather options.
 """
 
-from __future__ import annotations
-
 import re
 
 import bpy
@@ -48,6 +46,18 @@ _TIME_ITEMS = (
     ('SELECTED_KEYS', "Selected Keys", "The transitions that end at a key selected in the Graph Editor or Dope "
                                        "Sheet (on the edited bones' curves)"),
 )
+
+
+def property_definitions(cls) -> dict:
+    """An operator class's property definitions (bpy.props deferred calls) by name, its bases' first: what the
+    slide operators and the edit stack's entries are made of. This module has no `from __future__ import
+    annotations`, so they are the definitions themselves, never text to evaluate."""
+    out = {}
+    for klass in reversed(cls.__mro__):
+        for name, definition in (vars(klass).get("__annotations__") or {}).items():
+            if hasattr(definition, "function") and hasattr(definition, "keywords"):
+                out[name] = definition
+    return out
 
 
 def _armature(context):

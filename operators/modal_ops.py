@@ -10,7 +10,6 @@ script name stay the edit's own.
 
 from __future__ import annotations
 
-import sys
 
 import bpy
 
@@ -273,11 +272,7 @@ def _slide_class(base, edit: str):
            f"value, Tab next parameter; Enter confirms, Esc restores the keys): {base.__doc__[0].lower()}"
            f"{base.__doc__[1:]}")
     own = {k: v for k, v in vars(base).items() if k not in _NOT_COPIED}
-    annotations = {}
-    for cls in reversed(base.__mro__):  # the property definitions, evaluated where they were written
-        scope = vars(sys.modules[cls.__module__])
-        for k, v in vars(cls).get("__annotations__", {}).items():
-            annotations[k] = eval(v, scope) if isinstance(v, str) else v  # noqa: S307 (our own annotations)
+    annotations = edit_ops.property_definitions(base)
     return type(name, (_Slide, edit_ops._AestheticEdit, bpy.types.Operator), {
         **own, "__doc__": doc, "__annotations__": annotations, "bl_idname": f"aesthetic.{edit}_slide",
         "bl_label": f"{base.bl_label} (Slide)", "edit": edit, "bl_options": _Slide.bl_options})

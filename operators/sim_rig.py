@@ -45,7 +45,7 @@ def scale_note(obj, scene) -> str | None:
     return None
 
 
-def _world_rigid(obj, scene) -> np.ndarray:
+def _world_rigid(obj, scene, metres: float | None = None) -> np.ndarray:
     """The object's world matrix as a rotation and a translation in metres (scale taken out)."""
     m = np.array(obj.matrix_world, dtype=np.float64)
     r = m[:3, :3]
@@ -53,7 +53,8 @@ def _world_rigid(obj, scene) -> np.ndarray:
     out = np.eye(4)
     out[:3, :3] = u @ vt
     scale = float(np.abs(np.asarray(obj.matrix_world.to_scale(), float)).mean()) or 1.0
-    out[:3, 3] = m[:3, 3] * metres_per_unit(obj, scene) / scale  # scene units in metres (centimetres if taken so)
+    metres = metres_per_unit(obj, scene) if metres is None else metres
+    out[:3, 3] = m[:3, 3] * metres / scale  # scene units in metres (centimetres if taken so)
     return out
 
 
@@ -87,7 +88,7 @@ def sample_pose(obj, scene, frames: np.ndarray, progress=None) -> tuple[np.ndarr
             scene.frame_set(whole, subframe=float(f - whole))
             pbs.foreach_get("matrix", buf)
             out[i] = buf.reshape(n, 4, 4).transpose(0, 2, 1)
-            world[i] = _world_rigid(obj, scene)
+            world[i] = _world_rigid(obj, scene, s)  # the rig's size is read once, not on every frame
             if progress is not None and i % 16 == 0:
                 progress(i / max(len(frames), 1))
     finally:

@@ -21,7 +21,6 @@ from __future__ import annotations
 import functools
 import json
 import re
-import sys
 import time
 
 import bpy
@@ -97,14 +96,8 @@ def _roll_back(action, stack) -> bool:
 
 @functools.cache
 def _annotations(cls) -> dict:
-    """The operator's property definitions (bpy.props deferred calls) by name, its base class's first. Under
-    `from __future__ import annotations` they are text, evaluated as Blender does at registration."""
-    out = {}
-    for klass in reversed(cls.__mro__):
-        scope = vars(sys.modules[klass.__module__])
-        for name, p in (vars(klass).get("__annotations__") or {}).items():
-            out[name] = eval(p, scope) if isinstance(p, str) else p  # noqa: S307 (the operator's own source)
-    return {name: p for name, p in out.items() if hasattr(p, "function") and name not in _NOT_PARAMETERS}
+    """The operator's property definitions that are an entry's parameters, by name."""
+    return {name: p for name, p in edit_ops.property_definitions(cls).items() if name not in _NOT_PARAMETERS}
 
 
 def _parameter_group(edit: str):

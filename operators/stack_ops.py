@@ -107,13 +107,18 @@ class AESTHETIC_OT_stack_add(_StackOperator, bpy.types.Operator):
         values = {k: v for k, v in defaults_of(self.edit).items() if k in edit_stack.parameter_names(self.edit)}
         target = values.pop("target")
         entry = script.ScriptEntry(self.edit, target, chosen or None, True, values)
-        try:
-            notes = edit_stack.add_entries(obj, [entry])
-        except (fa.MappingError, ValueError, KeyError) as error:
-            self.report({'ERROR'}, message_of(error))
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Added {self.edit} to the edit stack" + (f" ({'; '.join(notes)})" if notes else ""))
-        return {'FINISHED'}
+        return _add(self, obj, [entry], f"Added {self.edit} to the edit stack")
+
+
+def _add(op, obj, entries, done: str, **where) -> set[str]:
+    """Add entries to the rig's stack (`edit_stack.add_entries`) and report what happened, as an operator returns."""
+    try:
+        notes = edit_stack.add_entries(obj, entries, **where)
+    except (fa.MappingError, ValueError, KeyError) as error:
+        op.report({'ERROR'}, message_of(error))
+        return {'CANCELLED'}
+    op.report({'INFO'}, done + (f" ({'; '.join(notes)})" if notes else ""))
+    return {'FINISHED'}
 
 
 class AESTHETIC_OT_stack_remove(_StackOperator, bpy.types.Operator):
@@ -182,13 +187,7 @@ class AESTHETIC_OT_stack_duplicate(_StackOperator, bpy.types.Operator):
         entry = stack.entries[stack.active]
         copy = edit_stack.as_script_entry(entry, action.name, with_bones=True)
         name, scope = entry.name, json.loads(entry.scope) if entry.scope else None  # read before the list grows
-        try:
-            notes = edit_stack.add_entries(obj, [copy], at=stack.active + 1, scopes=[scope])
-        except (fa.MappingError, ValueError, KeyError) as error:
-            self.report({'ERROR'}, message_of(error))
-            return {'CANCELLED'}
-        self.report({'INFO'}, f"Duplicated '{name}'" + (f" ({'; '.join(notes)})" if notes else ""))
-        return {'FINISHED'}
+        return _add(self, obj, [copy], f"Duplicated '{name}'", at=stack.active + 1, scopes=[scope])
 
 
 class AESTHETIC_OT_stack_apply(_StackOperator, bpy.types.Operator):
