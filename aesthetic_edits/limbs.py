@@ -139,3 +139,25 @@ def check_chains(skeleton: Skeleton, chains: list[ArmChain], animated: set[str] 
             if skipped:
                 raise ValueError(f"arm chain '{', '.join(links)}' skips the animated bone '{skipped[-1]}' between "
                                  f"'{above}' and '{below}': name it in the chain")
+
+
+def parse_arm_chains(text: str) -> list[ArmChain]:
+    """The Arm Chains field and scripts' `arm_chains`: 'upper, forearm[, hand]' per arm, arms separated by ';'
+    ('' gives no chains: the arms are found by name)."""
+    chains = []
+    for i, part in enumerate(p for p in text.split(";") if p.strip()):
+        names = [n.strip() for n in part.split(",") if n.strip()]
+        if len(names) not in (2, 3):
+            raise ValueError(f"arm chain '{part.strip()}' needs 'upper, forearm[, hand]'")
+        chains.append(ArmChain(side=side_of(names[0]) or str(i), upper=names[0], fore=names[1],
+                               hand=names[2] if len(names) == 3 else None))
+    return chains
+
+
+def chains_of(value) -> list[ArmChain]:
+    """Extent's `arm_chains` parameter as a list: an ArmChain list as given, text parsed, None none."""
+    if value is None:
+        return []
+    if isinstance(value, str):
+        return parse_arm_chains(value)
+    return list(value)

@@ -255,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     subtle = edited_copy(obj, twitch, "Twitch subtle")
     # Scaled towards its own "open" pose (a pose marker) so the twitch starts and ends where the dance does;
     # the weight shift (hips location) is scaled too.
-    run(obj, "amplitude", factor=0.25, reference="open", include_location=True)
+    run(obj, "amplitude", factor=0.25, reference="open", channels="ROTATION_LOCATION")
     run(obj, "extent", method='SHOULDER', factor=0.5)
     run(obj, "succession", direction='FORWARD', offset=0.08)
     # every pose and the moments half-way between them, then the end of the settle

@@ -12,7 +12,7 @@ from pathlib import Path
 from .live import keys_of, same
 
 EDITS = (("succession", dict(direction='FORWARD', offset=0.08)),
-         ("amplitude", dict(factor=0.25, reference="open", include_location=True)),
+         ("amplitude", dict(factor=0.25, reference="open", channels="ROTATION_LOCATION")),
          ("extent", dict(method='SHOULDER', factor=0.5)))
 
 

@@ -3,9 +3,9 @@
 
 import bpy
 
-from . import contacts, edit_ops, modal_ops, preferences, profile, sim_ops, stack, stack_ops
+from . import contacts, edit_ops, modal_ops, preferences, profile, script_ops, sim_ops, stack, stack_ops
 
-_modules = (preferences, profile, edit_ops, contacts, stack, stack_ops, modal_ops, sim_ops)
+_modules = (preferences, profile, edit_ops, contacts, stack, stack_ops, script_ops, modal_ops, sim_ops)
 
 
 def _classes():

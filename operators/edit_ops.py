@@ -13,9 +13,8 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
 from ..aesthetic_edits.edits import Amplitude, Extent, Succession, Tension
-from ..aesthetic_edits.limbs import ArmChain
+from ..aesthetic_edits.limbs import parse_arm_chains
 from ..aesthetic_edits.properties import Ramp
-from ..aesthetic_edits.skeleton import side_of
 from . import compat
 from . import fcurve_adapter as fa
 from . import originals, preferences, profile
@@ -356,12 +355,14 @@ class AESTHETIC_OT_amplitude(_AestheticEdit, bpy.types.Operator):
     factor_to: FloatProperty(name="Ramp To", default=1.0, min=0.0, max=10.0, soft_max=3.0, step=5)
     reference: StringProperty(name="Reference", default="AVERAGE",
                               description="AVERAGE (inter-pose averages), REST (the rest pose) or a pose marker name")
-    include_location: BoolProperty(name="Include Location", default=False,
-                                   description="Scale location channels too (rotations only by default)")
+    channels: EnumProperty(name="Channels", default='ROTATION', items=(
+        ('ROTATION', "Rotation", "Scale the rotation channels only"),
+        ('ROTATION_LOCATION', "Rotation & Location", "Scale the location channels too"),
+        ('ALL', "All", "Scale every channel: rotations, locations and scales")))
 
     def make_edit(self):
         return Amplitude(factor=self.intensity(self.factor, self.factor_to), reference=self.reference or "AVERAGE",
-                         channels="ROTATION_LOCATION" if self.include_location else "ROTATION")
+                         channels=self.channels)
 
 
 class AESTHETIC_OT_extent(_AestheticEdit, bpy.types.Operator):
@@ -381,20 +382,8 @@ class AESTHETIC_OT_extent(_AestheticEdit, bpy.types.Operator):
                                            "separated by ';' (hand optional), e.g. 'Arm.L, Elbow.L, Wrist.L'")
 
     def make_edit(self):
-        chains = parse_arm_chains(self.arm_chains) if self.arm_chains.strip() else None
-        return Extent(method=self.method, factor=self.intensity(self.factor, self.factor_to), chains=chains)
-
-
-def parse_arm_chains(text: str) -> list[ArmChain]:
-    """The Arm Chains field: 'upper, forearm[, hand]' per arm, arms separated by ';'."""
-    chains = []
-    for i, part in enumerate(p for p in text.split(";") if p.strip()):
-        names = [n.strip() for n in part.split(",") if n.strip()]
-        if len(names) not in (2, 3):
-            raise ValueError(f"arm chain '{part.strip()}' needs 'upper, forearm[, hand]'")
-        chains.append(ArmChain(side=side_of(names[0]) or str(i), upper=names[0], fore=names[1],
-                               hand=names[2] if len(names) == 3 else None))
-    return chains
+        return Extent(method=self.method, factor=self.intensity(self.factor, self.factor_to),
+                      arm_chains=parse_arm_chains(self.arm_chains) or None)
 
 
 class AESTHETIC_OT_tension(_AestheticEdit, bpy.types.Operator):

@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 
 from ..aesthetic_edits.edits.extent import IKArm
-from ..aesthetic_edits.limbs import find_arm_chains
+from ..aesthetic_edits.limbs import chains_of, find_arm_chains
 from . import fcurve_adapter as fa
 
 _SAME_HEAD = 1e-4  # metres (armature units) between rest heads of an IK chain and the arm it drives
@@ -110,7 +110,7 @@ def with_ik_arms(edit, obj, rep):
     """An extent edit that also knows the rig's IK arms (a copy; any other edit is returned as it is)."""
     if getattr(edit, "name", None) != "extent" or edit["ik_arms"] is not None:
         return edit
-    arms = find_ik_arms(obj, rep, edit["chains"] or find_arm_chains(rep.skeleton))
+    arms = find_ik_arms(obj, rep, chains_of(edit["arm_chains"]) or find_arm_chains(rep.skeleton))
     if not arms:
         return edit
     out = copy.copy(edit)

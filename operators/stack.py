@@ -126,6 +126,11 @@ def parameter_names(edit: str) -> list[str]:
     return list(_annotations(EDITS[edit]))
 
 
+def parameter_definitions(edit: str) -> dict:
+    """The edit's parameters' bpy.props definitions by name (what a script or preset may set)."""
+    return dict(_annotations(EDITS[edit]))
+
+
 class AESTHETIC_PG_stack_entry(bpy.types.PropertyGroup):
     __annotations__ = {
         "edit": EnumProperty(name="Edit", items=[(e, e.title(), "") for e in EDITS]),
@@ -238,21 +243,6 @@ def describe(entry) -> str:
     if not entry.all_bones:
         text += f" ({len(bones_of(entry))} bones)"
     return text
-
-
-def vocabulary() -> dict[str, dict[str, script.Property]]:
-    """The operators' properties as the script format checks them."""
-    out = {}
-    for edit in EDITS:
-        props = {}
-        for name, deferred in _annotations(EDITS[edit]).items():
-            kind = deferred.function.__name__.replace("Property", "").upper()
-            kind = {"BOOL": "BOOLEAN"}.get(kind, kind)
-            kw = deferred.keywords
-            items = tuple(i[0] for i in kw.get("items", ())) if kind == "ENUM" else ()
-            props[name] = script.Property(kind, kw.get("min", float("-inf")), kw.get("max", float("inf")), items)
-        out[edit] = props
-    return out
 
 
 def as_script_entry(entry, action_name: str, with_bones: bool) -> script.ScriptEntry:

@@ -18,6 +18,7 @@ from bpy.props import BoolProperty, EnumProperty, StringProperty
 from ..aesthetic_edits import script
 from . import compat
 from . import fcurve_adapter as fa
+from . import scripts
 from . import stack as edit_stack
 from .edit_ops import message_of
 from .live import EDITS, defaults_of
@@ -306,8 +307,8 @@ class AESTHETIC_OT_stack_preset_apply(_StackOperator, bpy.types.Operator):
             path = preset_path(self.name)
             if not path.exists():
                 raise ValueError(f"No preset named '{self.name}' (presets: {', '.join(preset_names()) or 'none'})")
-            entries = script.loads(path.read_text(encoding="utf-8"), edit_stack.vocabulary())
-            notes = edit_stack.add_entries(context.active_object, entries)
+            entries = script.loads(path.read_text(encoding="utf-8"), scripts.vocabulary(), name=path.name)
+            notes = scripts.add_to_stack(context.active_object, entries)
         except (OSError, fa.MappingError, ValueError, KeyError) as error:
             self.report({'ERROR'}, f"Preset '{self.name}': {message_of(error)}")
             return {'CANCELLED'}

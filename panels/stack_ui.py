@@ -50,6 +50,9 @@ def _presets_row(layout) -> None:
     row.menu("AESTHETIC_MT_stack_presets", text="Presets", icon='PRESET')
     row.operator("aesthetic.stack_preset_save", text="", icon='ADD')
     row.menu("AESTHETIC_MT_stack_presets_delete", text="", icon='REMOVE')
+    row = layout.row(align=True)
+    row.operator("aesthetic.script_load", text="Load Script", icon='IMPORT')
+    row.operator("aesthetic.script_export", text="Export Script", icon='EXPORT')
 
 
 def draw_stack(layout, context, action) -> None:

@@ -70,10 +70,10 @@ def test_user_arm_chains_must_run_parent_to_child(chain, message, method):
     rep, action = posed_humanoid(seed=3)
     before = snapshot(action)
     with pytest.raises(ValueError, match=message):
-        run(action, Extent(method=method, factor=0.7, chains=[chain]))
+        run(action, Extent(method=method, factor=0.7, arm_chains=[chain]))
     assert snapshot(action) == before
     # The same chain in the right order is accepted.
-    run(action, Extent(method=method, factor=0.7, chains=[ArmChain("L", "upper_arm.L", "forearm.L", "hand.L")]))
+    run(action, Extent(method=method, factor=0.7, arm_chains=[ArmChain("L", "upper_arm.L", "forearm.L", "hand.L")]))
     assert snapshot(action) != before
 
 
@@ -218,5 +218,5 @@ def test_arm_chains_given_twice_or_skipping_a_joint_are_refused(chains, message)
     before = snapshot(action)
     given = [ArmChain("L", *c) for c in chains]
     with pytest.raises(ValueError, match=message):
-        Extent(method="REACH", factor=0.8, chains=given).apply(Script([action]), Target())
+        Extent(method="REACH", factor=0.8, arm_chains=given).apply(Script([action]), Target())
     assert snapshot(action) == before

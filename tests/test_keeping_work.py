@@ -242,7 +242,7 @@ def test_values_or_handles_beyond_float32_are_refused_with_nothing_written(ext, 
     with pytest.raises(ValueError, match="too large"):
         run.apply_to_object(obj, [amplitude], run.EditOptions())
     with pytest.raises(RuntimeError, match="too large"):
-        call(blender, "amplitude", obj, only_selected=False, factor=2.0, include_location=True)
+        call(blender, "amplitude", obj, only_selected=False, factor=2.0, channels="ROTATION_LOCATION")
     mapping = fa.read(obj)
     track = mapping.representation.tracks[0]
     track.values[0, 0] += 0.01  # a real change, with a handle Blender cannot hold

@@ -421,7 +421,7 @@ def test_presets_round_trip_to_disk(ext, bu, blender, st, presets):
     path = presets.preset_folder() / "Shy Bob.json"
     assert path.is_file() and presets.preset_names() == ["Shy Bob"]
     assert str(path).startswith(blender.utils.extension_path_user(ext.__name__)), "in the extension's user folder"
-    entries = ext.aesthetic_edits.script.loads(path.read_text(), st.vocabulary())
+    entries = ext.aesthetic_edits.script.loads(path.read_text(), ext.operators.scripts.vocabulary())
     assert [(e.edit, e.target, e.bones, e.enabled) for e in entries] == [
         ("amplitude", "0", ["forearm.L", "spine"], True), ("succession", "", None, False)]
     assert entries[0].properties["factor"] == pytest.approx(1.5) and entries[1].properties["direction"] == 'REVERSE'
@@ -431,7 +431,7 @@ def test_presets_round_trip_to_disk(ext, bu, blender, st, presets):
         with pytest.raises(RuntimeError, match="no path separators"):
             op(blender, "stack_preset_save", obj, name=bad)
     assert op(blender, "stack_preset_save", obj, name="No Bones", with_bones=False) == {"FINISHED"}
-    assert json_edits(presets, "No Bones")[0]["bones"] is None
+    assert "bones" not in json_edits(presets, "No Bones")[0], "every bone: no bones key"
     assert op(blender, "stack_preset_delete", obj, name="Shy Bob") == {"FINISHED"}
     assert presets.preset_names() == ["No Bones"]
 
@@ -439,7 +439,9 @@ def test_presets_round_trip_to_disk(ext, bu, blender, st, presets):
 def json_edits(presets, name):
     import json
 
-    return json.loads((presets.preset_folder() / f"{name}.json").read_text())["edits"]
+    data = json.loads((presets.preset_folder() / f"{name}.json").read_text())
+    assert data["version"] == 1, "a preset is an edit script"
+    return data["edit"]
 
 
 def test_a_preset_maps_bones_by_name_and_says_what_is_missing(ext, bu, blender, st, presets, capfd):

@@ -23,7 +23,7 @@ import numpy as np
 from .. import rotations as rot
 from ..hierarchy import Action, Target
 from ..kinematics import pose_matrices
-from ..limbs import LOOKED_FOR, ArmChain, check_chains, find_arm_chains
+from ..limbs import LOOKED_FOR, ArmChain, chains_of, check_chains, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
 from ..tracks import Track
@@ -45,7 +45,8 @@ class Extent(MovementProperty):
                   description="SHOULDER: blend with arms down; REACH: scale the hand-to-shoulder distance"),
         Parameter("factor", 1.0, neutral=1.0, minimum=0.0, maximum=5.0,
                   description="1 no change, < 1 nearer, > 1 farther; a number, {pose number: factor} or a Ramp"),
-        Parameter("chains", None, description="Arm chains to use (ArmChain list); None finds them by name"),
+        Parameter("arm_chains", None, description="Arm chains to use: an ArmChain list, or text 'upper, forearm[, hand]' "
+                  "per arm separated by ';' (the Arm Chains field); None or '' finds them by name"),
         Parameter("ik_arms", None, description="Arms posed by IK (IKArm list, from the Blender layer): edited "
                                                "through their IK target and pole"),
     )
@@ -60,9 +61,10 @@ class Extent(MovementProperty):
             if not reached:
                 continue
             rep = action.representation
-            chains = self["chains"] or find_arm_chains(rep.skeleton)
-            if self["chains"]:
-                check_chains(rep.skeleton, list(self["chains"]), set(rep.animated_bones()))
+            given = chains_of(self["arm_chains"])
+            chains = given or find_arm_chains(rep.skeleton)
+            if given:
+                check_chains(rep.skeleton, given, set(rep.animated_bones()))
             if not chains and not self["ik_arms"]:
                 raise ValueError(f"no arm chains found on this rig; looked for {LOOKED_FOR}. Name them in Arm "
                                  "Chains (upper arm, forearm, hand)")

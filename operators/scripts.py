@@ -1,0 +1,108 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Edit scripts in Blender: the operators' vocabulary for the format (`aesthetic_edits/script.py`), reading a
+script file, and what a script's edit means on one rig (its bones, bone collections and frames), the same for the
+panel's Load Script, a preset and a batch shot.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..aesthetic_edits import script
+from . import compat, edit_ops
+from . import fcurve_adapter as fa
+from . import stack as edit_stack
+
+
+def script_property(deferred) -> script.Property:
+    """A bpy.props definition as the script format checks it (kind, hard limits, enum items)."""
+    kind = deferred.function.__name__.replace("Property", "").upper()
+    kind = {"BOOL": "BOOLEAN"}.get(kind, kind)
+    kw = deferred.keywords
+    items = tuple(i[0] for i in kw.get("items", ())) if kind == "ENUM" else ()
+    return script.Property(kind, kw.get("min", float("-inf")), kw.get("max", float("inf")), items)
+
+
+def vocabulary() -> dict[str, dict[str, script.Property]]:
+    """Each edit operator's properties by name, as scripts and presets set them (with `only_selected`)."""
+    out = {}
+    for edit in edit_stack.EDITS:
+        props = {name: script_property(d) for name, d in edit_stack.parameter_definitions(edit).items()}
+        out[edit] = dict(props, only_selected=script.Property("BOOLEAN"))
+    return out
+
+
+def simulate_vocabulary() -> dict[str, script.Property]:
+    """The simulate operator's properties, for a script's [simulate] table (`assign` is the bake's own)."""
+    from .sim_ops import AESTHETIC_OT_simulate
+
+    return {name: script_property(d) for name, d in edit_ops.property_definitions(AESTHETIC_OT_simulate).items()}
+
+
+def read(path: str | Path) -> script.EditScript:
+    """A script file (.toml or .json), checked; raises script.ScriptError naming the file."""
+    path = Path(path)
+    name = path.name
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise script.ScriptError(f"{name}: cannot be read ({error.strerror or error})") from None
+    except UnicodeDecodeError:
+        raise script.ScriptError(f"{name}: not an edit script: it is not UTF-8 text") from None
+    toml = {".toml": True, ".json": False}.get(path.suffix.lower())
+    return script.parse(text, vocabulary(), name, simulate_vocabulary(), toml=toml)
+
+
+def _collection_bones(obj, names: list[str], notes: list[str], where: str) -> set[str] | None:
+    collections = obj.data.collections_all
+    missing = [n for n in names if n not in collections]
+    if missing:
+        notes.append(f"{where}: no bone collection {', '.join(repr(n) for n in missing)} on '{obj.name}'")
+    bones = set()
+    for n in names:
+        if n in collections:
+            bones |= {b.name for b in collections[n].bones}
+    return bones
+
+
+def resolve(obj, entries: list[script.ScriptEntry], frames: tuple | None = None, where: str = "edit"
+            ) -> tuple[list[script.ScriptEntry], list[dict | None], list[str]]:
+    """The script's edits as the stack takes them on this rig: bone collections and `only_selected` turned into
+    bone names, and a frame range (the edit's, else the script's `frames`, in scene frames) into the time scope it
+    records. Returns (entries, scopes, notes); an edit that selects no bone is kept (the stack says it is skipped)."""
+    out, scopes, notes = [], [], []
+    for i, e in enumerate(entries, 1):
+        here = f"{where}[{i}] ({e.edit})"
+        props = dict(e.properties)
+        bones = None if e.bones is None else set(e.bones)
+        if e.bone_collections is not None:
+            found = _collection_bones(obj, e.bone_collections, notes, here)
+            bones = found if bones is None else bones | found
+        if props.pop("only_selected", False):
+            chosen = {pb.name for pb in obj.pose.bones if compat.pose_bone_selected(pb)}
+            bones = chosen if bones is None else bones & chosen
+        span = e.frames if e.frames is not None else frames
+        scope = None
+        if span is not None:
+            if props.get("time_scope") == 'SELECTED_KEYS':
+                raise script.ScriptError(f"{here}: frames and time_scope = \"SELECTED_KEYS\" cannot be combined")
+            ranges = fa.action_intervals(obj, span[0], span[1])
+            if not ranges:
+                notes.append(f"{here} skipped: frames {span[0]:g}-{span[1]:g} miss the NLA strip being edited")
+                continue
+            props["time_scope"] = 'PREVIEW'
+            scope = {"time_scope": 'PREVIEW', "frames": [list(r) for r in ranges], "key_frames": None}
+        out.append(script.ScriptEntry(e.edit, e.target, None if bones is None else sorted(bones), e.enabled, props))
+        scopes.append(scope)
+    return out, scopes, notes
+
+
+def add_to_stack(obj, entries: list[script.ScriptEntry], frames: tuple | None = None, where: str = "edit"
+                 ) -> list[str]:
+    """Resolve a script's edits on the rig and add them to the end of its edit stack, in the script's order, and
+    run it (`stack.add_entries`): the one path for presets, Load Script and batch shots. Returns notes; raises
+    (ScriptError, stack.HandEdited, fa.MappingError, ValueError) with the stack and keys as they were."""
+    resolved, scopes, notes = resolve(obj, entries, frames, where)
+    if entries and not resolved:
+        raise ValueError("none of the script's edits applies here: " + "; ".join(notes))
+    return notes + edit_stack.add_entries(obj, resolved, scopes=scopes)
