@@ -14,10 +14,13 @@ NO_PY311 = Python 3.11 is required ('$(PYTHON)' is missing or not 3.11): run mak
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt
+# The console entry point `aesthetic-edits` (batch/launcher) is installed editable from this tree, with the pinned
+# setuptools and wheel (no build isolation: nothing unpinned is fetched).
+$(STAMP): requirements.txt pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null || { echo "$(NO_PY311)" >&2; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	$(PY) -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
 	touch $@
 
 test: venv

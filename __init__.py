@@ -5,9 +5,9 @@ The engine (`aesthetic_edits`) is pure numpy; this package root only registers t
 explicit order, and unregisters it in reverse.
 """
 
-from . import operators, panels
+from . import batch, operators, panels
 
-_modules = (operators, panels)
+_modules = (operators, panels, batch)
 
 
 def register() -> None:

@@ -801,3 +801,33 @@ def write_samples(channelbag, data_path: str, frames: list[np.ndarray], values: 
                 joined = np.concatenate([was[before], new, was[after]])
             kp.foreach_set(name, np.ascontiguousarray(joined, dtype=was.dtype))
         fc.update()
+
+def key_table(cb) -> dict[tuple[str, int], np.ndarray]:
+    """Every F-curve of a channelbag by (data path, index): its keys' frame, value and handles as one (keys, 6)
+    array, read in bulk; what a batch report compares to count the keys an edit changed."""
+    out = {}
+    for fc in cb.fcurves:
+        kp = fc.keyframe_points
+        columns = []
+        for name in ("co", "handle_left", "handle_right"):
+            buf = np.empty(2 * len(kp), dtype=np.float32)
+            kp.foreach_get(name, buf)
+            columns.append(buf.reshape(-1, 2))
+        out[(fc.data_path, fc.array_index)] = np.hstack(columns)
+    return out
+
+
+def changed_keys(before: dict, after: dict) -> tuple[int, set[str]]:
+    """How many keys differ between two `key_table`s (a curve with another key count counts its larger count;
+    curves added or removed count all their keys), and the bones whose curves changed."""
+    count, bones = 0, set()
+    for key in set(before) | set(after):
+        a, b = before.get(key), after.get(key)
+        if a is not None and b is not None and a.shape == b.shape:
+            n = int(np.count_nonzero(np.any(~((a == b) | (np.isnan(a) & np.isnan(b))), axis=1)))
+        else:
+            n = max(len(a) if a is not None else 0, len(b) if b is not None else 0)
+        if n:
+            count += n
+            bones.add(bone_of_path(key[0])[0] or key[0])
+    return count, bones
