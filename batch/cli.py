@@ -146,6 +146,7 @@ def plan(shots: list[str], output: str | None, in_place: bool, report_dir: str |
 
 def _apply(args) -> int:
     from . import pool
+    from .progress import Progress
 
     try:
         _read(args.script)  # before any shot is opened
@@ -175,14 +176,24 @@ def _apply(args) -> int:
         if args.dry_run:
             argv.append("--dry-run")
         jobs.append(pool.ShotJob(str(shot), argv + [str(shot)], str(report), args.timeout))
-    progress = pool.Progress(len(jobs))
-    if args.dask:
-        from . import farm_dask
+    progress = Progress(len(jobs))
+    cancelled = False
+    try:
+        if args.dask:
+            from . import farm_dask
 
-        reports = farm_dask.run_dask(jobs, args.dask, progress=progress)
-    else:
-        reports = pool.run_local(jobs, workers=args.jobs or None, progress=progress)
-    return summarise(reports, report_dir, args)
+            reports = farm_dask.run_dask(jobs, args.dask, progress=progress)
+        else:
+            reports = pool.run_local(jobs, workers=args.jobs or None, progress=progress)
+    except pool.BatchCancelled as stop:
+        reports, cancelled = stop.reports, True
+    except (ValueError, RuntimeError, OSError) as error:  # a bad --jobs, an unreachable scheduler
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    finally:
+        progress.close()
+    code = summarise(reports, report_dir, args)
+    return 130 if cancelled else code
 
 
 def summarise(reports: list[dict], report_dir: Path, args) -> int:

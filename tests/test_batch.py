@@ -1,0 +1,435 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Batch edits end to end: the console entry point `aesthetic-edits` (the venv's, as `make venv` installs it) run
+as a subprocess on .blend files saved here, and the handler `blender -c aesthetic_edits` registers, called directly
+with its arguments (there is no Blender binary here). Shots in folders with spaces and non-ASCII names; a shot that
+fails in the middle of a batch; a Python driver and a registered text block that would write a file if they ran."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_edits_blender import RIGIFY_FRAMES, RIGIFY_POSES, key_controls, rigify, rigify_file  # noqa: F401
+
+CONSOLE = Path(sys.executable).with_name("aesthetic-edits")
+STYLE = 'version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.4\n[[edit]]\ntype = "succession"\noffset = 0.1\n'
+
+
+def run_cli(*args, env=None, timeout=600) -> subprocess.CompletedProcess:
+    assert CONSOLE.is_file(), f"{CONSOLE} is missing: make venv installs the console entry point"
+    return subprocess.run([str(CONSOLE), *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          env=env if env is not None else dict(os.environ))
+
+
+def build_bow(path: Path, name="Aesthete"):
+    import bpy
+    from demo import character
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    obj = character.build_default_character(name)
+    character.make_bow(obj)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    return obj
+
+
+def add_traps(obj, marker_dir: Path) -> None:
+    """A Python driver and a registered text block, each writing a marker file if it ever runs."""
+    import bpy
+
+    d = obj.pose.bones["head"].driver_add("location", 0)
+    d.driver.type = 'SCRIPTED'
+    d.driver.expression = f"__import__('pathlib').Path({str(marker_dir / 'DRIVER_RAN')!r}).write_text('x') and 0"
+    text = bpy.data.texts.new("trap.py")
+    text.write(f"import pathlib\npathlib.Path({str(marker_dir / 'TEXT_RAN')!r}).write_text('x')\n")
+    text.use_module = True
+
+
+@pytest.fixture(autouse=True)
+def installed(ext):
+    """The extension installed as a user does (in the session's user resources, which the subprocesses inherit):
+    the console entry point runs the installed extension's command."""
+    return ext
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory, ext):
+    """Shots saved here: the default character's bow in a folder with a space and an accent, another of the same
+    file name elsewhere, a walk, a file with traps, a broken file and one with no armature."""
+    import bpy
+    from demo import character, walk
+
+    root = tmp_path_factory.mktemp("batch") / "shots dir"
+    out = {"bow": root / "é" / "bow shot.blend", "bow2": root / "b" / "bow shot.blend",
+           "walk": root / "b" / "wälk.blend", "trap": root / "trap.blend", "broken": root / "broken.blend",
+           "empty": root / "empty.blend"}
+    build_bow(out["bow"])
+    build_bow(out["bow2"], "Other")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    obj = character.build_default_character()
+    walk.make_walk(obj)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out["walk"]), copy=True)
+    obj = build_bow(out["trap"])
+    add_traps(obj, root)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out["trap"]), copy=True)
+    out["broken"].write_bytes(b"BLENDER-v500 this is not a blend file" * 10)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.wm.save_as_mainfile(filepath=str(out["empty"]), copy=True)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    return out
+
+
+@pytest.fixture
+def style(tmp_path) -> Path:
+    path = tmp_path / "my style ü.toml"
+    path.write_text(STYLE, encoding="utf-8")
+    return path
+
+
+def keys_of(path: Path) -> dict:
+    """Each armature's assigned action's keys in a saved file (opened here, in this process), by object name."""
+    import blendutil
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False, use_scripts=False)
+    return {o.name: blendutil.snapshot(o.animation_data.action) for o in bpy.data.objects
+            if o.type == 'ARMATURE' and o.animation_data is not None and o.animation_data.action is not None}
+
+
+def same(a: dict, b: dict) -> list[str]:
+    import blendutil
+
+    return blendutil.differences(a, b, ignore_props=True)
+
+
+# -- check ----------------------------------------------------------------------------------------------------------
+def test_check_describes_a_valid_script_and_names_the_key_of_a_bad_one(style, tmp_path):
+    done = run_cli("check", "--script", style)
+    assert done.returncode == 0, done.stderr
+    assert "a valid edit script with 2 edit(s)" in done.stdout and "amplitude: factor=1.4" in done.stdout
+    bad = tmp_path / "bad.toml"
+    bad.write_text(STYLE + "wobble = 2\n", encoding="utf-8")
+    done = run_cli("check", "--script", bad)
+    assert done.returncode == 2
+    assert "bad.toml: edit[2].wobble: unknown key (expected one of" in done.stderr
+
+
+def test_a_bad_script_stops_apply_before_any_shot_is_opened(shots, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"version": 1, "edit": [{"type": "amplitude", "factor": 99}]}', encoding="utf-8")
+    done = run_cli("apply", "--script", bad, "--output", tmp_path / "out", shots["bow"])
+    assert done.returncode == 2
+    assert "bad.json: edit[1].factor: expected a number between 0 and 10, got 99" in done.stderr
+    assert not (tmp_path / "out").exists(), "nothing is written for a bad script"
+
+
+def test_usage_errors_exit_2():
+    assert run_cli("apply", "--script", "x.toml").returncode == 2  # no shots
+    assert run_cli("frobnicate").returncode == 2
+
+
+# -- one shot -------------------------------------------------------------------------------------------------------
+def test_the_registered_handler_edits_a_shot_as_the_panel_would(ext, shots, style, tmp_path):
+    """`blender -c aesthetic_edits shot ...` (the handler the extension registers, called with its arguments):
+    the output's keys are what Load Edit Script gives in the panel, the shot is untouched, and the output keeps
+    the edits as an edit stack, with the script and the extension's version recorded."""
+    import bpy
+
+    assert ext.batch._handle is not None, "the extension registered its command line command"
+    source = shots["bow"].read_bytes()
+    output, report = tmp_path / "ōut" / "bow.blend", tmp_path / "bow.report.json"
+    assert ext.batch._command(["shot", "--script", str(style), "--output", str(output), "--report", str(report),
+                               str(shots["bow"])]) == 0
+    assert shots["bow"].read_bytes() == source, "the shot itself is never written"
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert data["ok"] and data["output"] == str(output) and data["keys_changed"] > 0 and data["bones_changed"] > 0
+    assert [e["type"] for e in data["edits"]] == ["amplitude", "succession"] and data["errors"] == []
+    batch_keys = keys_of(output)
+    record = json.loads(bpy.context.scene[ext.batch.shot.RECORD])
+    assert record["script_text"] == STYLE and record["version"] == "0.1.0" and record["shot"] == "bow shot.blend"
+    stack = bpy.data.objects["Aesthete"].animation_data.action.aesthetic_stack.stacks[0]
+    assert [e.edit for e in stack.entries] == ["amplitude", "succession"]
+    assert stack.entries[0].amplitude.factor == pytest.approx(1.4)
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    bpy.context.view_layer.objects.active = obj
+    with bpy.context.temp_override(active_object=obj, object=obj):
+        assert bpy.ops.aesthetic.script_load(filepath=str(style)) == {"FINISHED"}
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "panel.blend"), copy=True)
+    assert same(keys_of(tmp_path / "panel.blend")["Aesthete"], batch_keys["Aesthete"]) == [], "one path"
+    assert same(keys_of(shots["bow"])["Aesthete"], batch_keys["Aesthete"]) != [], "and it edited something"
+
+
+def test_a_dry_run_reports_what_would_change_and_writes_nothing(shots, style, tmp_path):
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", style, "--output", tmp_path / "o.blend", "--report", report, "--dry-run",
+                   shots["bow"])
+    assert done.returncode == 0, done.stdout + done.stderr
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert data["ok"] and data["dry_run"] and data["keys_changed"] > 0 and data["output"] is None
+    assert not (tmp_path / "o.blend").exists()
+
+
+def test_nothing_in_a_shot_runs_whatever_the_preferences_say(ext, shots, style, tmp_path):
+    """The trap file's driver and text block write marker files when the file is trusted (checked first, so the
+    proof below can fail); opened by a shot, with the user's preferences set to trust every file, nothing runs."""
+    markers = shots["trap"].parent
+    trusted = subprocess.run([sys.executable, "-c", (
+        "import bpy\n"
+        "bpy.context.preferences.filepaths.use_scripts_auto_execute = True\n"
+        f"bpy.ops.wm.open_mainfile(filepath={str(shots['trap'])!r}, use_scripts=True)\n"
+        "bpy.context.scene.frame_set(2)\n")], capture_output=True, text=True, timeout=300)
+    assert trusted.returncode == 0, trusted.stderr
+    assert (markers / "DRIVER_RAN").exists() and (markers / "TEXT_RAN").exists(), "the traps work when trusted"
+    (markers / "DRIVER_RAN").unlink()
+    (markers / "TEXT_RAN").unlink()
+
+    env = dict(os.environ)
+    prefs = subprocess.run([sys.executable, "-c", (
+        "import bpy\n"
+        "bpy.context.preferences.filepaths.use_scripts_auto_execute = True\n"
+        "bpy.ops.wm.save_userpref()\n")], capture_output=True, text=True, timeout=300, env=env)
+    assert prefs.returncode == 0, prefs.stderr
+    try:
+        report = tmp_path / "trap.json"
+        done = run_cli("shot", "--script", style, "--output", tmp_path / "trap.blend", "--report", report,
+                       shots["trap"], env=env)
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert not (markers / "DRIVER_RAN").exists() and not (markers / "TEXT_RAN").exists(), "nothing ran"
+        warnings = json.loads(report.read_text(encoding="utf-8"))["warnings"]
+        assert any("Python driver on 'Aesthete'" in w and "left switched off" in w for w in warnings), warnings
+        assert any("Registered text block 'trap.py' was not run" in w for w in warnings), warnings
+    finally:
+        subprocess.run([sys.executable, "-c", (
+            "import bpy\nbpy.context.preferences.filepaths.use_scripts_auto_execute = False\n"
+            "bpy.ops.wm.save_userpref()\n")], capture_output=True, timeout=300, env=env)
+
+
+def test_the_output_is_written_atomically(ext, shots, tmp_path, monkeypatch):
+    """A save that fails on the way leaves the earlier output as it was and no temporary file behind."""
+    import bpy
+
+    target = tmp_path / "out.blend"
+    target.write_bytes(b"the earlier output")
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+
+    def crash(*_args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(ext.batch.shot.os, "replace", crash)
+    with pytest.raises(OSError, match="disk full"):
+        ext.batch.shot.save_atomically(target)
+    assert target.read_bytes() == b"the earlier output" and sorted(p.name for p in tmp_path.iterdir()) == ["out.blend"]
+
+
+def test_the_shot_is_overwritten_only_in_place(shots, style, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy.blend"
+    shutil.copy(shots["bow"], copy)
+    done = run_cli("shot", "--script", style, "--output", copy, "--report", tmp_path / "r.json", copy)
+    assert done.returncode == 1 and "give --in-place" in done.stdout
+    assert copy.read_bytes() == shots["bow"].read_bytes()
+    done = run_cli("shot", "--script", style, "--in-place", "--report", tmp_path / "r.json", copy)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert copy.read_bytes() != shots["bow"].read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.blend", style.name, "r.json"], \
+        "no temporary or backup file"
+
+
+@pytest.mark.parametrize("extra, expected", [
+    ('armatures = ["Hero"]\n', "nothing to edit: no armature with an action matches"),
+    ('actions = ["Run"]\n', "nothing to edit"),
+])
+def test_names_a_shot_lacks_are_reported_for_that_shot(shots, tmp_path, extra, expected):
+    script = tmp_path / "s.toml"
+    script.write_text("version = 1\n" + extra + '[[edit]]\ntype = "amplitude"\nfactor = 1.2\n', encoding="utf-8")
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["bow"])
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 1 and not data["ok"] and any(expected in e for e in data["errors"]), data
+    assert any("Hero" in w or "Run" in w for w in data["warnings"]), data["warnings"]
+    assert not (tmp_path / "o.blend").exists()
+
+
+def test_unknown_bones_and_labels_are_reported_per_shot(shots, tmp_path):
+    script = tmp_path / "s.toml"
+    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.2\nbones = ["spine", "Tail"]\n'
+                      '[[edit]]\ntype = "succession"\ntarget = "7_7"\n', encoding="utf-8")
+    report = tmp_path / "r.json"
+    run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["bow"])
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert not data["ok"] and any("Bow_7_7" in e for e in data["errors"]), data["errors"]
+    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.2\nbones = ["spine", "Tail"]\n',
+                      encoding="utf-8")
+    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["bow"])
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"] and data["bones_changed"] == 1, data
+    assert any("no bones Tail on 'Aesthete'" in w for w in data["warnings"]), data["warnings"]
+
+
+def test_bone_collections_and_frames_limit_an_edit(ext, shots, tmp_path):
+    """An edit named by bone collection edits those bones only; a frame range leaves the keys outside it."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    arms = obj.data.collections.new("Arms ✋")
+    for name in ("upper_arm.L", "forearm.L"):
+        arms.assign(obj.data.bones[name])
+    shot = tmp_path / "arms.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
+    before = keys_of(shot)["Aesthete"]
+    script = tmp_path / "s.toml"
+    script.write_text('version = 1\nframes = [1, 30]\n[[edit]]\ntype = "amplitude"\nfactor = 1.5\n'
+                      'bone_collections = ["Arms ✋", "Legs"]\n', encoding="utf-8")
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shot)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"], data
+    assert data["rigs"][0]["bones_changed"] == ["forearm.L", "upper_arm.L"], data["rigs"]
+    assert any("no bone collection 'Legs'" in w for w in data["warnings"]), data["warnings"]
+    after = keys_of(tmp_path / "o.blend")["Aesthete"]
+    changed = same(before, after)
+    assert changed and all("upper_arm.L" in c or "forearm.L" in c for c in changed), changed[:5]
+    late = 0
+    for key, curve in before.items():
+        if not isinstance(key, tuple):
+            continue
+        frames, values = curve["co"][0::2], curve["co"][1::2]
+        assert np.array_equal(after[key]["co"][0::2], frames), key
+        outside = frames > 40  # the bow's pose at 25 holds to 37 (its hold key is that pose's): 61 on is outside
+        late += int(outside.sum())
+        assert np.array_equal(after[key]["co"][1::2][outside], values[outside]), f"{key}: a pose past the frames"
+    assert late > 0, "the bow has poses past the frames to check"
+
+
+def test_the_python_api_runs_a_script_on_the_open_file(ext, shots, style):
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    edit_script = ext.batch.read_script(style)
+    body = ext.batch.apply_script(edit_script)
+    assert body["errors"] == [] and body["keys_changed"] > 0 and [r["object"] for r in body["rigs"]] == ["Aesthete"]
+    stack = bpy.data.objects["Aesthete"].animation_data.action.aesthetic_stack.stacks[0]
+    assert [e.edit for e in stack.entries] == ["amplitude", "succession"]
+    with pytest.raises(ext.aesthetic_edits.script.ScriptError, match="nope.toml: cannot be read"):
+        ext.batch.read_script(style.with_name("nope.toml"))
+
+
+# -- many shots -----------------------------------------------------------------------------------------------------
+def test_apply_edits_every_shot_and_goes_on_past_one_that_fails(shots, style, tmp_path):
+    """Shots in folders with spaces and accents, two of one file name, a broken file in the middle: the others are
+    written (keeping their folders), the broken one is reported, the exit code says a shot failed."""
+    out = tmp_path / "oüt dir"
+    order = [shots["bow"], shots["broken"], shots["bow2"], shots["walk"]]
+    done = run_cli("apply", "--script", style, "--output", out, "--jobs", "2", *order)
+    assert done.returncode == 1, done.stdout + done.stderr
+    summary = json.loads((out / "reports" / "summary.json").read_text(encoding="utf-8"))
+    assert (summary["shots"], summary["ok"], summary["failed"]) == (4, 3, 1)
+    assert [Path(r["shot"]).name for r in summary["reports"]] == [p.name for p in order], "in the shots' order"
+    broken = summary["reports"][1]
+    assert not broken["ok"] and broken["output"] is None and broken["errors"], broken
+    for shot in (shots["bow"], shots["bow2"], shots["walk"]):
+        rel = shot.relative_to(shots["bow"].parents[1])
+        assert (out / rel).is_file(), f"{rel} written, in its own folder"
+        report = json.loads((out / "reports" / rel.with_name(rel.name + ".report.json")).read_text("utf-8"))
+        assert report["ok"] and report["keys_changed"] > 0 and report["output"] == str(out / rel)
+    assert not (out / "broken.blend").exists()
+    assert "3 of 4 shot(s) done, 1 failed" in done.stdout
+    assert "shots 4/4 done, 1 failed" in done.stderr, "the progress lines"
+
+
+def test_a_dry_run_of_many_shots_writes_no_blend(shots, style, tmp_path):
+    reports = tmp_path / "reports"
+    done = run_cli("apply", "--script", style, "--dry-run", "--report-dir", reports, shots["bow"], shots["walk"])
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads((reports / "summary.json").read_text(encoding="utf-8"))
+    assert summary["dry_run"] and summary["ok"] == 2 and summary["keys_changed"] > 0
+    assert all(r["output"] is None for r in summary["reports"])
+    assert sorted(p.suffix for p in reports.rglob("*") if p.is_file() and not p.name.endswith((".json", ".log"))) == []
+
+
+def test_a_shot_that_hangs_is_ended_by_the_timeout_and_the_batch_goes_on(shots, tmp_path):
+    """A shot whose simulate pass would run for minutes (a 20,000-frame action at 10 kHz) is stopped at the
+    timeout; the other shot is done."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    obj.keyframe_insert('location', frame=20000)
+    slow = tmp_path / "slow shot.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
+    script = tmp_path / "sim.toml"
+    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    out = tmp_path / "out"
+    done = run_cli("apply", "--script", script, "--output", out, "--timeout", "20", "--jobs", "2", slow,
+                   shots["bow"], timeout=300)
+    assert done.returncode == 1, done.stdout + done.stderr
+    first, second = json.loads((out / "reports" / "summary.json").read_text("utf-8"))["reports"]
+    assert not first["ok"] and any("timed out after 20" in e for e in first["errors"]), first
+    assert second["ok"], second
+    assert not (out / "slow shot.blend").exists()
+
+
+# -- real rigs and takes --------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_a_rigify_shot_end_to_end(rigify, tmp_path, style):
+    import blendutil as bu
+    import bpy
+
+    bpy.context.view_layer.objects.active = rigify
+    bu.new_action(rigify, "Gesture")
+    key_controls(bu, rigify, RIGIFY_POSES, RIGIFY_FRAMES)
+    shot = tmp_path / "rigify shot.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
+    before = keys_of(shot)["rig"]
+    out = tmp_path / "out"
+    done = run_cli("apply", "--script", style, "--output", out, shot)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = json.loads((out / "reports" / "rigify shot.blend.report.json").read_text("utf-8"))
+    assert report["ok"] and report["bones_changed"] > 0
+    assert set(report["rigs"][0]["bones_changed"]) <= set(RIGIFY_POSES), "only the keyed controls"
+    assert same(before, keys_of(out / "rigify shot.blend")["rig"]) != []
+
+
+def test_a_mocap_take_end_to_end(ext, tmp_path):
+    """A real take imported with Blender's BVH importer, saved, scaled by a batch script that names its armature."""
+    import bpy
+    import rigs
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    take = rigs.import_bvh("bandai_walk_normal_002.bvh")
+    shot = tmp_path / "walk take.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
+    script = tmp_path / "take.toml"
+    script.write_text(f'version = 1\narmatures = ["{take.name}"]\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\n',
+                      encoding="utf-8")
+    out = tmp_path / "out"
+    done = run_cli("apply", "--script", script, "--output", out, shot)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = json.loads((out / "reports" / "walk take.blend.report.json").read_text("utf-8"))
+    assert report["ok"] and report["keys_changed"] > 1000 and report["bones_changed"] > 10, report
+
+
+def test_a_script_can_ask_for_the_simulate_pass(shots, tmp_path):
+    import bpy
+
+    script = tmp_path / "sim.toml"
+    script.write_text('version = 1\n[[edit]]\ntype = "tension"\nvalue = 0.8\n[simulate]\nrate = 500\n',
+                      encoding="utf-8")
+    out = tmp_path / "out.blend"
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", script, "--output", out, "--report", report, shots["bow"])
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"], data
+    assert "Simulated" in data["rigs"][0]["simulated"] and data["rigs"][0]["baked_action"] == "Bow [simulated]"
+    bpy.ops.wm.open_mainfile(filepath=str(out), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    assert obj.animation_data.action.name == "Bow [simulated]" and "Bow" in bpy.data.actions
