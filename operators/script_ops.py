@@ -2,7 +2,6 @@
 """Edit scripts in the panel: load a script file (TOML or JSON, a batch script or a preset) as edits of the active
 rig's stack, and export the stack as a TOML edit script for batch runs. Both are the stack's own paths."""
 
-from __future__ import annotations
 
 from pathlib import Path
 

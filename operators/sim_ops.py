@@ -5,7 +5,6 @@
 mujoco is imported only when the operator runs (or polls), so the rest of the extension works without it.
 """
 
-from __future__ import annotations
 
 import functools
 import importlib.util
