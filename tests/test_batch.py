@@ -433,3 +433,40 @@ def test_a_script_can_ask_for_the_simulate_pass(shots, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(out), load_ui=False)
     obj = bpy.data.objects["Aesthete"]
     assert obj.animation_data.action.name == "Bow [simulated]" and "Bow" in bpy.data.actions
+
+
+def _readme_blocks(kind: str) -> list[str]:
+    import re
+
+    import rigs
+
+    text = (rigs.REPO_ROOT / "README.md").read_text(encoding="utf-8")
+    start = text.index("## Batch edits")
+    return re.findall(rf"```{kind}\n(.*?)```", text[start:text.index("\n## ", start + 3)], flags=re.S)
+
+
+def test_the_readme_worked_example_and_python_api_run_as_written(ext, shots, tmp_path, monkeypatch):
+    """The README's style.toml is a valid script, and its Python block runs as it is in a folder holding that
+    script and a shot named sh010.blend (whose arms are a bone collection, as the example names)."""
+    import contextlib
+    import io
+
+    import bpy
+
+    (toml,) = _readme_blocks("toml")
+    (python,) = _readme_blocks("python")
+    (tmp_path / "style.toml").write_text(toml, encoding="utf-8")
+    loaded = ext.batch.read_script(tmp_path / "style.toml")
+    assert [e.edit for e in loaded.entries] == ["amplitude", "succession", "tension"]
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    arms = obj.data.collections.new("Arms")
+    for bone in obj.data.bones:
+        if "arm" in bone.name:
+            arms.assign(bone)
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "sh010.blend"), copy=True)
+    monkeypatch.chdir(tmp_path)
+    with contextlib.redirect_stdout(io.StringIO()):
+        exec(compile(python, "README.md", "exec"), {})  # noqa: S102 - the README's own example
+    report = json.loads((tmp_path / "edited" / "reports" / "sh010.blend.report.json").read_text("utf-8"))
+    assert report["ok"] and (tmp_path / "edited" / "sh010.blend").is_file()
