@@ -39,10 +39,11 @@ COMPAT_STAMPS := $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)/.requirements-install
 # Seconds per release (each takes 1-2 minutes here): a wheel that hangs fails the run instead of stalling CI.
 COMPAT_TIMEOUT := 900
 
-.venv-%/.requirements-installed: requirements-%.txt
+.venv-%/.requirements-installed: requirements-%.txt pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11)' 2>/dev/null || { echo "$(NO_PY311)" >&2; exit 1; }
 	$(PYTHON) -m venv .venv-$*
 	.venv-$*/bin/python -m pip install --disable-pip-version-check -q -r requirements-$*.txt
+	.venv-$*/bin/python -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
 	touch $@
 
 test-compat: $(COMPAT_STAMPS)

@@ -45,6 +45,9 @@ def add_traps(obj, marker_dir: Path) -> None:
     d = obj.pose.bones["head"].driver_add("location", 0)
     d.driver.type = 'SCRIPTED'
     d.driver.expression = f"__import__('pathlib').Path({str(marker_dir / 'DRIVER_RAN')!r}).write_text('x') and 0"
+    simple = obj.pose.bones["neck"].driver_add("location", 1)
+    simple.driver.type = 'SCRIPTED'
+    simple.driver.expression = "frame / 100"  # a simple expression: Blender evaluates it without Python
     text = bpy.data.texts.new("trap.py")
     text.write(f"import pathlib\npathlib.Path({str(marker_dir / 'TEXT_RAN')!r}).write_text('x')\n")
     text.use_module = True
@@ -205,6 +208,14 @@ def test_nothing_in_a_shot_runs_whatever_the_preferences_say(ext, shots, style, 
         warnings = json.loads(report.read_text(encoding="utf-8"))["warnings"]
         assert any("Python driver on 'Aesthete'" in w and "left switched off" in w for w in warnings), warnings
         assert any("Registered text block 'trap.py' was not run" in w for w in warnings), warnings
+        assert not any("neck" in w for w in warnings), "a simple expression is no Python driver"
+        import bpy
+
+        bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "trap.blend"), load_ui=False, use_scripts=False)
+        bpy.context.scene.frame_set(50)
+        assert bpy.data.objects["Aesthete"].pose.bones["neck"].location[1] == pytest.approx(0.5), \
+            "simple expressions still drive with auto-execution off"
+        assert not (markers / "DRIVER_RAN").exists()
     finally:
         subprocess.run([sys.executable, "-c", (
             "import bpy\nbpy.context.preferences.filepaths.use_scripts_auto_execute = False\n"
