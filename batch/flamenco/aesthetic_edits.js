@@ -346,7 +346,8 @@ function authorShotTask(plan, shot) {
 // only logs where each shot's output and report are. It runs once every shot task has completed.
 function authorSummaryTask(plan) {
     const lines = [
-        `Aesthetic Edits batch: ${plan.shots.length} shots edited with ${plan.script}` +
+        `Aesthetic Edits batch: ${plan.shots.length} shot${plan.shots.length === 1 ? "" : "s"} edited with ` +
+        plan.script +
         (plan.dryRun ? " (dry run: no .blend written)" : ""),
     ];
     for (const shot of plan.shots) {
