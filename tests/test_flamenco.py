@@ -165,7 +165,7 @@ def test_dry_run_passes_the_flag_and_the_summary_says_nothing_was_written(compil
     assert "--output" in args  # the shot command still names its output; with --dry-run it writes none
     message = result["tasks"][-1]["commands"][0]["parameters"]["message"]
     assert message.split("\n") == [
-        "Aesthetic Edits batch: 1 shot edited with /farm/styles/twitch.toml (dry run: no .blend written)",
+        "Aesthetic Edits batch: 1 shot checked with /farm/styles/twitch.toml (dry run: no .blend written)",
         "/farm/shots/sq010/sh010.blend; report /farm/out/reports/sh010.report.json"]
     assert "--dry-run" not in args_of(compile_job(dry_run=False))[0]
 
@@ -177,6 +177,16 @@ def test_timeout_adds_a_watchdog_before_the_command_and_zero_adds_none(compile_j
     assert parameters(task)["argsBefore"] == [*BLENDER_OPTIONS, "--python-expr", WATCHDOG.format(600)]
     [task] = shot_tasks(compile_job(timeout=DROP))  # a job without the setting gets the job type's default
     assert parameters(task)["argsBefore"] == [*BLENDER_OPTIONS, "--python-expr", WATCHDOG.format(3600)]
+
+
+def test_settings_left_out_of_a_job_take_the_job_types_defaults(compile_job):
+    result = compile_job(in_place=DROP, dry_run=DROP, timeout=DROP, blender_cmd=DROP)
+    [task] = shot_tasks(result)
+    assert parameters(task)["exe"] == "{blender}"
+    assert parameters(task)["argsBefore"] == [*BLENDER_OPTIONS, "--python-expr", WATCHDOG.format(3600)]
+    assert parameters(task)["args"] == [
+        "-c", "aesthetic_edits", "shot", "--script", "/farm/styles/twitch.toml", "--output", "/farm/out/sh010.blend",
+        "--report", "/farm/out/reports/sh010.report.json", "/farm/shots/sq010/sh010.blend"]
 
 
 def test_watchdog_ends_a_hung_python_and_leaves_a_quick_one_alone(compile_job):

@@ -106,10 +106,11 @@ function planBatch(settings) {
              blender: blender, shots: shots };
 }
 
+// A setting the job leaves out (an API submission may) takes the job type's default.
 function textSetting(settings, key) {
     const value = settings[key];
     if (value === undefined || value === null) {
-        return "";
+        return defaultOf(key) || "";
     }
     if (typeof value !== "string") {
         throw `${labelOf(key)} must be text, not ${JSON.stringify(value)}`;
@@ -161,7 +162,7 @@ function defaultOf(key) {
 function shotList(text) {
     const entries = /[\r\n]/.test(text) ? text.split(/\r\n|\r|\n/) : text.split(";");
     const shots = [];
-    const seen = {};
+    const seen = Object.create(null);
     for (let entry of entries) {
         entry = entry.trim();
         if (entry.length >= 2 && entry.charAt(0) === "\"" && entry.charAt(entry.length - 1) === "\"") {
@@ -190,7 +191,7 @@ function shotList(text) {
 // With outputs in a folder, no output (and no report) may land on a listed shot: inputs are only ever
 // overwritten with In Place. Compared without case, as on Windows and macOS.
 function checkNoShotOverwritten(shots) {
-    const inputs = {};
+    const inputs = Object.create(null);
     for (const shot of shots) {
         inputs[sameFileKey(shot.path).toLowerCase()] = shot.path;
     }
@@ -276,7 +277,7 @@ function nameFrom(parts, depth) {
 }
 
 function clashes(names) {
-    const byKey = {};
+    const byKey = Object.create(null);
     names.forEach(function (name, i) {
         const key = name.toLowerCase();
         (byKey[key] = byKey[key] || []).push(i);
@@ -287,7 +288,7 @@ function clashes(names) {
 
 function numbered(names) {
     const result = names.slice();
-    const taken = {};
+    const taken = Object.create(null);
     for (const name of names) {
         taken[name.toLowerCase()] = true;
     }
@@ -346,8 +347,8 @@ function authorShotTask(plan, shot) {
 // only logs where each shot's output and report are. It runs once every shot task has completed.
 function authorSummaryTask(plan) {
     const lines = [
-        `Aesthetic Edits batch: ${plan.shots.length} shot${plan.shots.length === 1 ? "" : "s"} edited with ` +
-        plan.script +
+        `Aesthetic Edits batch: ${plan.shots.length} shot${plan.shots.length === 1 ? "" : "s"} ` +
+        (plan.dryRun ? "checked" : "edited") + " with " + plan.script +
         (plan.dryRun ? " (dry run: no .blend written)" : ""),
     ];
     for (const shot of plan.shots) {
