@@ -50,6 +50,9 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                        "./aesthetic-edits-reports with --in-place or --dry-run)")
     shot.add_argument("shot", metavar="SHOT.blend")
     shot.add_argument("--report", required=True, help="the shot's JSON report")
+    shot.add_argument("--timeout", type=float, default=0.0, help="seconds after which this process ends itself, "
+                      "even stuck in Blender's C code (exit code 1, where it hung on stderr); 0: no limit. For farms "
+                      "that have no time limit of their own (apply's pool has its own)")
     return parser
 
 
@@ -94,6 +97,13 @@ def _shot(args) -> int:
     from .shot import extension_version, run_shot
 
     report_path = Path(args.report)
+    if args.timeout < 0 or args.timeout != args.timeout:
+        print("error: --timeout must be 0 (no limit) or more seconds", file=sys.stderr)
+        return 2
+    if args.timeout:
+        import faulthandler
+
+        faulthandler.dump_traceback_later(args.timeout, exit=True)  # a C thread: it fires whatever Python does
     try:
         loaded = _read(args.script)
     except script.ScriptError as error:

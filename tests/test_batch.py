@@ -481,3 +481,26 @@ def test_the_readme_worked_example_and_python_api_run_as_written(ext, shots, tmp
         exec(compile(python, "README.md", "exec"), {})  # noqa: S102 - the README's own example
     report = json.loads((tmp_path / "edited" / "reports" / "sh010.blend.report.json").read_text("utf-8"))
     assert report["ok"] and (tmp_path / "edited" / "sh010.blend").is_file()
+
+
+def test_a_shot_ends_itself_at_its_own_timeout(shots, tmp_path):
+    """`shot --timeout` (what the Flamenco tasks pass, having no time limit of their own): a shot that would run
+    for minutes ends itself, with exit code 1 and where it was on stderr, and writes no output."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    bpy.data.objects["Aesthete"].keyframe_insert('location', frame=20000)
+    slow = tmp_path / "slow.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
+    script = tmp_path / "sim.toml"
+    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    import time
+
+    start = time.monotonic()
+    done = run_cli("shot", "--script", script, "--timeout", "5", "--output", tmp_path / "o.blend", "--report",
+                   tmp_path / "r.json", slow, timeout=120)
+    assert done.returncode == 1 and "Timeout (0:00:05)!" in done.stderr, done.stderr[-2000:]
+    assert time.monotonic() - start < 60
+    assert not (tmp_path / "o.blend").exists() and not (tmp_path / "r.json").exists()
+    assert run_cli("shot", "--script", script, "--timeout", "-1", "--report", tmp_path / "r.json",
+                   slow).returncode == 2

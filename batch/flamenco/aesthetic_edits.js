@@ -309,18 +309,13 @@ function numbered(names) {
 // ---------------------------------------------------------------------------------------------------------------
 // Tasks
 
-// Python's faulthandler ends a Blender that is still running after `seconds` (exit code 1, with the stack of
-// where it hung in the task log). --python-expr runs before the deferred -c command, so the clock covers it all.
-function watchdog(seconds) {
-    return "import faulthandler; faulthandler.dump_traceback_later(" + seconds + ", exit=True)";
-}
-
 function authorShotTask(plan, shot) {
     const argsBefore = BLENDER_OPTIONS.slice();
-    if (plan.timeout > 0) {
-        argsBefore.push("--python-expr", watchdog(plan.timeout));
-    }
     const args = COMMAND.concat(["--script", plan.script]);
+    if (plan.timeout > 0) {
+        // The shot's own watchdog: it ends a Blender still running then, even one stuck in C code (exit code 1).
+        args.push("--timeout", String(plan.timeout));
+    }
     if (plan.inPlace) {
         args.push("--in-place");
     } else {
