@@ -10,7 +10,7 @@ EXT_TAGS := --valid-tags $(SCRIPTS)/modules/_bpy_internal/extensions/tags.py
 
 NO_PY311 = Python 3.11 is required ('$(PYTHON)' is missing or not 3.11): run make PYTHON=/path/to/python3.11 ...
 
-.PHONY: venv test test-compat soak demo bench validate extension clean
+.PHONY: venv test test-compat soak demo bench wheels validate extension clean
 
 venv: $(STAMP)
 
@@ -20,7 +20,7 @@ $(STAMP): requirements.txt
 	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
 	touch $@
 
-test: venv
+test: venv wheels
 	$(PY) -m pytest $(ARGS)
 
 # The whole suite with many more generated cases in every property test (not part of `make test`); prints the
@@ -55,12 +55,44 @@ demo: venv
 bench: venv
 	$(PY) -m bench $(ARGS)
 
-validate: venv
+# The wheels the extension bundles (mujoco-core only: README "Shipping the extension"), pinned and hashed by
+# wheels.lock, downloaded from PyPI once into wheels/ (git-ignored) for every platform in WHEEL_PLATFORMS. A fresh
+# download is checked by pip against the hashes, then the folder must hold exactly the lock's files; every later
+# `make wheels` checks the sha256 of each file again (cheap) and fails loudly on any difference.
+WHEEL_PLATFORMS := manylinux_2_28_x86_64 win_amd64 macosx_11_0_arm64
+WHEELS_STAMP := wheels/.downloaded
+WHEELS_LOCKED = grep -v '^\#' wheels.lock | grep .
+WHEELS_CHECK = $(WHEELS_LOCKED) | (cd $(1) && sha256sum --quiet --strict -c -) && \
+	test "$$(ls $(1) | LC_ALL=C sort)" = "$$($(WHEELS_LOCKED) | awk '{print $$2}' | LC_ALL=C sort)" || \
+	{ echo "$(1)/ does not hold exactly the wheels in wheels.lock (rm -rf wheels && make wheels)" >&2; exit 1; }
+
+wheels: $(WHEELS_STAMP)
+	@$(call WHEELS_CHECK,wheels)
+
+$(WHEELS_STAMP): wheels.lock
+	rm -rf wheels wheels.part
+	mkdir wheels.part
+	$(WHEELS_LOCKED) | awk '{split($$2, p, "-"); r = p[1] "==" p[2]; h[r] = h[r] " --hash=sha256:" $$1} \
+	  END {for (r in h) print r h[r]}' > wheels.requirements.part
+	for platform in $(WHEEL_PLATFORMS); do \
+	  $(PYTHON) -m pip download --disable-pip-version-check -q --require-hashes --only-binary=:all: --no-deps \
+	    --platform $$platform --python-version 3.11 --implementation cp --abi cp311 \
+	    -d wheels.part -r wheels.requirements.part || exit 1; \
+	done
+	rm wheels.requirements.part
+	@$(call WHEELS_CHECK,wheels.part)
+	mv wheels.part wheels
+	touch $@
+
+validate: venv wheels
 	$(EXT_TOOL) validate $(EXT_TAGS) .
 
+# One zip per platform (Blender's split-platform build: each holds only that platform's wheels), sizes printed.
 extension: validate
 	mkdir -p dist
-	$(EXT_TOOL) build $(EXT_TAGS) --source-dir . --output-dir dist
+	rm -f dist/aesthetic_edits-*.zip
+	$(EXT_TOOL) build $(EXT_TAGS) --split-platforms --source-dir . --output-dir dist
+	@for z in dist/aesthetic_edits-*.zip; do wc -c < $$z | awk -v z=$$z '{printf "%s  %.1f MB (%d bytes)\n", z, $$1 / 1e6, $$1}'; done
 
 clean:
 	rm -rf $(VENV) $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)) dist build .pytest_cache .hypothesis
