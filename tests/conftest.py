@@ -3,7 +3,8 @@
 Fixtures:
 - `blender` (session): the imported `bpy` module.
 - `ext_tool` (session): run Blender's extension tool (blender_ext.py from the bpy wheel) with the valid-tags list.
-- `extension_zip` (session): the extension validated and built from this repo into a temporary folder.
+- `extension_zips` (session): the extension validated and built from this repo into a temporary folder, one zip per
+  platform as `make extension` does (--split-platforms; needs `make wheels`); `extension_zip`: the Linux x64 one.
 - `ext` (session): that zip installed as a user does (user_default repo, enabled on install) into the isolated
   BLENDER_USER_RESOURCES; the imported package `bl_ext.user_default.aesthetic_edits`.
 - `scene` (function): an empty file (`wm.read_homefile(use_empty=True)`) with the extension still enabled and its
@@ -46,7 +47,7 @@ PKG_ID = "aesthetic_edits"
 EXT_MODULE = f"bl_ext.user_default.{PKG_ID}"
 # "bpy": test_rotations.py has its own; ext_tool/extension_zip run the bpy wheel's extension tool.
 _EXIT_STATUS = pytest.StashKey[int]()
-BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene", "ext_tool", "extension_zip"}
+BLENDER_FIXTURES = {"blender", "bpy", "ext", "scene", "ext_tool", "extension_zip", "extension_zips"}
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
@@ -119,16 +120,39 @@ def ext_tool():
     return run
 
 
+# The zip for this machine among the split-platform build's (`make extension`): the tests run on Linux x64.
+TEST_PLATFORM = "linux_x64"
+
+
+def _manifest() -> dict:
+    import tomllib
+
+    return tomllib.loads((REPO_ROOT / "blender_manifest.toml").read_text(encoding="utf-8"))
+
+
 @pytest.fixture(scope="session")
-def extension_zip(ext_tool, tmp_path_factory) -> Path:
-    """The extension validated and built from the repo working tree (into a temp folder, not dist/)."""
+def extension_zips(ext_tool, tmp_path_factory) -> dict[str, Path]:
+    """The extension validated and built from the repo working tree as `make extension` does, one zip per platform
+    of the manifest (--split-platforms, into a temp folder, not dist/): {"linux_x64": zip, ...}. The manifest's
+    wheels must be in wheels/ (`make wheels`, which `make test` runs first)."""
+    manifest = _manifest()
+    missing = [w for w in manifest.get("wheels", ()) if not (REPO_ROOT / w).is_file()]
+    if missing:
+        pytest.fail(f"the wheels the manifest bundles are not downloaded (run `make wheels`): {missing}")
     out = tmp_path_factory.mktemp("extension-build")
-    for args in (("validate", REPO_ROOT), ("build", "--source-dir", REPO_ROOT, "--output-dir", out)):
+    build = ("build", "--split-platforms", "--source-dir", REPO_ROOT, "--output-dir", out)
+    for args in (("validate", REPO_ROOT), build):
         proc = ext_tool(*args)
         assert proc.returncode == 0, f"blender_ext {args[0]} failed:\n{proc.stdout}{proc.stderr}"
-    zips = list(out.glob(f"{PKG_ID}-*.zip"))
-    assert len(zips) == 1, f"expected one zip in {out}: {zips}"
-    return zips[0]
+    zips = {z.stem.rpartition("-")[2]: z for z in out.glob(f"{PKG_ID}-*.zip")}
+    assert TEST_PLATFORM in zips and len(zips) == len(manifest["platforms"]), f"zips built in {out}: {zips}"
+    return zips
+
+
+@pytest.fixture(scope="session")
+def extension_zip(extension_zips) -> Path:
+    """The Linux x64 zip of the split-platform build (the one a user of this machine installs)."""
+    return extension_zips[TEST_PLATFORM]
 
 
 @pytest.fixture(scope="session")
