@@ -42,7 +42,7 @@ COMPAT_TIMEOUT := 900
 	.venv-$*/bin/python -m pip install --disable-pip-version-check -q -r requirements-$*.txt
 	touch $@
 
-test-compat: $(COMPAT_STAMPS)
+test-compat: $(COMPAT_STAMPS) wheels
 	@failed=""; for v in $(COMPAT_VERSIONS); do \
 	  echo "== Blender $$v: Blender-layer tests"; \
 	  timeout $(COMPAT_TIMEOUT) .venv-$$v/bin/python -m pytest -m blender $(ARGS) || failed="$$failed $$v"; \

@@ -134,6 +134,8 @@ def test_the_linux_zip_installed_from_scratch_imports_its_bundled_mujoco_and_bak
     assert facts["original_keys_unchanged"], out
     assert facts["keys_per_channel"] == {"forearm.L": [80] * 4, "upper_arm.R": [80] * 4}, out
     assert "Info: Simulated 20 bones over 80 frames" in out, out
+    assert facts["standing_report"] == "FINISHED" and "stayed standing" in out, out
+    assert facts["mjcf_head"] is not None and "<mujoco" in facts["mjcf_head"], out
     # the fast gesture arm lags most (about 3 deg on average, 13 at worst here); the forearm about 0.2 and 0.7
     for bone, (mean, worst) in facts["deviation_degrees"].items():
         assert 0.01 < mean < 6.0 and worst < 25.0, (bone, mean, worst, out)
@@ -182,7 +184,7 @@ def _quaternions(action, bone: str, frames=None):
 
 
 def _simulate_step(facts: dict) -> None:
-    """The default character's bow through `aesthetic.simulate` (the operator's defaults), and what it baked."""
+    """The default character's bow through `aesthetic.simulate`, standing and with the defaults; what it baked."""
     import bpy
     import numpy as np
     from demo import character
@@ -194,7 +196,13 @@ def _simulate_step(facts: dict) -> None:
         return {(fc.data_path, fc.array_index): len(fc.keyframe_points) for fc in _curves(bow)}
 
     keys_before = key_counts()
+    mjcf = Path("bow standing.xml").resolve()
     with bpy.context.temp_override(object=obj, active_object=obj):
+        # standing first (the balance controller's MuJoCo calls, the model written out), not assigned; then the
+        # defaults (pinned root, assigned), which re-bake the same action and are what is measured below
+        facts["standing_report"] = next(iter(bpy.ops.aesthetic.simulate(root_mode='STANDING', assign=False,
+                                                                           mjcf_path=str(mjcf))))
+        facts["mjcf_head"] = mjcf.read_text(encoding="utf-8")[:200] if mjcf.is_file() else None
         facts["report"] = next(iter(bpy.ops.aesthetic.simulate()))
     baked = obj.animation_data.action
     facts["baked"], facts["assigned"] = baked.name, baked != bow
