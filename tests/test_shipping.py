@@ -3,12 +3,13 @@
 and the Linux x64 zip, installed from scratch into the bpy module the way a user does it, brings its own MuJoCo and
 runs the simulate pass on the default character.
 
-The installs run in a fresh interpreter (`run_as_user`) that cannot see the venv's mujoco: `python -I -S` (no
-site-packages, no PYTHONPATH, no user site) with a sys.path of the standard library plus a folder of links to the
-venv's site-packages minus the mujoco packages and their viewer-only dependencies (glfw, PyOpenGL, websockets).
-So whatever `import mujoco` finds after the install is what the zip brought. `run_as_user(zip, tmp_path, STEP)` first
-installs the zip and checks where mujoco comes from, then runs `STEPS[STEP]` in the same Blender; a new end-to-end
-check (the batch command from an installed zip, for one) is a function added to STEPS and one `run_as_user` call.
+The installs run in a fresh interpreter (`run_as_user`) that cannot see the venv's mujoco: the python of a new venv
+whose site-packages links the test venv's packages minus the mujoco packages and their viewer-only dependencies
+(glfw, PyOpenGL, websockets), run with `-I` (no PYTHONPATH, no user site). So whatever `import mujoco` finds after
+the install is what the zip brought; a subprocess the child starts with sys.executable is just as blind to the venv.
+`run_as_user(zip, tmp_path, STEP)` first installs the zip and checks where mujoco comes from, then runs
+`STEPS[STEP]` in the same Blender. A new end-to-end check (the batch command from an installed zip, for one) is a
+function added to STEPS and one `run_as_user` call.
 """
 
 from __future__ import annotations
@@ -85,25 +86,29 @@ def test_the_zips_hold_no_numpy_no_viewer_packages_no_tests_bench_demo_or_dot_fi
 
 
 # -- installed from scratch ----------------------------------------------------------------------------------------
-def _site_without_mujoco(folder: Path) -> Path:
-    """A folder of links to every entry of this venv's site-packages except HIDDEN (bpy, numpy, ... stay)."""
-    folder.mkdir()
-    site = Path(sysconfig.get_paths()["purelib"])
-    for entry in site.iterdir():
+def python_without_mujoco(folder: Path) -> Path:
+    """A fresh venv (no pip) in `folder` whose site-packages links every entry of this venv's except HIDDEN (bpy,
+    numpy, ... stay), plus the repo's demo/; its python. Subprocesses it starts through sys.executable see the same."""
+    import venv
+
+    venv.EnvBuilder(with_pip=False, symlinks=True).create(folder)
+    site = Path(subprocess.run([folder / "bin" / "python", "-c", "import sysconfig; print(sysconfig.get_paths()"
+                                "['purelib'])"], capture_output=True, text=True, check=True).stdout.strip())
+    for entry in Path(sysconfig.get_paths()["purelib"]).iterdir():
         if not entry.name.lower().startswith(HIDDEN) and not entry.name.endswith(".pth"):
-            (folder / entry.name).symlink_to(entry, target_is_directory=entry.is_dir())
-    (folder / "demo").symlink_to(REPO_ROOT / "demo", target_is_directory=True)  # the default character's builder
-    return folder
+            (site / entry.name).symlink_to(entry, target_is_directory=entry.is_dir())
+    (site / "demo").symlink_to(REPO_ROOT / "demo", target_is_directory=True)  # the default character's builder
+    return folder / "bin" / "python"
 
 
 def run_as_user(zip_path: Path, tmp_path: Path, step: str, *args: str, timeout: float = 600) -> dict:
-    """Install `zip_path` from scratch in a fresh, isolated interpreter with its own BLENDER_USER_RESOURCES, then run
-    `STEPS[step](facts, *args)` there; return the facts (JSON) the child printed. Fails with all of its output."""
-    site = _site_without_mujoco(tmp_path / "site without mujoco")
-    user = tmp_path / "blender user"
+    """Install `zip_path` from scratch in a fresh interpreter (`python_without_mujoco`, `-I`: no PYTHONPATH, no user
+    site) with its own BLENDER_USER_RESOURCES (tmp_path / "blender user"), then run `STEPS[step](facts, *args)`
+    there, in the same Blender; return the facts (JSON) it printed, with its whole output as facts["output"]."""
+    python = python_without_mujoco(tmp_path / "python without mujoco")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "BLENDER"))}
-    env["BLENDER_USER_RESOURCES"] = str(user)
-    argv = [sys.executable, "-I", "-S", __file__, str(site), str(zip_path), step, *args]
+    env["BLENDER_USER_RESOURCES"] = str(tmp_path / "blender user")
+    argv = [python, "-I", __file__, str(zip_path), step, *args]
     proc = subprocess.run(argv, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=timeout)
     output = proc.stdout + proc.stderr
     assert proc.returncode == 0, output
@@ -121,6 +126,7 @@ def test_the_linux_zip_installed_from_scratch_imports_its_bundled_mujoco_and_bak
     out = facts["output"]
     user = (tmp_path / "blender user").resolve()
     assert facts["mujoco_before_install"] is None and facts["mujoco_after_bpy"] is None, out
+    assert facts["mujoco_in_a_subprocess"] == "None", out  # a python the child starts (without bpy) finds none
     wheels_site = user / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
     assert Path(facts["wheels_site"]).resolve() == wheels_site, out
     assert Path(facts["mujoco_file"]).resolve() == wheels_site / "mujoco" / "__init__.py", out
@@ -158,6 +164,9 @@ def _install(facts: dict, zip_path: str) -> None:
 
     facts["mujoco_file"], facts["mujoco_version"] = mujoco.__file__, mujoco.__version__
     facts["viewer_packages"] = {name: _origin(name) for name in ("glfw", "OpenGL", "websockets", "mujoco.studio")}
+    probe = "import importlib.util; print(importlib.util.find_spec('mujoco'))"
+    facts["mujoco_in_a_subprocess"] = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                                                     check=True).stdout.strip()
 
 
 def _origin(name: str) -> str | None:
@@ -224,11 +233,10 @@ def _simulate_step(facts: dict) -> None:
 STEPS = {"simulate": _simulate_step}
 
 
-def _child(site: str, zip_path: str, step: str, *args: str) -> None:
+def _child(zip_path: str, step: str, *args: str) -> None:
     import traceback
 
-    sys.path.append(site)
-    facts: dict = {}
+    facts: dict = {"python": sys.executable, "sys_path": sys.path}
     try:
         _install(facts, zip_path)
         STEPS[step](facts, *args)
