@@ -59,6 +59,39 @@ def test_the_lock_pins_exactly_the_manifests_wheels_and_the_downloaded_files_mat
         assert hashlib.sha256(path.read_bytes()).hexdigest() == digest, f"{name} differs from wheels.lock"
 
 
+def _make_wheels(folder: Path, change) -> subprocess.CompletedProcess:
+    """`make wheels` in `folder` holding wheels.lock and links to the downloaded wheels, after `change(wheels)`; the
+    download stamp stays newer than the lock, so make only checks (no network)."""
+    import shutil
+
+    (folder / "wheels").mkdir(parents=True)
+    shutil.copy2(REPO_ROOT / "wheels.lock", folder / "wheels.lock")
+    for name in _locked():
+        (folder / "wheels" / name).symlink_to(REPO_ROOT / "wheels" / name)
+    (folder / "wheels" / ".downloaded").touch()
+    change(folder / "wheels")
+    return subprocess.run(["make", "-s", "-f", REPO_ROOT / "Makefile", "wheels"], cwd=folder, capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_make_wheels_fails_loudly_on_a_changed_missing_or_extra_wheel(tmp_path):
+    linux = next(name for name in _locked() if "linux" in name)
+
+    def changed(wheels):
+        (wheels / linux).unlink()
+        (wheels / linux).write_bytes((REPO_ROOT / "wheels" / linux).read_bytes()[:-1] + b"x")
+
+    changes = {"unchanged": lambda wheels: None, "changed": changed,
+               "missing": lambda wheels: (wheels / linux).unlink(),
+               "extra": lambda wheels: (wheels / "numpy-1.26.4-cp311-cp311-win_amd64.whl").write_bytes(b"PK")}
+    results = {what: _make_wheels(tmp_path / what, change) for what, change in changes.items()}
+    assert results["unchanged"].returncode == 0, results["unchanged"].stdout + results["unchanged"].stderr
+    for what in ("changed", "missing", "extra"):
+        proc = results[what]
+        assert proc.returncode != 0, (what, proc.stdout, proc.stderr)
+        assert "does not hold exactly the wheels in wheels.lock" in proc.stderr, (what, proc.stderr)
+
+
 def _wheels_in(zip_path: Path) -> list[str]:
     return [n for n in zipfile.ZipFile(zip_path).namelist() if n.endswith(".whl")]
 
