@@ -121,14 +121,18 @@ def _shot(args) -> int:
     return 0 if report["ok"] else 1
 
 
+_BOOT = ("import importlib, sys, bpy, addon_utils; addon_utils.enable({0!r}, default_set=False); "
+         "sys.exit(importlib.import_module({0!r} + '.batch.cli').main(sys.argv[1:]))")
+
+
 def worker_command() -> list[str]:
-    """How a shot process is started: Blender's own binary with our command, or (the bpy module, no binary) this
-    Python running the console entry point's module."""
+    """How a shot process is started: Blender's own binary with our command; in the bpy module (no binary), this
+    Python, enabling this same installed extension (whichever repository holds it) and running its command."""
     import bpy
 
     if bpy.app.binary_path:  # empty in the bpy module
-        return [bpy.app.binary_path, "--background", "-c", COMMAND]
-    return [sys.executable, "-m", "aesthetic_edits_launcher"]
+        return [bpy.app.binary_path, "--background", "--disable-autoexec", "-c", COMMAND]
+    return [sys.executable, "-c", _BOOT.format(__package__.rsplit(".", 1)[0])]
 
 
 def plan(shots: list[str], output: str | None, in_place: bool, report_dir: str | None, dry_run: bool

@@ -180,6 +180,16 @@ def test_the_linux_zip_installed_from_scratch_imports_its_bundled_mujoco_and_bak
         assert 0.01 < mean < 6.0 and worst < 25.0, (bone, mean, worst, out)
 
 
+def test_the_linux_zip_installed_from_scratch_runs_a_batch_script_with_the_simulate_pass(extension_zip, tmp_path):
+    facts = run_as_user(extension_zip, tmp_path, "batch")
+    out = facts["output"]
+    assert facts["exit_code"] == 0, out + facts["log"]
+    report = facts["report"]
+    assert report["ok"] and facts["written"] and report["keys_changed"] > 0, report
+    (rig,) = report["rigs"]
+    assert rig["baked_action"] == "Bow [simulated]" and rig["simulated"].startswith("Simulated 20 bones"), rig
+
+
 # -- the child (run by run_as_user) ----------------------------------------------------------------------------------
 def _install(facts: dict, zip_path: str) -> None:
     """Install the zip as a user does and record where mujoco is found before and after."""
@@ -263,7 +273,29 @@ def _simulate_step(facts: dict) -> None:
         and getattr(module, "__file__", None) and not module.__file__.startswith(local))
 
 
-STEPS = {"simulate": _simulate_step}
+def _batch_step(facts: dict) -> None:
+    """A batch script (an edit, then the simulate pass) on a saved shot, through the installed extension's
+    command: each shot is a process of its own, which imports the zip's MuJoCo as this one does."""
+    import bpy
+    from demo import character
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    character.make_bow(character.build_default_character())
+    shot = Path("shots é/bow shot.blend").resolve()
+    shot.parent.mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
+    script = Path("style.toml").resolve()
+    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\n[simulate]\nrate = 500\n',
+                      encoding="utf-8")
+    batch = importlib.import_module(EXT_MODULE + ".batch")
+    out = Path("edited").resolve()
+    facts["exit_code"] = batch.main(["apply", "--script", str(script), "--output", str(out), str(shot)])
+    facts["report"] = json.loads((out / "reports" / "bow shot.blend.report.json").read_text(encoding="utf-8"))
+    facts["log"] = (out / "reports" / "bow shot.blend.report.json.log").read_text(encoding="utf-8")
+    facts["written"] = (out / "bow shot.blend").is_file()
+
+
+STEPS = {"simulate": _simulate_step, "batch": _batch_step}
 
 
 def _child(zip_path: str, step: str, *args: str) -> None:
