@@ -504,3 +504,38 @@ def test_a_shot_ends_itself_at_its_own_timeout(shots, tmp_path):
     assert not (tmp_path / "o.blend").exists() and not (tmp_path / "r.json").exists()
     assert run_cli("shot", "--script", script, "--timeout", "-1", "--report", tmp_path / "r.json",
                    slow).returncode == 2
+
+
+# -- one format with the stack's presets ----------------------------------------------------------------------------
+def _stacked(bpy, obj, idname, **props):
+    bpy.context.view_layer.objects.active = obj
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
+        return getattr(bpy.ops.aesthetic, idname)(**props)
+
+
+def test_a_preset_saved_in_the_panel_is_a_batch_script_and_an_exported_stack_too(ext, shots, tmp_path):
+    """Edits made in the panel, saved as a preset and exported as a TOML script: the batch command runs either on
+    a fresh copy of the shot and gives the keys the panel made."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    assert _stacked(bpy, obj, "amplitude", only_selected=False, factor=0.6, target="Bow_0") == {"FINISHED"}
+    assert _stacked(bpy, obj, "succession", only_selected=False, offset=0.15, direction='REVERSE') == {"FINISHED"}
+    assert _stacked(bpy, obj, "stack_preset_save", name="Batch Test", with_bones=False, overwrite=True) == \
+        {"FINISHED"}
+    exported = tmp_path / "exported ü.toml"
+    assert _stacked(bpy, obj, "script_export", filepath=str(exported), with_bones=False) == {"FINISHED"}
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "panel.blend"), copy=True)
+    panel = keys_of(tmp_path / "panel.blend")["Aesthete"]
+    preset = ext.operators.stack_ops.preset_path("Batch Test")
+    try:
+        assert exported.read_text(encoding="utf-8").startswith("version = 1\n")
+        for script in (preset, exported):
+            out = tmp_path / f"out-{script.suffix[1:]}.blend"
+            done = run_cli("shot", "--script", script, "--output", out, "--report", tmp_path / "r.json",
+                           shots["bow"])
+            assert done.returncode == 0, done.stdout + done.stderr
+            assert same(keys_of(out)["Aesthete"], panel) == [], f"{script.name} runs as the panel's stack did"
+    finally:
+        preset.unlink()
