@@ -99,5 +99,5 @@ extension: validate
 	@for z in dist/aesthetic_edits-*.zip; do wc -c < $$z | awk -v z=$$z '{printf "%s  %.1f MB (%d bytes)\n", z, $$1 / 1e6, $$1}'; done
 
 clean:
-	rm -rf $(VENV) $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)) dist build .pytest_cache .hypothesis
+	rm -rf $(VENV) $(foreach v,$(COMPAT_VERSIONS),.venv-$(v)) dist build wheels wheels.part wheels.requirements.part .pytest_cache .hypothesis
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -539,3 +539,24 @@ def test_a_preset_saved_in_the_panel_is_a_batch_script_and_an_exported_stack_too
             assert same(keys_of(out)["Aesthete"], panel) == [], f"{script.name} runs as the panel's stack did"
     finally:
         preset.unlink()
+
+
+# -- Dask -----------------------------------------------------------------------------------------------------------
+def test_apply_on_a_dask_cluster_end_to_end(shots, style, tmp_path):
+    """A real LocalCluster on loopback (two worker processes, one thread each), started here: one task per shot,
+    each the same shot process; the reports come back to the caller, a broken shot fails alone."""
+    import distributed  # pinned in requirements.txt
+
+    cluster = distributed.LocalCluster(host="127.0.0.1", dashboard_address=None, processes=True, n_workers=2,
+                                       threads_per_worker=1)
+    try:
+        out = tmp_path / "dask out"
+        done = run_cli("apply", "--script", style, "--output", out, "--dask", cluster.scheduler_address,
+                       shots["bow"], shots["broken"], shots["walk"], timeout=600)
+        assert done.returncode == 1, done.stdout + done.stderr
+        summary = json.loads((out / "reports" / "summary.json").read_text(encoding="utf-8"))
+        assert [r["ok"] for r in summary["reports"]] == [True, False, True], summary
+        assert (out / "é" / "bow shot.blend").is_file() and (out / "b" / "wälk.blend").is_file()
+        assert summary["reports"][0]["keys_changed"] > 0
+    finally:
+        cluster.close()
