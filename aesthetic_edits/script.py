@@ -23,6 +23,7 @@ Presets saved by release 0.1.0 (`{"format": "aesthetic-edits-script", "edits": [
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import tomllib
@@ -85,6 +86,12 @@ class EditScript:
     simulate: dict | None = None
     description: str = ""
     name: str = "script"
+    text: str = ""  # the text it was read from ("" for a script made in code)
+
+    @property
+    def digest(self) -> str:
+        """What tells this script from others (its text's, else its content's, sha256): a file records it."""
+        return hashlib.sha256((self.text or dumps(self)).encode("utf-8")).hexdigest()
 
     def as_dict(self) -> dict:
         out: dict = {"version": VERSION}
@@ -143,7 +150,7 @@ def parse(text: str, vocabulary: dict[str, dict[str, Property]], name: str = "sc
     if toml is None:
         toml = not text.lstrip().startswith("{")
     try:
-        data = tomllib.loads(text) if toml else json.loads(text)
+        data = tomllib.loads(text) if toml else json.loads(text, object_pairs_hook=_no_duplicates)
     except (TypeError, ValueError) as error:
         kind = "TOML" if toml else "JSON"
         raise ScriptError(f"{name}: not an edit script: the {kind} cannot be read ({error})") from None
@@ -152,7 +159,17 @@ def parse(text: str, vocabulary: dict[str, dict[str, Property]], name: str = "sc
                           "tables")
     if data.get("format") == FORMAT:
         data = _from_first_layout(name, data)
-    return _script(name, data, vocabulary, simulate)
+    return _script(name, data, vocabulary, simulate, text)
+
+
+def _no_duplicates(pairs: list) -> dict:
+    """A JSON object whose keys are all different (JSON itself lets a later one win silently; TOML refuses)."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"the key {key!r} is given twice in one object")
+        out[key] = value
+    return out
 
 
 def loads(text: str, vocabulary: dict[str, dict[str, Property]], name: str = "preset") -> list[ScriptEntry]:
@@ -222,7 +239,7 @@ def _frames(name: str, path: str, value) -> tuple[float, float]:
     return float(value[0]), float(value[1])
 
 
-def _script(name: str, data: dict, vocabulary, simulate_vocabulary) -> EditScript:
+def _script(name: str, data: dict, vocabulary, simulate_vocabulary, text: str = "") -> EditScript:
     _version(name, data)
     unknown = sorted(set(data) - set(TOP_KEYS))
     if unknown:
@@ -244,7 +261,7 @@ def _script(name: str, data: dict, vocabulary, simulate_vocabulary) -> EditScrip
         simulate = _properties(name, "simulate", data["simulate"], simulate_vocabulary, ())
     if not entries and simulate is None:
         _fail(name, "edit", "the script has no [[edit]] tables and no [simulate] table: nothing to do")
-    return EditScript(entries, armatures, actions, frames, simulate, description, name)
+    return EditScript(entries, armatures, actions, frames, simulate, description, name, text)
 
 
 def _entry(name: str, i: int, raw, vocabulary) -> ScriptEntry:

@@ -5,8 +5,10 @@
 The Python API, for `blender --background shot.blend --python my_script.py` (import it from the installed
 extension, `bl_ext.user_default.aesthetic_edits.batch`):
 - `read_script(path)`: an edit script file, checked (raises `ScriptError`);
-- `apply_script(edit_script, dry_run=False)`: run it on the open file's rigs; returns the report's body;
-- `run_shot(shot, edit_script, output=None, in_place=False, dry_run=False)`: open, edit, save atomically, report;
+- `apply_script(edit_script, dry_run=False, again=False)`: run it on the open file's rigs (and record it there);
+  returns the report's body;
+- `run_shot(shot, edit_script, output=None, in_place=False, dry_run=False, again=False)`: open, edit, save
+  atomically, report (the edited shot stays open; `bpy.data.filepath` is still the shot's: don't save over it);
 - `main(argv)`: the command itself (`main(["apply", "--script", "style.toml", "--output", "out", "a.blend"])`).
 The pool and Dask parts (`pool`, `farm_dask`) need no Blender: each shot is its own process.
 """
@@ -20,16 +22,17 @@ def read_script(path):
     return scripts.read(path)
 
 
-def apply_script(edit_script, dry_run: bool = False) -> dict:
+def apply_script(edit_script, dry_run: bool = False, again: bool = False) -> dict:
     from .shot import apply_script as apply
 
-    return apply(edit_script, dry_run)
+    return apply(edit_script, dry_run, again)
 
 
-def run_shot(shot, edit_script, output=None, in_place: bool = False, dry_run: bool = False) -> dict:
+def run_shot(shot, edit_script, output=None, in_place: bool = False, dry_run: bool = False,
+             again: bool = False) -> dict:
     from .shot import run_shot as run
 
-    return run(shot, edit_script, output, in_place, dry_run)
+    return run(shot, edit_script, output, in_place, dry_run, again)
 
 
 def main(argv=None) -> int:

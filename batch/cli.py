@@ -15,6 +15,7 @@ the others complete. Exit codes: 0 every shot done, 1 a shot failed, 2 bad argum
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import os
 import sys
@@ -41,10 +42,12 @@ def _parser(prog: str) -> argparse.ArgumentParser:
         where.add_argument("--in-place", action="store_true", help="overwrite each shot with its edited version")
         p.add_argument("--dry-run", action="store_true", help="check the script against every shot and report what "
                        "would change, writing no .blend")
+        p.add_argument("--again", action="store_true", help="apply the script even to an action that already has "
+                       "its edits (a file this same script made), which applies them twice")
     apply.add_argument("shots", nargs="+", metavar="SHOT.blend")
     apply.add_argument("--jobs", type=int, default=0, help="shots at once (default: the cores)")
     apply.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="seconds a shot may take (default "
-                       f"{DEFAULT_TIMEOUT:g}); a shot past it is stopped and reported")
+                       f"{DEFAULT_TIMEOUT:g}, 0 no limit); a shot past it is stopped and reported")
     apply.add_argument("--dask", metavar="SCHEDULER_ADDRESS", help="run the shots on a Dask cluster")
     apply.add_argument("--report-dir", help="where the reports go (default OUTPUT/reports, or "
                        "./aesthetic-edits-reports with --in-place or --dry-run)")
@@ -112,8 +115,7 @@ def _shot(args) -> int:
                                   "bones_changed": 0, "keys_changed": 0, "warnings": [], "errors": [str(error)]})
         print(f"error: {error}", file=sys.stderr)
         return 2
-    text = Path(args.script).read_text(encoding="utf-8")
-    report = run_shot(args.shot, loaded, args.output, args.in_place, args.dry_run, text)
+    report = run_shot(args.shot, loaded, args.output, args.in_place, args.dry_run, args.again)
     _write_json(report_path, report)
     state = "ok" if report["ok"] else "FAILED: " + "; ".join(report["errors"])
     print(f"{Path(args.shot).name}: {state} ({report['keys_changed']} keys on {report['bones_changed']} bones, "
@@ -137,23 +139,31 @@ def worker_command() -> list[str]:
 
 def plan(shots: list[str], output: str | None, in_place: bool, report_dir: str | None, dry_run: bool
          ) -> tuple[list[tuple[Path, Path | None, Path]], Path]:
-    """(shot, output file, report file) per shot, and the reports' folder. Outputs keep the shots' folders below their common folder, so
-    two shots with one file name in different folders stay apart; a shot given twice is refused."""
-    paths = [Path(s).resolve() for s in shots]
-    seen = set()
+    """(shot, output file, report file) per shot, and the reports' folder; ValueError for a plan that would lose
+    work. Outputs keep the shots' folders below the folder they share (as listed: a symbolic link keeps its own
+    name and folder), so two shots with one file name stay apart. Refused: a shot given twice (or two links to one
+    file), an output that would land on any listed shot, an --output or --report-dir that is a file."""
+    paths = [Path(os.path.abspath(s)) for s in shots]
+    real: dict[Path, Path] = {}
     for p in paths:
-        if p in seen:
-            raise ValueError(f"{p} is given twice")
-        seen.add(p)
+        other = real.setdefault(p.resolve(), p)
+        if other is not p:
+            raise ValueError(f"{p} is given twice" if other == p else f"{other} and {p} are one file, given twice")
+    root = Path(os.path.abspath(output)) if output else None
+    reports = Path(os.path.abspath(report_dir)) if report_dir else (
+        root / "reports" if root is not None and not dry_run else Path(os.path.abspath("aesthetic-edits-reports")))
+    for flag, folder in (("--output", root), ("--report-dir", reports)):
+        if folder is not None and folder.exists() and not folder.is_dir():
+            raise ValueError(f"{flag} {folder} is a file: give a folder")
     common = Path(os.path.commonpath([str(p.parent) for p in paths]))
-    reports = (Path(report_dir) if report_dir else Path(output) / "reports" if output and not dry_run
-               else Path("aesthetic-edits-reports")).resolve()
     out = []
     for p in paths:
         rel = p.relative_to(common)
-        target = p if in_place else (Path(output).resolve() / rel if output else None)
-        if target is not None and target == p and not in_place:
-            raise ValueError(f"the output {target} is the shot itself: give --in-place to overwrite shots")
+        target = p if in_place else (root / rel if root is not None else None)
+        if target is not None and not in_place and target.resolve() in real:
+            raise ValueError(f"the output {target} would overwrite the shot {real[target.resolve()]}: choose an "
+                             "--output folder that holds no shot (or --in-place to overwrite each shot with its own "
+                             "edit)")
         out.append((p, target, reports / rel.with_name(rel.name + ".report.json")))
     return out, reports
 
@@ -170,10 +180,6 @@ def _apply(args) -> int:
     if not (args.output or args.in_place or args.dry_run):
         print("error: give --output OUT_DIR, --in-place, or --dry-run", file=sys.stderr)
         return 2
-    missing = [s for s in args.shots if not Path(s).is_file()]
-    if missing:
-        print(f"error: no such shot file: {', '.join(missing)}", file=sys.stderr)
-        return 2
     try:
         planned, report_dir = plan(args.shots, args.output, args.in_place, args.report_dir, args.dry_run)
     except ValueError as error:
@@ -189,9 +195,15 @@ def _apply(args) -> int:
             argv += ["--output", str(target)]
         if args.dry_run:
             argv.append("--dry-run")
-        jobs.append(pool.ShotJob(str(shot), argv + [str(shot)], str(report), args.timeout))
+        if args.again:
+            argv.append("--again")
+        jobs.append(pool.ShotJob(str(shot), argv + [str(shot)], str(report), args.timeout or math.inf))
+    if not (args.timeout >= 0):
+        print("error: --timeout must be 0 (no limit) or more seconds", file=sys.stderr)
+        return 2
     progress = Progress(len(jobs))
     cancelled = False
+    stop_signals = _stop_on_signals()
     try:
         if args.dask:
             from . import farm_dask
@@ -206,15 +218,52 @@ def _apply(args) -> int:
         return 2
     finally:
         progress.close()
-    code = summarise(reports, report_dir, args)
+        _restore_signals(stop_signals)
+    code = summarise(reports, [r for _, _, r in planned], report_dir, args)
     return 130 if cancelled else code
 
 
-def summarise(reports: list[dict], report_dir: Path, args) -> int:
+def _stop_on_signals() -> dict:
+    """SIGTERM and SIGHUP (a queue manager's kill, a closed terminal) stop the batch as Ctrl-C does: the running
+    shots are ended and the reports written. Only from the main thread (where Blender runs commands)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def interrupt(signum, _frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    kept = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            kept[name] = signal.signal(getattr(signal, name), interrupt)
+    return kept
+
+
+def _restore_signals(kept: dict) -> None:
+    import signal
+
+    for name, handler in kept.items():
+        signal.signal(getattr(signal, name), handler)
+
+
+def summarise(reports: list[dict], paths: list[Path], report_dir: Path, args) -> int:
+    """Write summary.json (and, for a shot that wrote no report of its own, the pool's, so every shot has its
+    file), print a line per shot and the totals; the exit code."""
+    from .shot import extension_version
+
+    for report, path in zip(reports, paths):
+        for key, value in (("script", Path(args.script).name), ("dry_run", args.dry_run),
+                           ("extension_version", extension_version())):
+            report.setdefault(key, value)
+        if not path.exists():
+            _write_json(path, report)
     failed = [r for r in reports if not r.get("ok")]
     summary = {"script": str(Path(args.script).resolve()), "dry_run": args.dry_run, "shots": len(reports),
                "ok": len(reports) - len(failed), "failed": len(failed),
-               "keys_changed": sum(r.get("keys_changed", 0) for r in reports),
+               "keys_changed": sum(r.get("keys_changed", 0) for r in reports if r.get("ok")),
                "seconds": round(sum(r.get("seconds", 0.0) for r in reports), 3), "reports": reports}
     _write_json(report_dir / "summary.json", summary)
     for r in reports:

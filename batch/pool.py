@@ -88,9 +88,10 @@ def check_jobs(jobs: Sequence[ShotJob]) -> list[ShotJob]:
         if not isinstance(job.report, str) or not job.report:
             raise ValueError(f"{where}: report must be a file path, got {job.report!r}")
         timeout = job.timeout
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not math.isfinite(timeout) \
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or math.isnan(timeout) \
                 or timeout <= 0:
-            raise ValueError(f"{where}: timeout must be a positive number of seconds, got {timeout!r}")
+            raise ValueError(f"{where}: timeout must be a positive number of seconds (inf: no limit), got "
+                             f"{timeout!r}")
         key = os.path.normcase(os.path.abspath(job.report))
         if key in seen:
             raise ValueError(f"{where}: its report {job.report!r} is also {seen[key]}'s; each shot needs its own")

@@ -53,12 +53,17 @@ def safety_warnings() -> list[str]:
 
 def rigs_for(edit_script: script.EditScript) -> tuple[list, list[str]]:
     """The armatures a script edits in the open file (named ones, or every armature with an action; only those
-    playing a named action, if it names actions), and warnings for names the file does not have."""
+    playing a named action, if it names actions), and warnings: names the file does not have, and rigs left
+    alone (linked from a library, a read-only action, an action slot another rig already gets the edits of)."""
     warnings = []
     armatures = [o for o in bpy.data.objects if o.type == 'ARMATURE']
+    linked = [o for o in armatures if o.library is not None]
+    armatures = [o for o in armatures if o.library is None]  # a linked object: its override, if any, is edited
     if edit_script.armatures is not None:
         names = {o.name for o in armatures}
-        warnings += [f"no armature named '{n}' in this shot" for n in edit_script.armatures if n not in names]
+        warnings += [f"no armature named '{n}' in this shot" + (" that is not linked from a library"
+                                                                 if any(o.name == n for o in linked) else "")
+                     for n in edit_script.armatures if n not in names]
         armatures = [o for o in armatures if o.name in edit_script.armatures]
     rigs = [o for o in armatures if o.animation_data is not None and o.animation_data.action is not None]
     if edit_script.actions is not None:
@@ -66,7 +71,39 @@ def rigs_for(edit_script: script.EditScript) -> tuple[list, list[str]]:
         warnings += [f"no armature plays an action named '{n}' in this shot" for n in edit_script.actions
                      if n not in playing]
         rigs = [o for o in rigs if o.animation_data.action.name in edit_script.actions]
-    return rigs, warnings
+    out, taken = [], {}
+    for o in rigs:
+        ad = o.animation_data
+        message = fa.read_only_message(o, ad.action)
+        if message:
+            warnings.append(f"'{o.name}' left as it is: {message}")
+            continue
+        key = (ad.action.name, ad.action_slot_handle)
+        if key in taken:
+            warnings.append(f"'{o.name}' plays the action '{ad.action.name}' (and slot) that '{taken[key]}' plays: "
+                            "its keys get the edits once, through that rig")
+            continue
+        taken[key] = o.name
+        out.append(o)
+    return out, warnings
+
+
+def _record(edit_script: script.EditScript) -> dict:
+    return {"script": edit_script.name, "digest": edit_script.digest, "version": extension_version(),
+            "when": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
+def _already(action, edit_script: script.EditScript) -> str | None:
+    """When this action already carries this script's edits (a re-run on an output, an --in-place run twice)."""
+    try:
+        earlier = json.loads(action.get(RECORD, "") or "null")
+    except (TypeError, ValueError):
+        return None
+    if isinstance(earlier, dict) and earlier.get("digest") == edit_script.digest:
+        return (f"its action '{action.name}' already has the edits of {earlier.get('script')} (this same script, "
+                f"{earlier.get('when', 'an earlier run')}): running it again would apply them twice; give --again "
+                "to do that")
+    return None
 
 
 def _simulate_options(values: dict) -> dict:
@@ -87,15 +124,17 @@ def _simulate(obj, values: dict) -> str:
     return text
 
 
-def apply_script(edit_script: script.EditScript, dry_run: bool = False) -> dict:
+def apply_script(edit_script: script.EditScript, dry_run: bool = False, again: bool = False) -> dict:
     """Run the script on the open file's rigs: its edits are added to each rig's edit stack (so an animator can
-    still change or revert them), then the simulate pass if the script asks. Returns the report's body
-    ({"rigs", "edits", "bones_changed", "keys_changed", "warnings", "errors"}). A rig that fails is put back as it
-    was and named in "errors"; `dry_run` counts what would change the same way (the caller saves nothing)."""
+    still change or revert them), then the simulate pass if the script asks, and the file records what made it.
+    Returns the report's body ({"rigs", "edits", "bones_changed", "keys_changed", "warnings", "errors"}). A rig
+    that fails is put back as it was and named in "errors". A rig whose action already has this script's edits is
+    refused unless `again`. `dry_run` counts what would change the same way (the caller saves nothing)."""
     rigs, warnings = rigs_for(edit_script)
-    report = {"rigs": [], "edits": [], "bones_changed": 0, "keys_changed": 0, "warnings": warnings, "errors": []}
+    report = {"rigs": [], "edits": [e.as_dict() for e in edit_script.entries], "bones_changed": 0,
+              "keys_changed": 0, "warnings": warnings, "errors": []}
     if not rigs:
-        report["errors"].append("nothing to edit: no armature with an action" +
+        report["errors"].append("nothing to edit: no armature with an editable action" +
                                 (" matches the script's armatures/actions" if edit_script.armatures or
                                  edit_script.actions else " in this shot"))
         return report
@@ -103,6 +142,9 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False) -> dict:
         rig = {"object": obj.name, "action": obj.animation_data.action.name, "notes": []}
         try:
             action, cb = fa.channelbag_of(obj)
+            repeated = None if again else _already(action, edit_script)
+            if repeated:
+                raise ValueError(repeated)
             before = fa.key_table(cb)
             if edit_script.entries:
                 rig["notes"] += scripts.add_to_stack(obj, edit_script.entries, edit_script.frames)
@@ -115,7 +157,7 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False) -> dict:
                 rig["simulated"] = _simulate(obj, edit_script.simulate)
                 rig["baked_action"] = obj.animation_data.action.name
             if not dry_run:
-                action[RECORD] = json.dumps({"script": edit_script.name, "version": extension_version()})
+                action[RECORD] = json.dumps(_record(edit_script))
         except (fa.MappingError, ValueError, KeyError, RuntimeError) as error:
             report["errors"].append(f"'{obj.name}': {edit_ops.message_of(error)}")
             rig["error"] = edit_ops.message_of(error)
@@ -124,7 +166,11 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False) -> dict:
             rig["error"] = str(error)
         report["warnings"] += [f"'{obj.name}': {n}" for n in rig["notes"]]
         report["rigs"].append(rig)
-    report["edits"] = [e.as_dict() for e in edit_script.entries]
+    if report["errors"]:
+        report["keys_changed"] = report["bones_changed"] = 0  # a failed shot is written nowhere
+    elif not dry_run:
+        bpy.context.scene[RECORD] = json.dumps(dict(_record(edit_script), script_text=edit_script.text,
+                                                    shot=Path(bpy.data.filepath).name))
     return report
 
 
@@ -148,32 +194,30 @@ def save_atomically(target: Path) -> None:
 
 
 def run_shot(shot: str | Path, edit_script: script.EditScript, output: str | Path | None = None,
-             in_place: bool = False, dry_run: bool = False, script_text: str = "") -> dict:
+             in_place: bool = False, dry_run: bool = False, again: bool = False) -> dict:
     """Open one shot, apply the script, save to `output` (or over the shot with `in_place`), and return its
     report. Nothing is written when the shot fails or on `dry_run`; the input is never written without
-    `in_place`."""
+    `in_place`. The edited shot stays open afterwards, and `bpy.data.filepath` is still the shot's own: save it
+    only through `output`."""
     clock = time.perf_counter()
-    shot = Path(shot).resolve()
-    out = shot if in_place else (Path(output).resolve() if output is not None else None)
+    shot = Path(os.path.abspath(shot))
+    out = shot if in_place else (Path(os.path.abspath(output)) if output is not None else None)
     report = {"shot": str(shot), "output": None, "ok": False, "dry_run": dry_run, "seconds": 0.0,
               "script": edit_script.name, "extension_version": extension_version(), "edits": [],
               "bones_changed": 0, "keys_changed": 0, "warnings": [], "errors": []}
     try:
         if out is None and not dry_run:
             raise ValueError("no output: give --output or --in-place")
-        if out is not None and out == shot and not in_place:
+        if out is not None and out.resolve() == shot.resolve() and not in_place:
             raise ValueError(f"the output would overwrite the shot {shot.name}: give --in-place to do that")
         if not shot.is_file():
             raise ValueError(f"no such file: {shot}")
         _open(shot)
         report["warnings"] += safety_warnings()
-        body = apply_script(edit_script, dry_run)
+        body = apply_script(edit_script, dry_run, again)
         report.update({k: v for k, v in body.items() if k != "warnings"})
         report["warnings"] += body["warnings"]
         if not report["errors"] and not dry_run:
-            bpy.context.scene[RECORD] = json.dumps({
-                "script": edit_script.name, "script_text": script_text, "version": extension_version(),
-                "shot": shot.name, "when": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")})
             out.parent.mkdir(parents=True, exist_ok=True)
             save_atomically(out)
             report["output"] = str(out)

@@ -80,6 +80,8 @@ def resolve(obj, entries: list[script.ScriptEntry], frames: tuple | None = None,
             bones = found if bones is None else bones | found
         if props.pop("only_selected", False):
             chosen = {pb.name for pb in obj.pose.bones if compat.pose_bone_selected(pb)}
+            if not chosen:
+                notes.append(f"{here}: only_selected, and no pose bone of '{obj.name}' is selected")
             bones = chosen if bones is None else bones & chosen
         span = e.frames if e.frames is not None else frames
         scope = None
@@ -105,4 +107,9 @@ def add_to_stack(obj, entries: list[script.ScriptEntry], frames: tuple | None = 
     resolved, scopes, notes = resolve(obj, entries, frames, where)
     if entries and not resolved:
         raise ValueError("none of the script's edits applies here: " + "; ".join(notes))
-    return notes + edit_stack.add_entries(obj, resolved, scopes=scopes)
+    try:
+        return notes + edit_stack.add_entries(obj, resolved, scopes=scopes)
+    except ValueError as error:
+        if not notes:
+            raise
+        raise ValueError(f"{error} ({'; '.join(notes)})") from None

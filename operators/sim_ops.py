@@ -264,6 +264,12 @@ class Job:
         _check(options)
         self.options, self.clock = options, time.perf_counter()
         obj, scene = context.active_object, context.scene
+        if obj is not None and obj.name not in context.view_layer.objects:
+            raise SimulateError(f"'{obj.name}' is not in the view layer '{context.view_layer.name}' (its collection "
+                                "is excluded): include it to simulate")
+        if obj is not None and not obj.visible_get(view_layer=context.view_layer):
+            raise SimulateError(f"'{obj.name}' is hidden, and Blender does not evaluate a hidden rig's pose frame by "
+                                "frame, so the simulation would follow a still pose: unhide it to simulate")
         context.view_layer.update()  # the object's world matrix as set, before it is read
         try:
             action, _ = fa.channelbag_of(obj)

@@ -246,11 +246,19 @@ def describe(entry) -> str:
 
 
 def as_script_entry(entry, action_name: str, with_bones: bool) -> script.ScriptEntry:
-    values = values_of(entry)
+    """The entry as a script's edit (a preset, an exported script). Its values are the panel's single-precision
+    ones, written with the digits they hold (0.4, not 0.4000000059604645). A Preview Range entry keeps the frames it
+    recorded (its action's frames, the span of them when an NLA strip repeats)."""
+    values = {k: float(f"{v:.7g}") if isinstance(v, float) else v for k, v in values_of(entry).items()}
     del values["only_selected"]
     target = script.relative_target(values.pop("target"), action_name)
     bones = sorted(bones_of(entry)) if with_bones and not entry.all_bones else None
-    return script.ScriptEntry(entry.edit, target, bones, entry.enabled, values)
+    recorded = json.loads(entry.scope) if entry.scope else {}
+    frames = None
+    if values.get("time_scope") == 'PREVIEW' and recorded.get("time_scope") == 'PREVIEW' and recorded.get("frames"):
+        spans = recorded["frames"]
+        frames = (float(min(a for a, _ in spans)), float(max(b for _, b in spans)))
+    return script.ScriptEntry(entry.edit, target, bones, entry.enabled, values, frames=frames)
 
 
 # -- finding the stack -------------------------------------------------------------------------------------------

@@ -255,7 +255,7 @@ def test_the_shot_is_overwritten_only_in_place(shots, style, tmp_path):
 
 
 @pytest.mark.parametrize("extra, expected", [
-    ('armatures = ["Hero"]\n', "nothing to edit: no armature with an action matches"),
+    ('armatures = ["Hero"]\n', "nothing to edit: no armature with an editable action matches"),
     ('actions = ["Run"]\n', "nothing to edit"),
 ])
 def test_names_a_shot_lacks_are_reported_for_that_shot(shots, tmp_path, extra, expected):
@@ -560,3 +560,158 @@ def test_apply_on_a_dask_cluster_end_to_end(shots, style, tmp_path):
         assert summary["reports"][0]["keys_changed"] > 0
     finally:
         cluster.close()
+
+
+# -- found by a TD's first try (each failed before its fix) ---------------------------------------------------------
+def test_an_output_never_lands_on_another_listed_shot(shots, style, tmp_path):
+    import shutil
+
+    col = tmp_path / "col"
+    (col / "sub").mkdir(parents=True)
+    shutil.copy(shots["bow"], col / "a.blend")
+    shutil.copy(shots["walk"], col / "sub" / "a.blend")
+    before = (col / "sub" / "a.blend").read_bytes()
+    done = run_cli("apply", "--script", style, "--output", col / "sub", col / "a.blend", col / "sub" / "a.blend")
+    assert done.returncode == 2 and "would overwrite the shot" in done.stderr, done.stderr
+    assert (col / "sub" / "a.blend").read_bytes() == before and not (col / "sub" / "sub").exists()
+    (tmp_path / "file").write_text("x")
+    done = run_cli("apply", "--script", style, "--output", tmp_path / "file", shots["bow"])
+    assert done.returncode == 2 and "--output" in done.stderr and "is a file" in done.stderr
+
+
+def test_linked_shots_keep_their_own_names_and_folders(shots, style, tmp_path):
+    store = tmp_path / "store"
+    store.mkdir()
+    for take, name in ((shots["bow"], "sh010_anim_v003.blend"), (shots["walk"], "sh020_anim_v007.blend")):
+        (store / name).write_bytes(take.read_bytes())
+    for shot, name in (("sh010", "sh010_anim_v003.blend"), ("sh020", "sh020_anim_v007.blend")):
+        (tmp_path / "seq" / shot).mkdir(parents=True)
+        (tmp_path / "seq" / shot / "anim.blend").symlink_to(store / name)
+    out = tmp_path / "out"
+    done = run_cli("apply", "--script", style, "--output", out, tmp_path / "seq" / "sh010" / "anim.blend",
+                   tmp_path / "seq" / "sh020" / "anim.blend")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (out / "sh010" / "anim.blend").is_file() and (out / "sh020" / "anim.blend").is_file()
+    assert (store / "sh010_anim_v003.blend").read_bytes() == shots["bow"].read_bytes(), "the linked file untouched"
+
+
+def test_an_action_two_rigs_play_gets_the_edits_once(ext, tmp_path, style):
+    import bpy
+    from demo import character
+
+    path = tmp_path / "shared.blend"
+    build_bow(path, "A")
+    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    b = character.build_default_character("B")
+    b.animation_data_create()
+    b.animation_data.action = bpy.data.objects["A"].animation_data.action
+    b.animation_data.action_slot = b.animation_data.action.slots[0]
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", style, "--output", tmp_path / "o.blend", "--report", report, path)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"], data
+    assert [r["object"] for r in data["rigs"]] == ["A"]
+    assert any("'B' plays the action 'Bow' (and slot) that 'A' plays" in w for w in data["warnings"]), data
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "o.blend"), load_ui=False)
+    stack = bpy.data.actions["Bow"].aesthetic_stack.stacks[0]
+    assert [e.edit for e in stack.entries] == ["amplitude", "succession"], "once"
+
+
+def test_running_a_script_again_on_its_own_output_is_refused_unless_asked(shots, style, tmp_path):
+    import shutil
+
+    import bpy
+
+    shot = tmp_path / "shot.blend"
+    shutil.copy(shots["bow"], shot)
+    report = tmp_path / "r.json"
+    assert run_cli("shot", "--script", style, "--in-place", "--report", report, shot).returncode == 0
+    once = shot.read_bytes()
+    done = run_cli("shot", "--script", style, "--in-place", "--report", report, shot)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 1 and any("already has the edits of" in e and "--again" in e for e in data["errors"])
+    assert shot.read_bytes() == once and data["keys_changed"] == 0
+    other = tmp_path / "other.toml"
+    other.write_text(STYLE.replace("1.4", "1.2"), encoding="utf-8")
+    assert run_cli("shot", "--script", other, "--in-place", "--report", report, shot).returncode == 0, \
+        "another script is another style"
+    assert run_cli("shot", "--script", style, "--in-place", "--again", "--report", report, shot).returncode == 0
+    bpy.ops.wm.open_mainfile(filepath=str(shot), load_ui=False)
+    stack = bpy.data.actions["Bow"].aesthetic_stack.stacks[0]
+    assert len(stack.entries) == 6
+
+
+def test_sigterm_ends_the_running_shots_and_writes_the_reports(shots, tmp_path):
+    import signal
+    import time
+
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    bpy.data.objects["Aesthete"].keyframe_insert('location', frame=20000)
+    slow = tmp_path / "slow.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
+    script = tmp_path / "sim.toml"
+    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(CONSOLE), "apply", "--script", str(script), "--output", str(out), str(slow)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = out / "reports" / "slow.blend.report.json.log"
+    deadline = time.monotonic() + 60
+    while not log.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stdout + stderr
+    summary = json.loads((out / "reports" / "summary.json").read_text(encoding="utf-8"))
+    assert summary["failed"] == 1 and "cancelled" in summary["reports"][0]["errors"][0]
+    assert json.loads((out / "reports" / "slow.blend.report.json").read_text("utf-8"))["ok"] is False
+    time.sleep(1)
+    leftover = subprocess.run(["pgrep", "-f", str(slow)], capture_output=True, text=True).stdout.split()
+    assert leftover == [], "no shot process left running"
+
+
+def test_a_linked_rig_is_left_alone_and_the_local_one_edited(ext, tmp_path, style):
+    import bpy
+    from demo import character
+
+    library = tmp_path / "library.blend"
+    build_bow(library, "LibRig")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    with bpy.data.libraries.load(str(library), link=True) as (src, dst):
+        dst.objects = ["LibRig"]
+    bpy.context.scene.collection.objects.link(dst.objects[0])
+    local = character.build_default_character("Local")
+    character.make_twist(local)
+    shot = tmp_path / "linked.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", style, "--output", tmp_path / "o.blend", "--report", report, shot)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"], data
+    assert [r["object"] for r in data["rigs"]] == ["Local"]
+
+
+def test_a_missing_shot_fails_alone_and_timeout_0_means_no_limit(shots, style, tmp_path):
+    out = tmp_path / "out"
+    done = run_cli("apply", "--script", style, "--output", out, "--timeout", "0", tmp_path / "nope.blend",
+                   shots["bow"])
+    assert done.returncode == 1, done.stdout + done.stderr
+    first, second = json.loads((out / "reports" / "summary.json").read_text("utf-8"))["reports"]
+    assert not first["ok"] and "no such file" in first["errors"][0] and second["ok"]
+
+
+def test_an_exported_stack_keeps_its_frames_and_the_digits_it_holds(ext, shots, tmp_path):
+    import bpy
+
+    script = tmp_path / "fr.toml"
+    script.write_text('version = 1\n[[edit]]\ntype = "tension"\nvalue = 0.4\nframes = [10, 30]\n', encoding="utf-8")
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    obj = bpy.data.objects["Aesthete"]
+    assert _stacked(bpy, obj, "script_load", filepath=str(script)) == {"FINISHED"}
+    exported = tmp_path / "back.toml"
+    assert _stacked(bpy, obj, "script_export", filepath=str(exported)) == {"FINISHED"}
+    text = exported.read_text(encoding="utf-8")
+    assert "value = 0.4\n" in text and "frames = [10.0, 30.0]" in text, text

@@ -92,6 +92,8 @@ E = V + '[[edit]]\ntype = "amplitude"\n'
     (V + "[simulate]\nmjcf_path = '/tmp/x'\n", "style.toml: simulate.mjcf_path: not allowed in a script"),
     (V + "simulate = 3\n", "style.toml: simulate: expected a table of property names and values, got 3"),
     ('{"version": 1, "edit": [3]}', "style.toml: edit[1]: expected a table with a type, got 3"),
+    ('{"version": 1, "edit": [{"type": "amplitude", "factor": 1.1, "factor": 9}]}',
+     "style.toml: not an edit script: the JSON cannot be read (the key 'factor' is given twice"),
     ('{"format": "aesthetic-edits-script", "version": 1, "edits": [{"edit": "amplitude", "colour": 1}]}',
      "style.toml: edits[1].colour: unknown key"),
 ])
