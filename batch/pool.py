@@ -116,18 +116,15 @@ def _signal_group(pgid: int, sig: int) -> bool:
         return False
 
 
-def _end_group(proc: subprocess.Popen, grace: float) -> None:
-    """End the shot's whole process group: SIGTERM, then SIGKILL after `grace` seconds (or at once if 0). On
-    Windows: taskkill of the process tree."""
+def _end_group(proc: subprocess.Popen, grace: float, exited: threading.Event) -> None:
+    """End the shot's whole process group: SIGTERM, then SIGKILL after `grace` seconds (or at once if 0); `exited`
+    is set once the shot's process has exited. On Windows: taskkill of the process tree."""
     if WINDOWS:
         subprocess.run(["taskkill", "/T", "/F", "/PID", str(proc.pid)], capture_output=True)
-        proc.wait()
-        return
-    if grace > 0 and _signal_group(proc.pid, signal.SIGTERM):
-        deadline = time.monotonic() + grace
-        while proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(POLL)
-    _signal_group(proc.pid, signal.SIGKILL)
+    else:
+        if grace > 0 and _signal_group(proc.pid, signal.SIGTERM):
+            exited.wait(grace)
+        _signal_group(proc.pid, signal.SIGKILL)
     proc.wait()
 
 
@@ -185,10 +182,11 @@ def _exit_words(code: int) -> str:
     return f"exited with code {code}"
 
 
-def run_shot(job: ShotJob, cancelled: Callable[[], bool] = lambda: False, grace: float = GRACE) -> dict:
+def run_shot(job: ShotJob, cancelled: Callable[[], bool] = lambda: False, grace: float | None = None) -> dict:
     """Run one shot to its end, its timeout or a cancel (`cancelled()` true, checked every few hundredths of a
     second); its report, or one made here saying why there is none. Never raises for what the shot does."""
     start = time.monotonic()
+    grace = GRACE if grace is None else grace
     try:
         os.makedirs(os.path.dirname(os.path.abspath(job.report)), exist_ok=True)
         if os.path.lexists(job.report):  # an earlier run's report must not pass for this run's
@@ -208,20 +206,21 @@ def run_shot(job: ShotJob, cancelled: Callable[[], bool] = lambda: False, grace:
             return pool_report(job, f"could not start {job.argv[0]!r}: {error}")
         pump = threading.Thread(target=_pump, args=(proc.stderr, log, tail), daemon=True)
         pump.start()
+        exited = threading.Event()  # set by a thread blocked in wait(): the shot's end is seen at once
+        threading.Thread(target=lambda: (proc.wait(), exited.set()), daemon=True).start()
         ended = None  # why the pool ended it, if it did
         try:
-            while proc.poll() is None:
+            while not exited.wait(POLL):
                 if time.monotonic() - start > job.timeout:
                     ended = f"timed out after {job.timeout:g} s"
                 elif cancelled():
                     ended = "cancelled (the batch was interrupted)"
                 if ended:
-                    _end_group(proc, grace if ended.startswith("timed") else min(grace, 1.0))
+                    _end_group(proc, grace if ended.startswith("timed") else min(grace, 1.0), exited)
                     break
-                time.sleep(POLL)
         finally:
-            if proc.poll() is None:  # an exception here (a second Ctrl-C): never leave the shot running
-                _end_group(proc, 0)
+            if not exited.is_set():  # an exception here (a second Ctrl-C): never leave the shot running
+                _end_group(proc, 0, exited)
             _end_leftovers(proc)
             pump.join(PUMP_WAIT)
     report = _outcome(job, ended, proc.returncode, tail, time.monotonic() - start)

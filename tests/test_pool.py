@@ -27,7 +27,7 @@ STAND_IN_SOURCE = r'''# SPDX-License-Identifier: GPL-3.0-or-later
     python shot_stand_in.py MODE REPORT [ARG]
 
 MODE: ok (writes a report; ARG, if given, is a folder where it records its pid), fail (stderr lines, exit 3),
-hang (records its pid in ARG, sleeps), spawn (starts a sleeping child, records both pids in ARG, sleeps), leave
+hang (records its pid in ARG, sleeps), stubborn (the same, ignoring SIGTERM), spawn (starts a sleeping child, records both pids in ARG, sleeps), leave
 (starts a sleeping child that keeps stderr open, records its pid in ARG, writes a report, exits 0), count (records
 in folder ARG how many shots run at the same time), noreport (exits 0), badjson (writes a broken report), kill
 (kills itself with SIGKILL), escape (like leave, but the child starts a session of its own), report-then-hang (writes its report, records its pid in ARG, sleeps).
@@ -92,6 +92,11 @@ def main() -> int:
         return 3
     elif mode == "hang":
         record(arg, "hang-" + os.path.basename(report), os.getpid())
+        time.sleep(600)
+    elif mode == "stubborn":
+        import signal
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        record(arg, "stubborn", os.getpid())
         time.sleep(600)
     elif mode == "spawn":
         child = subprocess.Popen(SLEEPER)
@@ -215,6 +220,16 @@ def test_a_hanging_shot_is_ended_by_its_timeout_and_the_others_complete(program,
     assert reports[0]["seconds"] >= 1.0
     assert all(r["ok"] for r in reports[1:])
     assert dead_soon(pid_in(pids, "hang-stuck.json"))
+
+
+def test_a_shot_that_ignores_sigterm_is_killed_after_the_grace(program, folder, monkeypatch):
+    monkeypatch.setattr(pool, "GRACE", 0.5)
+    pids = folder / "pids"
+    start = time.monotonic()
+    [report] = run_local([make_job(program, folder, "stubborn", "stubborn", timeout=1.0, arg=pids)])
+    assert report["errors"] == ["timed out after 1 s"]
+    assert 1.5 <= time.monotonic() - start < 10  # the timeout, then the grace, then SIGKILL
+    assert dead_soon(pid_in(pids, "stubborn"))
 
 
 def test_a_timeout_ends_the_children_a_shot_started_too(program, folder):
@@ -416,3 +431,14 @@ def test_the_pool_calls_progress_once_per_shot_in_the_callers_thread(program, fo
     run_local(jobs, workers=2, progress=record)
     assert sorted(seen) == sorted([("p1.json", True), (jobs[1].shot, True)])
     assert "shots 2/2 done, 1 failed" in stream.getvalue()
+
+
+def test_the_batch_bench_times_one_worker_beside_the_pool_and_the_process_start():
+    from bench import batch as bench_batch
+
+    lines = bench_batch.bench_batch(bench_batch.stand_in_jobs, 2, noop_argv=lambda: [sys.executable, "-c", "pass"],
+                                    workers=2, start_reps=1, progress=lambda message: None)
+    text = "\n".join(lines)
+    assert "1 worker " in text and "2 workers (pool)" in text and "throughput ratio pool / 1 worker" in text
+    assert "WARNING" not in text  # every stand-in shot reported ok
+    assert "the shot command's start" in text and "through the pool" in text
