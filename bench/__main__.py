@@ -432,6 +432,37 @@ def bench_jitter(ext: ModuleType, dance: Object | None, dance_source: Action | N
 
 
 # -- main ---------------------------------------------------------------------------------------------------------
+def bench_batch_shots(bpy, ext: ModuleType, n: int) -> list[str]:
+    """Section 6 (issue 12): n real shots (the default character's bow, saved) through the batch command's own
+    shot processes, 1 worker vs the pool, and the cost of starting the shot command (`check` on a tiny script)."""
+    import tempfile
+
+    from demo import character
+
+    from .batch import bench_batch, pool  # this checkout's pool (no bpy), as bench_batch runs it
+
+    folder = Path(tempfile.mkdtemp(prefix="aesthetic-edits-bench-shots-"))
+    bpy.ops.wm.read_homefile(use_empty=True)
+    character.make_bow(character.build_default_character())
+    shot = folder / "bow.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
+    style = folder / "style.toml"
+    style.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\n[[edit]]\ntype = "succession"\n'
+                     'offset = 0.1\n', encoding="utf-8")
+    command = ext.batch.cli.worker_command()
+
+    def jobs(count: int, reports: Path) -> list:
+        return [pool.ShotJob(str(shot), command + ["shot", "--script", str(style), "--output",
+                                                   str(reports / f"out{i}.blend"), "--report",
+                                                   str(reports / f"shot{i}.json"), str(shot)],
+                             str(reports / f"shot{i}.json"), 600.0) for i in range(count)]
+
+    progress(f"batch: {n} real shots (bow, amplitude and succession), 1 worker vs the pool")
+    noops = {"python -c 'import bpy'": lambda: [sys.executable, "-c", "import bpy"]}
+    return bench_batch(jobs, n, noop_argv=lambda: command + ["check", "--script", str(style)], extra_noops=noops,
+                       progress=progress)
+
+
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
     parser.add_argument("--reps-mapping", type=int, default=3)
@@ -446,6 +477,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--before", default="93de4a4", help="the commit whose code the targets are also measured "
                         "on ('none' to skip)")
     parser.add_argument("--reps-live", type=int, default=5)
+    parser.add_argument("--batch-shots", type=int, default=8, help="shots in the batch throughput section (0: skip)")
     parser.add_argument("--reps-operator", type=int, default=3)
     parser.add_argument("--extension-source", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
@@ -600,6 +632,8 @@ def main(argv: list[str] | None = None) -> int:
         lines.append("")
     from .simulate import bench_simulate  # section 5: the simulate pass (issue 11)
     lines += bench_simulate(bpy, ext, progress) + [""]
+    if args.batch_shots:
+        lines += bench_batch_shots(bpy, ext, args.batch_shots) + [""]
     ratio_text, ratios = ratio_lines(mapping, edits)
     lines += ratio_text
     lines += ["", "Notes: ours amplitude scales rotation channels only (its default); Blender's operators scale every "
