@@ -87,6 +87,20 @@ def shots(tmp_path_factory, ext):
     return out
 
 
+def slow_shot(shots, tmp_path: Path, name: str) -> tuple[Path, Path]:
+    """A shot whose simulate pass would run for minutes (the bow's action stretched to 20,000 frames, at 10 kHz),
+    and that script."""
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
+    bpy.data.objects["Aesthete"].keyframe_insert('location', frame=20000)
+    slow = tmp_path / name
+    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
+    script = tmp_path / "sim.toml"
+    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    return slow, script
+
+
 @pytest.fixture
 def style(tmp_path) -> Path:
     path = tmp_path / "my style ü.toml"
@@ -370,15 +384,7 @@ def test_a_dry_run_of_many_shots_writes_no_blend(shots, style, tmp_path):
 def test_a_shot_that_hangs_is_ended_by_the_timeout_and_the_batch_goes_on(shots, tmp_path):
     """A shot whose simulate pass would run for minutes (a 20,000-frame action at 10 kHz) is stopped at the
     timeout; the other shot is done."""
-    import bpy
-
-    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
-    obj = bpy.data.objects["Aesthete"]
-    obj.keyframe_insert('location', frame=20000)
-    slow = tmp_path / "slow shot.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
-    script = tmp_path / "sim.toml"
-    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    slow, script = slow_shot(shots, tmp_path, "slow shot.blend")
     out = tmp_path / "out"
     done = run_cli("apply", "--script", script, "--output", out, "--timeout", "20", "--jobs", "2", slow,
                    shots["bow"], timeout=300)
@@ -486,14 +492,7 @@ def test_the_readme_worked_example_and_python_api_run_as_written(ext, shots, tmp
 def test_a_shot_ends_itself_at_its_own_timeout(shots, tmp_path):
     """`shot --timeout` (what the Flamenco tasks pass, having no time limit of their own): a shot that would run
     for minutes ends itself, with exit code 1 and where it was on stderr, and writes no output."""
-    import bpy
-
-    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
-    bpy.data.objects["Aesthete"].keyframe_insert('location', frame=20000)
-    slow = tmp_path / "slow.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
-    script = tmp_path / "sim.toml"
-    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    slow, script = slow_shot(shots, tmp_path, "slow.blend")
     import time
 
     start = time.monotonic()
@@ -646,14 +645,7 @@ def test_sigterm_ends_the_running_shots_and_writes_the_reports(shots, tmp_path):
     import signal
     import time
 
-    import bpy
-
-    bpy.ops.wm.open_mainfile(filepath=str(shots["bow"]), load_ui=False)
-    bpy.data.objects["Aesthete"].keyframe_insert('location', frame=20000)
-    slow = tmp_path / "slow.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(slow), copy=True)
-    script = tmp_path / "sim.toml"
-    script.write_text("version = 1\n[simulate]\nrate = 10000\nsubsteps = 50\n", encoding="utf-8")
+    slow, script = slow_shot(shots, tmp_path, "slow.blend")
     out = tmp_path / "out"
     proc = subprocess.Popen([str(CONSOLE), "apply", "--script", str(script), "--output", str(out), str(slow)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
