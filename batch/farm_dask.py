@@ -109,6 +109,8 @@ def run_dask(jobs: Sequence[ShotJob], address, progress: Callable[[dict], object
     and BatchCancelled is raised with every report."""
     jobs = check_jobs(jobs)
     distributed = _import_distributed()
+    if not jobs:
+        return []
     own_client = not isinstance(address, distributed.Client)
     if own_client:
         try:
@@ -120,12 +122,13 @@ def run_dask(jobs: Sequence[ShotJob], address, progress: Callable[[dict], object
     run = uuid.uuid4().hex[:12]
     event = distributed.Event(f"aesthetic-edits-cancel-{run}", client=client)
     reports: list[dict | None] = [None] * len(jobs)
+    futures: dict = {}
     try:
         task = _ByValue(shot_task, [shot_task.__module__, run_shot.__module__])
-        futures = {client.submit(task, job.shot, list(job.argv), job.report, float(job.timeout), event.name,
-                                 cancel_poll, key=_task_key(i, job, run), pure=False, retries=0): i
-                   for i, job in enumerate(jobs)}
         try:
+            for i, job in enumerate(jobs):
+                futures[client.submit(task, job.shot, list(job.argv), job.report, float(job.timeout), event.name,
+                                      cancel_poll, key=_task_key(i, job, run), pure=False, retries=0)] = i
             for future in distributed.as_completed(list(futures), loop=client.loop):
                 i = futures[future]
                 reports[i] = _result(future, jobs[i])

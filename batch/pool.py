@@ -41,7 +41,8 @@ GROUP = {"creationflags": subprocess.CREATE_NEW_PROCESS_GROUP} if WINDOWS else {
 
 @dataclass(frozen=True)
 class ShotJob:
-    """One shot: the command that runs it, the JSON report it writes, and the seconds it may take."""
+    """One shot: the command that runs it, the JSON report it writes, and the seconds it may take (math.inf: no
+    limit)."""
 
     shot: str
     argv: list[str]
@@ -88,9 +89,10 @@ def check_jobs(jobs: Sequence[ShotJob]) -> list[ShotJob]:
         if not isinstance(job.report, str) or not job.report:
             raise ValueError(f"{where}: report must be a file path, got {job.report!r}")
         timeout = job.timeout
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not math.isfinite(timeout) \
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or math.isnan(timeout) \
                 or timeout <= 0:
-            raise ValueError(f"{where}: timeout must be a positive number of seconds, got {timeout!r}")
+            raise ValueError(f"{where}: timeout must be a positive number of seconds (math.inf: no limit), "
+                             f"got {timeout!r}")
         key = os.path.normcase(os.path.abspath(job.report))
         if key in seen:
             raise ValueError(f"{where}: its report {job.report!r} is also {seen[key]}'s; each shot needs its own")

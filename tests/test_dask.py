@@ -93,7 +93,15 @@ def test_workers_need_not_have_this_package(program, folder):  # noqa: F811
             # Both helpers go by value: a worker that cannot import batch cannot import this test module either.
             client.run(farm_dask._ByValue(_block_batch_imports, [__name__]))
             assert not any(client.run(farm_dask._ByValue(_batch_importable, [__name__])).values())
-            [report] = farm_dask.run_dask([make_job(program, folder, "ok", "shipped")], client)
+            # In a thread with a time limit: a task the worker cannot unpickle is never run, and never fails.
+            found: list = []
+            runner = threading.Thread(target=lambda: found.extend(farm_dask.run_dask(
+                [make_job(program, folder, "ok", "shipped")], client)), daemon=True)
+            runner.start()
+            runner.join(60)
+            if runner.is_alive():
+                pytest.fail("the worker never ran the task (it could not unpickle it without batch)")
+            [report] = found
             assert report["ok"] is True and report["keys_changed"] == 42
     finally:
         cluster.close()

@@ -356,6 +356,32 @@ def test_ctrl_c_ends_the_running_shots_and_reports_every_other_one_cancelled(pro
     assert not any(p.name.startswith("ok-queued") for p in pids.iterdir())  # the queued shots never started
 
 
+def test_an_error_in_the_progress_callable_ends_the_running_shots_before_it_is_raised(program, folder):
+    pids = folder / "pids"
+    jobs = [make_job(program, folder, "hang", "left hanging", timeout=120, arg=pids),
+            make_job(program, folder, "ok", "quick", arg=pids)]
+
+    def broken(report):
+        while not (pids / "hang-left hanging.json").exists():
+            time.sleep(0.05)
+        raise RuntimeError("the display broke")
+
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="the display broke"):
+        run_local(jobs, workers=2, progress=broken)
+    assert time.monotonic() - start < 20
+    assert dead_soon(pid_in(pids, "hang-left hanging.json"))
+
+
+def test_an_infinite_timeout_is_no_limit(program, folder):
+    [report] = run_local([make_job(program, folder, "ok", "unlimited", timeout=float("inf"))])
+    assert report["ok"] is True
+
+
+def test_no_jobs_is_no_work():
+    assert run_local([]) == []
+
+
 # -- bad input ----------------------------------------------------------------------------------------------------
 def test_bad_jobs_are_refused_before_any_shot_runs(program, folder):
     pids = folder / "pids"
