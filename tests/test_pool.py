@@ -27,10 +27,11 @@ STAND_IN_SOURCE = r'''# SPDX-License-Identifier: GPL-3.0-or-later
     python shot_stand_in.py MODE REPORT [ARG]
 
 MODE: ok (writes a report; ARG, if given, is a folder where it records its pid), fail (stderr lines, exit 3),
-hang (records its pid in ARG, sleeps), stubborn (the same, ignoring SIGTERM), spawn (starts a sleeping child, records both pids in ARG, sleeps), leave
-(starts a sleeping child that keeps stderr open, records its pid in ARG, writes a report, exits 0), count (records
-in folder ARG how many shots run at the same time), noreport (exits 0), badjson (writes a broken report), kill
-(kills itself with SIGKILL), escape (like leave, but the child starts a session of its own), report-then-hang (writes its report, records its pid in ARG, sleeps).
+hang (records its pid in ARG, sleeps), stubborn (the same, ignoring SIGTERM), spawn (starts a sleeping child,
+records both pids in ARG, sleeps), leave (starts a sleeping child that keeps stderr open, records its pid in ARG,
+writes a report, exits 0), escape (the same, but the child starts a session of its own), count (records in folder
+ARG how many shots run at the same time), noreport (exits 0), badjson (writes a broken report), kill (kills itself
+with SIGKILL), report-then-hang (writes its report, records its pid in ARG, sleeps).
 """
 
 import json
