@@ -27,10 +27,11 @@ STAND_IN_SOURCE = r'''# SPDX-License-Identifier: GPL-3.0-or-later
     python shot_stand_in.py MODE REPORT [ARG]
 
 MODE: ok (writes a report; ARG, if given, is a folder where it records its pid), fail (stderr lines, exit 3),
-hang (records its pid in ARG, sleeps), stubborn (the same, ignoring SIGTERM), spawn (starts a sleeping child, records both pids in ARG, sleeps), leave
-(starts a sleeping child that keeps stderr open, records its pid in ARG, writes a report, exits 0), count (records
-in folder ARG how many shots run at the same time), noreport (exits 0), badjson (writes a broken report), kill
-(kills itself with SIGKILL), escape (like leave, but the child starts a session of its own), report-then-hang (writes its report, records its pid in ARG, sleeps).
+hang (records its pid in ARG, sleeps), stubborn (the same, ignoring SIGTERM), spawn (starts a sleeping child,
+records both pids in ARG, sleeps), leave (starts a sleeping child that keeps stderr open, records its pid in ARG,
+writes a report, exits 0), escape (the same, but the child starts a session of its own), count (records in folder
+ARG how many shots run at the same time), noreport (exits 0), badjson (writes a broken report), kill (kills itself
+with SIGKILL), report-then-hang (writes its report, records its pid in ARG, sleeps).
 """
 
 import json
@@ -354,6 +355,32 @@ def test_ctrl_c_ends_the_running_shots_and_reports_every_other_one_cancelled(pro
         assert report["ok"] is False and report["errors"] == ["cancelled (the batch was interrupted)"]
     assert dead_soon(pid_in(pids, "hang-hung 1.json")) and dead_soon(pid_in(pids, "hang-hung 2.json"))
     assert not any(p.name.startswith("ok-queued") for p in pids.iterdir())  # the queued shots never started
+
+
+def test_an_error_in_the_progress_callable_ends_the_running_shots_before_it_is_raised(program, folder):
+    pids = folder / "pids"
+    jobs = [make_job(program, folder, "hang", "left hanging", timeout=120, arg=pids),
+            make_job(program, folder, "ok", "quick", arg=pids)]
+
+    def broken(report):
+        while not (pids / "hang-left hanging.json").exists():
+            time.sleep(0.05)
+        raise RuntimeError("the display broke")
+
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="the display broke"):
+        run_local(jobs, workers=2, progress=broken)
+    assert time.monotonic() - start < 20
+    assert dead_soon(pid_in(pids, "hang-left hanging.json"))
+
+
+def test_an_infinite_timeout_is_no_limit(program, folder):
+    [report] = run_local([make_job(program, folder, "ok", "unlimited", timeout=float("inf"))])
+    assert report["ok"] is True
+
+
+def test_no_jobs_is_no_work():
+    assert run_local([]) == []
 
 
 # -- bad input ----------------------------------------------------------------------------------------------------
