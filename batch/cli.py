@@ -123,8 +123,10 @@ def _shot(args) -> int:
     return 0 if report["ok"] else 1
 
 
-_BOOT = ("import importlib, sys, bpy, addon_utils; addon_utils.enable({0!r}, default_set=False); "
-         "sys.exit(importlib.import_module({0!r} + '.batch.cli').main(sys.argv[1:]))")
+# A shot process in the bpy module ends itself once its report is written: the module's teardown can hang (4.5).
+_BOOT = ("import importlib, os, sys, bpy, addon_utils; addon_utils.enable({0!r}, default_set=False); "
+         "code = importlib.import_module({0!r} + '.batch.cli').main(sys.argv[1:]); "
+         "sys.stdout.flush(); sys.stderr.flush(); os._exit(code)")
 
 
 def worker_command() -> list[str]:

@@ -17,6 +17,8 @@ import pytest
 from test_edits_blender import RIGIFY_FRAMES, RIGIFY_POSES, key_controls, rigify, rigify_file  # noqa: F401
 
 CONSOLE = Path(sys.executable).with_name("aesthetic-edits")
+# A bpy child's last line: Blender's own teardown at exit can hang (seen on 4.5), as conftest.pytest_unconfigure notes
+EXIT = "import os, sys\nsys.stdout.flush()\nos._exit(0)\n"
 STYLE = 'version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.4\n[[edit]]\ntype = "succession"\noffset = 0.1\n'
 
 
@@ -201,7 +203,7 @@ def test_nothing_in_a_shot_runs_whatever_the_preferences_say(ext, shots, style, 
         "import bpy\n"
         "bpy.context.preferences.filepaths.use_scripts_auto_execute = True\n"
         f"bpy.ops.wm.open_mainfile(filepath={str(shots['trap'])!r}, use_scripts=True)\n"
-        "bpy.context.scene.frame_set(2)\n")], capture_output=True, text=True, timeout=300)
+        "bpy.context.scene.frame_set(2)\n" + EXIT)], capture_output=True, text=True, timeout=300)
     assert trusted.returncode == 0, trusted.stderr
     assert (markers / "DRIVER_RAN").exists() and (markers / "TEXT_RAN").exists(), "the traps work when trusted"
     (markers / "DRIVER_RAN").unlink()
@@ -211,7 +213,7 @@ def test_nothing_in_a_shot_runs_whatever_the_preferences_say(ext, shots, style, 
     prefs = subprocess.run([sys.executable, "-c", (
         "import bpy\n"
         "bpy.context.preferences.filepaths.use_scripts_auto_execute = True\n"
-        "bpy.ops.wm.save_userpref()\n")], capture_output=True, text=True, timeout=300, env=env)
+        "bpy.ops.wm.save_userpref()\n" + EXIT)], capture_output=True, text=True, timeout=300, env=env)
     assert prefs.returncode == 0, prefs.stderr
     try:
         report = tmp_path / "trap.json"
@@ -233,7 +235,7 @@ def test_nothing_in_a_shot_runs_whatever_the_preferences_say(ext, shots, style, 
     finally:
         subprocess.run([sys.executable, "-c", (
             "import bpy\nbpy.context.preferences.filepaths.use_scripts_auto_execute = False\n"
-            "bpy.ops.wm.save_userpref()\n")], capture_output=True, timeout=300, env=env)
+            "bpy.ops.wm.save_userpref()\n" + EXIT)], capture_output=True, timeout=300, env=env)
 
 
 def test_the_output_is_written_atomically(ext, shots, tmp_path, monkeypatch):

@@ -78,4 +78,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def console() -> None:
-    sys.exit(main())
+    """The entry point: the command's exit code. It ends the process at once once the command is done (reports and
+    outputs are written and closed by then): the bpy module's own teardown at exit can hang (seen on 4.5)."""
+    import os
+
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
