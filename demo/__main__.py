@@ -365,6 +365,12 @@ def main(argv: list[str] | None = None) -> int:
           "Original): " + ", ".join(sorted(a.name for a in bpy.data.actions)))
     print(f"the armature plays '{bow_edit.name}'; switch actions in the Action Editor to compare")
 
+    # -- 5: batch ------------------------------------------------------------------------------------------------
+    header("5. Batch: the same style on two shots, headless, one process per shot")
+    from . import batch
+
+    batch.section(ext, bpy, out, step, summary, problems)
+
     header("Summary")
     for line in summary:
         print("  " + line)
