@@ -90,8 +90,10 @@ class EditScript:
 
     @property
     def digest(self) -> str:
-        """What tells this script from others (its text's, else its content's, sha256): a file records it."""
-        return hashlib.sha256((self.text or dumps(self)).encode("utf-8")).hexdigest()
+        """What tells this script's edits from others: the sha256 of its content (not its text, so comments and
+        spelling, 0.70 for 0.7, do not count); a file records it."""
+        content = {k: v for k, v in self.as_dict().items() if k != "description"}
+        return hashlib.sha256(json.dumps(content, sort_keys=True).encode("utf-8")).hexdigest()
 
     def as_dict(self) -> dict:
         out: dict = {"version": VERSION}

@@ -100,6 +100,8 @@ def _shot(args) -> int:
     from .shot import extension_version, run_shot
 
     report_path = Path(args.report)
+    if report_path.is_file():  # an earlier run's report must never pass for this one's (a timeout writes none)
+        report_path.unlink()
     if args.timeout < 0 or args.timeout != args.timeout:
         print("error: --timeout must be 0 (no limit) or more seconds", file=sys.stderr)
         return 2
@@ -124,9 +126,15 @@ def _shot(args) -> int:
 
 
 # A shot process in the bpy module ends itself once its report is written: the module's teardown can hang (4.5).
-_BOOT = ("import importlib, os, sys, bpy, addon_utils; addon_utils.enable({0!r}, default_set=False); "
-         "code = importlib.import_module({0!r} + '.batch.cli').main(sys.argv[1:]); "
-         "sys.stdout.flush(); sys.stderr.flush(); os._exit(code)")
+_BOOT = ("import importlib, os, sys, bpy, addon_utils\n"
+         "if addon_utils.enable({0!r}, default_set=False, handle_error=lambda e: None) is None:\n"
+         "    print('error: the Aesthetic Edits extension ({0}) is not installed for this Python\\'s bpy (its user "
+         "extensions: BLENDER_USER_RESOURCES=' + os.environ.get('BLENDER_USER_RESOURCES', '(not set)') + '); a farm "
+         "worker needs it installed as the machine that started the batch has it', file=sys.stderr)\n"
+         "    code = 2\n"
+         "else:\n"
+         "    code = importlib.import_module({0!r} + '.batch.cli').main(sys.argv[1:])\n"
+         "sys.stdout.flush(); sys.stderr.flush(); os._exit(code)\n")
 
 
 def worker_command() -> list[str]:
@@ -166,7 +174,7 @@ def plan(shots: list[str], output: str | None, in_place: bool, report_dir: str |
             raise ValueError(f"the output {target} would overwrite the shot {real[target.resolve()]}: choose an "
                              "--output folder that holds no shot (or --in-place to overwrite each shot with its own "
                              "edit)")
-        out.append((p, target, reports / rel.with_name(rel.name + ".report.json")))
+        out.append((p, target, reports / rel.with_suffix(".report.json")))  # as the Flamenco tasks name them
     return out, reports
 
 
@@ -263,8 +271,8 @@ def summarise(reports: list[dict], paths: list[Path], report_dir: Path, args) ->
         if not path.exists():
             _write_json(path, report)
     failed = [r for r in reports if not r.get("ok")]
-    summary = {"script": str(Path(args.script).resolve()), "dry_run": args.dry_run, "shots": len(reports),
-               "ok": len(reports) - len(failed), "failed": len(failed),
+    summary = {"script": str(Path(args.script).resolve()), "dry_run": args.dry_run, "ok": not failed,
+               "shots": len(reports), "succeeded": len(reports) - len(failed), "failed": len(failed),
                "keys_changed": sum(r.get("keys_changed", 0) for r in reports if r.get("ok")),
                "seconds": round(sum(r.get("seconds", 0.0) for r in reports), 3), "reports": reports}
     _write_json(report_dir / "summary.json", summary)
@@ -272,6 +280,6 @@ def summarise(reports: list[dict], paths: list[Path], report_dir: Path, args) ->
         state = "ok" if r.get("ok") else "FAILED: " + "; ".join(r.get("errors", []))
         print(f"  {Path(r['shot']).name}: {state}" + (f" ({len(r['warnings'])} warning(s))" if r.get("warnings")
                                                       else ""))
-    print(f"{summary['ok']} of {summary['shots']} shot(s) done, {summary['failed']} failed"
+    print(f"{summary['succeeded']} of {summary['shots']} shot(s) done, {summary['failed']} failed"
           f"{' (dry run: nothing written)' if args.dry_run else ''}; reports in {report_dir}")
     return 1 if failed else 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import stat
 import time
 import tomllib
 from pathlib import Path
@@ -93,17 +94,30 @@ def _record(edit_script: script.EditScript) -> dict:
             "when": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
 
 
-def _already(action, edit_script: script.EditScript) -> str | None:
-    """When this action already carries this script's edits (a re-run on an output, an --in-place run twice)."""
+def _earlier(action) -> dict:
     try:
         earlier = json.loads(action.get(RECORD, "") or "null")
     except (TypeError, ValueError):
-        return None
-    if isinstance(earlier, dict) and earlier.get("digest") == edit_script.digest:
+        return {}
+    return earlier if isinstance(earlier, dict) else {}
+
+
+def _already(action, slot_handle: int, edit_script: script.EditScript) -> str | None:
+    """When this action slot already carries this script's edits (a re-run on an output, an --in-place run twice).
+    The same script is the same edits and settings, however it is written (comments, 0.70 for 0.7)."""
+    earlier = _earlier(action)
+    if earlier.get("digest") == edit_script.digest and slot_handle in earlier.get("slots", ()):
         return (f"its action '{action.name}' already has the edits of {earlier.get('script')} (this same script, "
                 f"{earlier.get('when', 'an earlier run')}): running it again would apply them twice; give --again "
                 "to do that")
     return None
+
+
+def _record_on(action, slot_handle: int, edit_script: script.EditScript) -> None:
+    """Record on the action which of its slots this script edited (each slot is a character of its own)."""
+    earlier = _earlier(action)
+    slots = earlier.get("slots", []) if earlier.get("digest") == edit_script.digest else []
+    action[RECORD] = json.dumps(dict(_record(edit_script), slots=sorted(set(slots) | {slot_handle})))
 
 
 def _simulate_options(values: dict) -> dict:
@@ -142,7 +156,8 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False, again: b
         rig = {"object": obj.name, "action": obj.animation_data.action.name, "notes": []}
         try:
             action, cb = fa.channelbag_of(obj)
-            repeated = None if again else _already(action, edit_script)
+            handle = obj.animation_data.action_slot_handle
+            repeated = None if again else _already(action, handle, edit_script)
             if repeated:
                 raise ValueError(repeated)
             before = fa.key_table(cb)
@@ -151,13 +166,16 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False, again: b
             _, cb = fa.channelbag_of(obj)
             count, bones = fa.changed_keys(before, fa.key_table(cb))
             rig.update(keys_changed=count, bones_changed=sorted(bones))
+            if not count and edit_script.entries:
+                rig["notes"].append("the script changed no key: its targets, bones or frames match nothing here, "
+                                    "or its edits are neutral")
             report["keys_changed"] += count
             report["bones_changed"] += len(bones)
             if edit_script.simulate is not None:
                 rig["simulated"] = _simulate(obj, edit_script.simulate)
                 rig["baked_action"] = obj.animation_data.action.name
             if not dry_run:
-                action[RECORD] = json.dumps(_record(edit_script))
+                _record_on(action, handle, edit_script)
         except (fa.MappingError, ValueError, KeyError, RuntimeError) as error:
             report["errors"].append(f"'{obj.name}': {edit_ops.message_of(error)}")
             rig["error"] = edit_ops.message_of(error)
@@ -184,9 +202,12 @@ def _open(path: Path) -> None:
 def save_atomically(target: Path) -> None:
     """Save the open file to `target` through a temporary file in the same folder and a rename, so a crash
     leaves the old file or the new one, never half of one."""
+    target = target.resolve() if target.is_symlink() else target  # a linked shot: the file it links to
     temporary = target.with_name(f".{target.stem}.{os.getpid()}.tmp.blend")
     try:
         bpy.ops.wm.save_as_mainfile(filepath=str(temporary), copy=True, check_existing=False)
+        if target.exists():  # keep the file's permissions (group write on shared storage)
+            os.chmod(temporary, stat.S_IMODE(os.stat(target).st_mode))
         os.replace(temporary, target)
     finally:
         if temporary.exists():
@@ -222,7 +243,7 @@ def run_shot(shot: str | Path, edit_script: script.EditScript, output: str | Pat
             save_atomically(out)
             report["output"] = str(out)
     except (ValueError, RuntimeError, OSError) as error:
-        report["errors"].append(str(error))
+        report["errors"].append(str(error).strip())
     report["ok"] = not report["errors"]
     report["seconds"] = round(time.perf_counter() - clock, 3)
     return report

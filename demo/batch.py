@@ -47,5 +47,5 @@ def section(ext, bpy, out, step, summary, problems) -> None:
     for report in data["reports"]:
         print(f"  {report['shot']}: {report['keys_changed']} keys on {report['bones_changed']} bones in "
               f"{report['seconds']:.1f} s -> {report['output']}")
-    summary.append(f"Batch: {data['ok']} of {data['shots']} shots edited by one script, one process each "
+    summary.append(f"Batch: {data['succeeded']} of {data['shots']} shots edited by one script, one process each "
                    f"(reports in {summary_file.relative_to(out.parent)})")

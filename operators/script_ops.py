@@ -66,6 +66,12 @@ class AESTHETIC_OT_script_export(_StackOperator, ExportHelper, bpy.types.Operato
         except OSError as error:
             self.report({'ERROR'}, f"Not written: {error}")
             return {'CANCELLED'}
+        chosen = [e.edit for e in entries if e.properties.get("time_scope") == 'SELECTED_KEYS']
+        if chosen:
+            self.report({'WARNING'}, f"Wrote {len(entries)} edit(s) to {Path(self.filepath).name}; "
+                        f"{', '.join(chosen)} edit Selected Keys: a script keeps no key selection, so each shot "
+                        "uses the keys selected in it")
+            return {'FINISHED'}
         self.report({'INFO'}, f"Wrote {len(entries)} edit(s) to {Path(self.filepath).name}")
         return {'FINISHED'}
 

@@ -43,13 +43,15 @@ def read(path: str | Path) -> script.EditScript:
     """A script file (.toml or .json), checked; raises script.ScriptError naming the file."""
     path = Path(path)
     name = path.name
+    toml = {".toml": True, ".json": False}.get(path.suffix.lower())
+    if toml is None:
+        raise script.ScriptError(f"{name}: an edit script is a .toml or .json file")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte order mark (Windows Notepad) is not part of the text
     except OSError as error:
         raise script.ScriptError(f"{name}: cannot be read ({error.strerror or error})") from None
     except UnicodeDecodeError:
         raise script.ScriptError(f"{name}: not an edit script: it is not UTF-8 text") from None
-    toml = {".toml": True, ".json": False}.get(path.suffix.lower())
     return script.parse(text, vocabulary(), name, simulate_vocabulary(), toml=toml)
 
 
@@ -85,6 +87,15 @@ def resolve(obj, entries: list[script.ScriptEntry], frames: tuple | None = None,
             bones = chosen if bones is None else bones & chosen
         span = e.frames if e.frames is not None else frames
         scope = None
+        if span is None and props.get("time_scope") == 'PREVIEW':
+            scene = obj.users_scene[0] if obj.users_scene else None
+            if scene is None or not scene.use_preview_range:
+                notes.append(f"{here}: time_scope PREVIEW, and the scene has no preview range on: the whole action")
+            else:
+                notes.append(f"{here}: the scene's preview range, frames {scene.frame_preview_start}-"
+                             f"{scene.frame_preview_end}")
+        if props.get("time_scope") == 'SELECTED_KEYS':
+            notes.append(f"{here}: time_scope SELECTED_KEYS: the keys selected in this file")
         if span is not None:
             if props.get("time_scope") == 'SELECTED_KEYS':
                 raise script.ScriptError(f"{here}: frames and time_scope = \"SELECTED_KEYS\" cannot be combined")

@@ -359,14 +359,14 @@ def test_apply_edits_every_shot_and_goes_on_past_one_that_fails(shots, style, tm
     done = run_cli("apply", "--script", style, "--output", out, "--jobs", "2", *order)
     assert done.returncode == 1, done.stdout + done.stderr
     summary = json.loads((out / "reports" / "summary.json").read_text(encoding="utf-8"))
-    assert (summary["shots"], summary["ok"], summary["failed"]) == (4, 3, 1)
+    assert (summary["shots"], summary["succeeded"], summary["failed"], summary["ok"]) == (4, 3, 1, False)
     assert [Path(r["shot"]).name for r in summary["reports"]] == [p.name for p in order], "in the shots' order"
     broken = summary["reports"][1]
     assert not broken["ok"] and broken["output"] is None and broken["errors"], broken
     for shot in (shots["bow"], shots["bow2"], shots["walk"]):
         rel = shot.relative_to(shots["bow"].parents[1])
         assert (out / rel).is_file(), f"{rel} written, in its own folder"
-        report = json.loads((out / "reports" / rel.with_name(rel.name + ".report.json")).read_text("utf-8"))
+        report = json.loads((out / "reports" / rel.with_suffix(".report.json")).read_text("utf-8"))
         assert report["ok"] and report["keys_changed"] > 0 and report["output"] == str(out / rel)
     assert not (out / "broken.blend").exists()
     assert "3 of 4 shot(s) done, 1 failed" in done.stdout
@@ -378,7 +378,7 @@ def test_a_dry_run_of_many_shots_writes_no_blend(shots, style, tmp_path):
     done = run_cli("apply", "--script", style, "--dry-run", "--report-dir", reports, shots["bow"], shots["walk"])
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads((reports / "summary.json").read_text(encoding="utf-8"))
-    assert summary["dry_run"] and summary["ok"] == 2 and summary["keys_changed"] > 0
+    assert summary["dry_run"] and summary["ok"] is True and summary["succeeded"] == 2 and summary["keys_changed"] > 0
     assert all(r["output"] is None for r in summary["reports"])
     assert sorted(p.suffix for p in reports.rglob("*") if p.is_file() and not p.name.endswith((".json", ".log"))) == []
 
@@ -412,7 +412,7 @@ def test_a_rigify_shot_end_to_end(rigify, tmp_path, style):
     out = tmp_path / "out"
     done = run_cli("apply", "--script", style, "--output", out, shot)
     assert done.returncode == 0, done.stdout + done.stderr
-    report = json.loads((out / "reports" / "rigify shot.blend.report.json").read_text("utf-8"))
+    report = json.loads((out / "reports" / "rigify shot.report.json").read_text("utf-8"))
     assert report["ok"] and report["bones_changed"] > 0
     assert set(report["rigs"][0]["bones_changed"]) <= set(RIGIFY_POSES), "only the keyed controls"
     assert same(before, keys_of(out / "rigify shot.blend")["rig"]) != []
@@ -433,7 +433,7 @@ def test_a_mocap_take_end_to_end(ext, tmp_path):
     out = tmp_path / "out"
     done = run_cli("apply", "--script", script, "--output", out, shot)
     assert done.returncode == 0, done.stdout + done.stderr
-    report = json.loads((out / "reports" / "walk take.blend.report.json").read_text("utf-8"))
+    report = json.loads((out / "reports" / "walk take.report.json").read_text("utf-8"))
     assert report["ok"] and report["keys_changed"] > 1000 and report["bones_changed"] > 10, report
 
 
@@ -487,7 +487,7 @@ def test_the_readme_worked_example_and_python_api_run_as_written(ext, shots, tmp
     monkeypatch.chdir(tmp_path)
     with contextlib.redirect_stdout(io.StringIO()):
         exec(compile(python, "README.md", "exec"), {})  # noqa: S102 - the README's own example
-    report = json.loads((tmp_path / "edited" / "reports" / "sh010.blend.report.json").read_text("utf-8"))
+    report = json.loads((tmp_path / "edited" / "reports" / "sh010.report.json").read_text("utf-8"))
     assert report["ok"] and (tmp_path / "edited" / "sh010.blend").is_file()
 
 
@@ -651,7 +651,7 @@ def test_sigterm_ends_the_running_shots_and_writes_the_reports(shots, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([str(CONSOLE), "apply", "--script", str(script), "--output", str(out), str(slow)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    log = out / "reports" / "slow.blend.report.json.log"
+    log = out / "reports" / "slow.report.json.log"
     deadline = time.monotonic() + 60
     while not log.exists() and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -661,7 +661,7 @@ def test_sigterm_ends_the_running_shots_and_writes_the_reports(shots, tmp_path):
     assert proc.returncode == 130, stdout + stderr
     summary = json.loads((out / "reports" / "summary.json").read_text(encoding="utf-8"))
     assert summary["failed"] == 1 and "cancelled" in summary["reports"][0]["errors"][0]
-    assert json.loads((out / "reports" / "slow.blend.report.json").read_text("utf-8"))["ok"] is False
+    assert json.loads((out / "reports" / "slow.report.json").read_text("utf-8"))["ok"] is False
     time.sleep(1)
     leftover = subprocess.run(["pgrep", "-f", str(slow)], capture_output=True, text=True).stdout.split()
     assert leftover == [], "no shot process left running"
@@ -709,3 +709,103 @@ def test_an_exported_stack_keeps_its_frames_and_the_digits_it_holds(ext, shots, 
     assert _stacked(bpy, obj, "script_export", filepath=str(exported)) == {"FINISHED"}
     text = exported.read_text(encoding="utf-8")
     assert "value = 0.4\n" in text and "frames = [10.0, 30.0]" in text, text
+
+
+# -- found by a second TD's try (each failed before its fix) --------------------------------------------------------
+def test_two_slots_of_one_action_are_each_edited(ext, tmp_path, style):
+    import bpy
+    from demo import character
+
+    path = tmp_path / "slots.blend"
+    build_bow(path, "A")
+    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    action = bpy.data.objects["A"].animation_data.action
+    b = character.build_default_character("B")
+    b.animation_data_create()
+    slot = action.slots.new(id_type='OBJECT', name="B")
+    b.animation_data.action = action
+    b.animation_data.action_slot = slot
+    bpy.context.view_layer.objects.active = b
+    for pb in b.pose.bones:
+        pb.rotation_quaternion = (0.9, 0.1, 0.0, 0.0)
+        pb.keyframe_insert("rotation_quaternion", frame=1)
+        pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+        pb.keyframe_insert("rotation_quaternion", frame=20)
+        pb.rotation_quaternion = (0.9, 0.0, 0.1, 0.0)
+        pb.keyframe_insert("rotation_quaternion", frame=40)
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", style, "--output", tmp_path / "o.blend", "--report", report, path)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"], data
+    assert [r["object"] for r in data["rigs"]] == ["A", "B"] and all(r["keys_changed"] for r in data["rigs"])
+    done = run_cli("shot", "--script", style, "--in-place", "--report", report, tmp_path / "o.blend")
+    errors = json.loads(report.read_text(encoding="utf-8"))["errors"]
+    assert done.returncode == 1 and len(errors) == 2 and all("already has the edits" in e for e in errors), errors
+
+
+def test_in_place_on_a_linked_shot_edits_the_file_it_links_to_and_keeps_its_permissions(shots, style, tmp_path):
+    import stat
+
+    real = tmp_path / "real" / "bow.blend"
+    real.parent.mkdir()
+    real.write_bytes(shots["bow"].read_bytes())
+    real.chmod(0o664)
+    link = tmp_path / "bow.blend"
+    link.symlink_to(real)
+    done = run_cli("shot", "--script", style, "--in-place", "--report", tmp_path / "r.json", link)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert link.is_symlink() and real.read_bytes() != shots["bow"].read_bytes(), "the linked-to file is edited"
+    assert stat.S_IMODE(real.stat().st_mode) == 0o664
+
+
+def test_a_shot_never_leaves_an_earlier_runs_report(shots, style, tmp_path):
+    report = tmp_path / "r.json"
+    assert run_cli("shot", "--script", style, "--dry-run", "--report", report, shots["bow"]).returncode == 0
+    slow, script = slow_shot(shots, tmp_path, "slow.blend")
+    done = run_cli("shot", "--script", script, "--timeout", "3", "--output", tmp_path / "o.blend", "--report",
+                   report, slow, timeout=120)
+    assert done.returncode == 1 and not report.exists(), "no stale ok report after a timeout"
+
+
+def test_the_same_script_written_otherwise_is_still_the_same_script(shots, style, tmp_path):
+    import shutil
+
+    shot = tmp_path / "shot.blend"
+    shutil.copy(shots["bow"], shot)
+    report = tmp_path / "r.json"
+    assert run_cli("shot", "--script", style, "--in-place", "--report", report, shot).returncode == 0
+    respelt = tmp_path / "respelt.toml"
+    respelt.write_text("# the same style, with a comment\n" + STYLE.replace("1.4", "1.40") + "\n", encoding="utf-8")
+    done = run_cli("shot", "--script", respelt, "--in-place", "--report", report, shot)
+    assert done.returncode == 1 and "already has the edits" in report.read_text(encoding="utf-8")
+
+
+def test_a_shot_process_without_the_extension_says_so(ext, tmp_path, style):
+    """A farm worker whose bpy has no extension installed: the shot says what is missing, exit code 2."""
+    cli = ext.batch.cli
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "empty user"))
+    done = subprocess.run(cli.worker_command() + ["check", "--script", str(style)], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert done.returncode == 2 and "extension (bl_ext.user_default.aesthetic_edits) is not installed" in done.stderr
+
+
+def test_scripts_with_a_byte_order_mark_read_and_other_suffixes_are_refused(tmp_path):
+    bom = tmp_path / "notepad.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + STYLE.encode("utf-8"))
+    assert run_cli("check", "--script", bom).returncode == 0
+    other = tmp_path / "style.yaml"
+    other.write_text(STYLE, encoding="utf-8")
+    done = run_cli("check", "--script", other)
+    assert done.returncode == 2 and "style.yaml: an edit script is a .toml or .json file" in done.stderr
+
+
+def test_an_edit_that_changes_nothing_says_so(shots, tmp_path):
+    script = tmp_path / "s.toml"
+    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "0_*_3"\n'
+                      '[[edit]]\ntype = "amplitude"\nbone_collections = []\n', encoding="utf-8")
+    report = tmp_path / "r.json"
+    run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["walk"])
+    warnings = json.loads(report.read_text(encoding="utf-8"))["warnings"]
+    assert any("the script changed no key" in w for w in warnings), warnings
+    assert any("amplitude skipped: it names no bone" in w for w in warnings), warnings

@@ -290,8 +290,8 @@ def _batch_step(facts: dict) -> None:
     batch = importlib.import_module(EXT_MODULE + ".batch")
     out = Path("edited").resolve()
     facts["exit_code"] = batch.main(["apply", "--script", str(script), "--output", str(out), str(shot)])
-    facts["report"] = json.loads((out / "reports" / "bow shot.blend.report.json").read_text(encoding="utf-8"))
-    facts["log"] = (out / "reports" / "bow shot.blend.report.json.log").read_text(encoding="utf-8")
+    facts["report"] = json.loads((out / "reports" / "bow shot.report.json").read_text(encoding="utf-8"))
+    facts["log"] = (out / "reports" / "bow shot.report.json.log").read_text(encoding="utf-8")
     facts["written"] = (out / "bow shot.blend").is_file()
 
 
