@@ -176,6 +176,9 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False, again: b
                 rig["baked_action"] = obj.animation_data.action.name
             if not dry_run:
                 _record_on(action, handle, edit_script)
+        except scripts.NothingHere as error:  # another rig's edits (a full label): this one is left as it is
+            rig["skipped"] = str(error)
+            report["warnings"].append(f"'{obj.name}' left as it is: {error}")
         except (fa.MappingError, ValueError, KeyError, RuntimeError) as error:
             report["errors"].append(f"'{obj.name}': {edit_ops.message_of(error)}")
             rig["error"] = edit_ops.message_of(error)
@@ -184,6 +187,8 @@ def apply_script(edit_script: script.EditScript, dry_run: bool = False, again: b
             rig["error"] = str(error)
         report["warnings"] += [f"'{obj.name}': {n}" for n in rig["notes"]]
         report["rigs"].append(rig)
+    if all("skipped" in r for r in report["rigs"]):
+        report["errors"].append("nothing to edit: none of the script's edits is for a rig of this shot")
     if report["errors"]:
         report["keys_changed"] = report["bones_changed"] = 0  # a failed shot is written nowhere
     elif not dry_run:

@@ -14,6 +14,10 @@ from . import fcurve_adapter as fa
 from . import stack as edit_stack
 
 
+class NothingHere(ValueError):
+    """None of a script's edits is for this rig (their labels are another action's, their frames miss its strip)."""
+
+
 def script_property(deferred) -> script.Property:
     """A bpy.props definition as the script format checks it (kind, hard limits, enum items)."""
     kind = deferred.function.__name__.replace("Property", "").upper()
@@ -75,6 +79,12 @@ def resolve(obj, entries: list[script.ScriptEntry], frames: tuple | None = None,
     out, scopes, notes = [], [], []
     for i, e in enumerate(entries, 1):
         here = f"{where}[{i}] ({e.edit})"
+        action_name = obj.animation_data.action.name if obj.animation_data and obj.animation_data.action else ""
+        if e.target and e.target[0] != "*" and not e.target[0].isdigit() and not (
+                e.target == action_name or e.target.startswith(action_name + "_")):
+            notes.append(f"{here} skipped on '{obj.name}': its target '{e.target}' is a label of another action "
+                         f"than '{action_name}'")
+            continue
         props = dict(e.properties)
         bones = None if e.bones is None else set(e.bones)
         if e.bone_collections is not None:
@@ -117,7 +127,7 @@ def add_to_stack(obj, entries: list[script.ScriptEntry], frames: tuple | None = 
     (ScriptError, stack.HandEdited, fa.MappingError, ValueError) with the stack and keys as they were."""
     resolved, scopes, notes = resolve(obj, entries, frames, where)
     if entries and not resolved:
-        raise ValueError("none of the script's edits applies here: " + "; ".join(notes))
+        raise NothingHere("none of the script's edits applies here: " + "; ".join(notes))
     try:
         return notes + edit_stack.add_entries(obj, resolved, scopes=scopes)
     except ValueError as error:

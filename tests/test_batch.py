@@ -809,3 +809,29 @@ def test_an_edit_that_changes_nothing_says_so(shots, tmp_path):
     warnings = json.loads(report.read_text(encoding="utf-8"))["warnings"]
     assert any("the script changed no key" in w for w in warnings), warnings
     assert any("amplitude skipped: it names no bone" in w for w in warnings), warnings
+
+
+def test_a_full_label_edits_the_rig_playing_that_action_and_skips_the_others(ext, tmp_path):
+    import bpy
+    from demo import character
+
+    path = tmp_path / "two.blend"
+    build_bow(path, "A")
+    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    character.make_twist(character.build_default_character("B"))
+    bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
+    script = tmp_path / "s.toml"
+    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "Bow_0"\n', encoding="utf-8")
+    report = tmp_path / "r.json"
+    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, path)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 0 and data["ok"] and data["keys_changed"] > 0, data
+    assert [r["object"] for r in data["rigs"] if "skipped" not in r] == ["A"]
+    assert any("'B' left as it is" in w and "a label of another action than 'Twist'" in w
+               for w in data["warnings"]), data["warnings"]
+    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "Walk_0"\n',
+                      encoding="utf-8")
+    done = run_cli("shot", "--script", script, "--output", tmp_path / "o2.blend", "--report", report, path)
+    data = json.loads(report.read_text(encoding="utf-8"))
+    assert done.returncode == 1 and any("none of the script's edits is for a rig" in e for e in data["errors"])
+    assert not (tmp_path / "o2.blend").exists()
