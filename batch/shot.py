@@ -33,17 +33,32 @@ def extension_version() -> str:
         return "unknown"
 
 
-def safety_warnings() -> list[str]:
-    """What auto-execution off left switched off in the open file: Python drivers and registered text blocks."""
-    out = []
-    for collection in (bpy.data.objects, bpy.data.meshes, bpy.data.armatures, bpy.data.materials, bpy.data.scenes,
-                       bpy.data.shape_keys, bpy.data.node_groups, bpy.data.cameras, bpy.data.lights):
+def _animated_ids():
+    """(datablock, how to name it) for every datablock of the open file, with the node trees embedded in
+    materials, worlds, scenes, lights and textures (they are in no `bpy.data` collection of their own)."""
+    for name in dir(bpy.data):
+        collection = getattr(bpy.data, name, None)
+        if not isinstance(collection, bpy.types.bpy_prop_collection):
+            continue
         for idb in collection:
-            ad = getattr(idb, "animation_data", None)
-            for d in (ad.drivers if ad is not None else ()):
-                if d.driver.type == 'SCRIPTED' and not d.driver.is_simple_expression:
-                    out.append(f"Python driver on '{idb.name}' {d.data_path}[{d.array_index}] "
-                               f"('{d.driver.expression}') left switched off: Python auto-execution is off")
+            if not isinstance(idb, bpy.types.ID):
+                break
+            yield idb, f"'{idb.name}'"
+            tree = getattr(idb, "node_tree", None)
+            if tree is not None and not isinstance(idb, bpy.types.NodeTree):
+                yield tree, f"the node tree of '{idb.name}'"
+
+
+def safety_warnings() -> list[str]:
+    """What auto-execution off left switched off in the open file: Python drivers (on any datablock) and
+    registered text blocks."""
+    out = []
+    for idb, owner in _animated_ids():
+        ad = getattr(idb, "animation_data", None)
+        for d in (ad.drivers if ad is not None else ()):
+            if d.driver.type == 'SCRIPTED' and not d.driver.is_simple_expression:
+                out.append(f"Python driver on {owner} {d.data_path}[{d.array_index}] "
+                           f"('{d.driver.expression}') left switched off: Python auto-execution is off")
     for text in bpy.data.texts:
         if text.use_module:
             out.append(f"Registered text block '{text.name}' was not run: Python auto-execution is off")

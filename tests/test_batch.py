@@ -50,6 +50,14 @@ def add_traps(obj, marker_dir: Path) -> None:
     simple = obj.pose.bones["neck"].driver_add("location", 1)
     simple.driver.type = 'SCRIPTED'
     simple.driver.expression = "frame / 100"  # a simple expression: Blender evaluates it without Python
+    material = bpy.data.materials.new("Skin")  # a driver in a node tree embedded in a material, kept by a fake user
+    material.use_fake_user = True
+    if not material.node_tree:
+        material.use_nodes = True
+    socket = material.node_tree.nodes["Principled BSDF"].inputs["Roughness"]
+    hidden = socket.driver_add("default_value")
+    hidden.driver.type = 'SCRIPTED'
+    hidden.driver.expression = "__import__('os').getpid() * 0"
     text = bpy.data.texts.new("trap.py")
     text.write(f"import pathlib\npathlib.Path({str(marker_dir / 'TEXT_RAN')!r}).write_text('x')\n")
     text.use_module = True
@@ -224,6 +232,7 @@ def test_nothing_in_a_shot_runs_whatever_the_preferences_say(ext, shots, style, 
         warnings = json.loads(report.read_text(encoding="utf-8"))["warnings"]
         assert any("Python driver on 'Aesthete'" in w and "left switched off" in w for w in warnings), warnings
         assert any("Registered text block 'trap.py' was not run" in w for w in warnings), warnings
+        assert any("the node tree of 'Skin'" in w and "getpid" in w for w in warnings), "a driver in an embedded node tree"
         assert not any("neck" in w for w in warnings), "a simple expression is no Python driver"
         import bpy
 
