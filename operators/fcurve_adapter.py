@@ -803,17 +803,14 @@ def write_samples(channelbag, data_path: str, frames: list[np.ndarray], values: 
         fc.update()
 
 def key_table(cb) -> dict[tuple[str, int], np.ndarray]:
-    """Every F-curve of a channelbag by (data path, index): its keys' frame, value and handles as one (keys, 6)
-    array, read in bulk; what a batch report compares to count the keys an edit changed."""
+    """Every F-curve of a channelbag by (data path, index): each key's every field as `fingerprint` reads them
+    (frame, value, handles, interpolation, easing, handle types, ...) as one (keys, fields) float64 array, read in
+    bulk; what a batch report compares to count the keys an edit changed."""
     out = {}
     for fc in cb.fcurves:
-        kp = fc.keyframe_points
-        columns = []
-        for name in ("co", "handle_left", "handle_right"):
-            buf = np.empty(2 * len(kp), dtype=np.float32)
-            kp.foreach_get(name, buf)
-            columns.append(buf.reshape(-1, 2))
-        out[(fc.data_path, fc.array_index)] = np.hstack(columns)
+        n = len(fc.keyframe_points)
+        columns = [a.astype(np.float64).reshape(n, -1) for a in _all_keys(fc)]
+        out[(fc.data_path, fc.array_index)] = np.hstack(columns) if n else np.empty((0, 0))
     return out
 
 

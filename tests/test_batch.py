@@ -97,6 +97,14 @@ def shots(tmp_path_factory, ext):
     return out
 
 
+def edit_shot(tmp_path: Path, text: str, shot: Path) -> tuple[int, dict]:
+    """Run `text` as the script s.toml on `shot` with `shot` (output o.blend): its exit code and report."""
+    script, report = tmp_path / "s.toml", tmp_path / "r.json"
+    script.write_text(text, encoding="utf-8")
+    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shot)
+    return done.returncode, json.loads(report.read_text(encoding="utf-8"))
+
+
 def slow_shot(shots, tmp_path: Path, name: str) -> tuple[Path, Path]:
     """A shot whose simulate pass would run for minutes (the bow's action stretched to 20,000 frames, at 10 kHz),
     and that script."""
@@ -284,29 +292,19 @@ def test_the_shot_is_overwritten_only_in_place(shots, style, tmp_path):
     ('actions = ["Run"]\n', "nothing to edit"),
 ])
 def test_names_a_shot_lacks_are_reported_for_that_shot(shots, tmp_path, extra, expected):
-    script = tmp_path / "s.toml"
-    script.write_text("version = 1\n" + extra + '[[edit]]\ntype = "amplitude"\nfactor = 1.2\n', encoding="utf-8")
-    report = tmp_path / "r.json"
-    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["bow"])
-    data = json.loads(report.read_text(encoding="utf-8"))
-    assert done.returncode == 1 and not data["ok"] and any(expected in e for e in data["errors"]), data
+    code, data = edit_shot(tmp_path, "version = 1\n" + extra + '[[edit]]\ntype = "amplitude"\nfactor = 1.2\n',
+                           shots["bow"])
+    assert code == 1 and not data["ok"] and any(expected in e for e in data["errors"]), data
     assert any("Hero" in w or "Run" in w for w in data["warnings"]), data["warnings"]
     assert not (tmp_path / "o.blend").exists()
 
 
 def test_unknown_bones_and_labels_are_reported_per_shot(shots, tmp_path):
-    script = tmp_path / "s.toml"
-    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.2\nbones = ["spine", "Tail"]\n'
-                      '[[edit]]\ntype = "succession"\ntarget = "7_7"\n', encoding="utf-8")
-    report = tmp_path / "r.json"
-    run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["bow"])
-    data = json.loads(report.read_text(encoding="utf-8"))
-    assert not data["ok"] and any("Bow_7_7" in e for e in data["errors"]), data["errors"]
-    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.2\nbones = ["spine", "Tail"]\n',
-                      encoding="utf-8")
-    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["bow"])
-    data = json.loads(report.read_text(encoding="utf-8"))
-    assert done.returncode == 0 and data["ok"] and data["bones_changed"] == 1, data
+    arms = 'version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.2\nbones = ["spine", "Tail"]\n'
+    code, data = edit_shot(tmp_path, arms + '[[edit]]\ntype = "succession"\ntarget = "7_7"\n', shots["bow"])
+    assert code == 1 and not data["ok"] and any("Bow_7_7" in e for e in data["errors"]), data["errors"]
+    code, data = edit_shot(tmp_path, arms, shots["bow"])
+    assert code == 0 and data["ok"] and data["bones_changed"] == 1, data
     assert any("no bones Tail on 'Aesthete'" in w for w in data["warnings"]), data["warnings"]
 
 
@@ -322,13 +320,9 @@ def test_bone_collections_and_frames_limit_an_edit(ext, shots, tmp_path):
     shot = tmp_path / "arms.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(shot), copy=True)
     before = keys_of(shot)["Aesthete"]
-    script = tmp_path / "s.toml"
-    script.write_text('version = 1\nframes = [1, 30]\n[[edit]]\ntype = "amplitude"\nfactor = 1.5\n'
-                      'bone_collections = ["Arms ✋", "Legs"]\n', encoding="utf-8")
-    report = tmp_path / "r.json"
-    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shot)
-    data = json.loads(report.read_text(encoding="utf-8"))
-    assert done.returncode == 0 and data["ok"], data
+    code, data = edit_shot(tmp_path, 'version = 1\nframes = [1, 30]\n[[edit]]\ntype = "amplitude"\nfactor = 1.5\n'
+                           'bone_collections = ["Arms ✋", "Legs"]\n', shot)
+    assert code == 0 and data["ok"], data
     assert data["rigs"][0]["bones_changed"] == ["forearm.L", "upper_arm.L"], data["rigs"]
     assert any("no bone collection 'Legs'" in w for w in data["warnings"]), data["warnings"]
     after = keys_of(tmp_path / "o.blend")["Aesthete"]
@@ -810,12 +804,9 @@ def test_scripts_with_a_byte_order_mark_read_and_other_suffixes_are_refused(tmp_
 
 
 def test_an_edit_that_changes_nothing_says_so(shots, tmp_path):
-    script = tmp_path / "s.toml"
-    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "0_*_3"\n'
-                      '[[edit]]\ntype = "amplitude"\nbone_collections = []\n', encoding="utf-8")
-    report = tmp_path / "r.json"
-    run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, shots["walk"])
-    warnings = json.loads(report.read_text(encoding="utf-8"))["warnings"]
+    _, data = edit_shot(tmp_path, 'version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "0_*_3"\n'
+                        '[[edit]]\ntype = "amplitude"\nbone_collections = []\n', shots["walk"])
+    warnings = data["warnings"]
     assert any("the script changed no key" in w for w in warnings), warnings
     assert any("amplitude skipped: it names no bone" in w for w in warnings), warnings
 
@@ -829,18 +820,13 @@ def test_a_full_label_edits_the_rig_playing_that_action_and_skips_the_others(ext
     bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
     character.make_twist(character.build_default_character("B"))
     bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
-    script = tmp_path / "s.toml"
-    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "Bow_0"\n', encoding="utf-8")
-    report = tmp_path / "r.json"
-    done = run_cli("shot", "--script", script, "--output", tmp_path / "o.blend", "--report", report, path)
-    data = json.loads(report.read_text(encoding="utf-8"))
-    assert done.returncode == 0 and data["ok"] and data["keys_changed"] > 0, data
+    aim = 'version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "{}"\n'
+    code, data = edit_shot(tmp_path, aim.format("Bow_0"), path)
+    assert code == 0 and data["ok"] and data["keys_changed"] > 0, data
     assert [r["object"] for r in data["rigs"] if "skipped" not in r] == ["A"]
     assert any("'B' left as it is" in w and "a label of another action than 'Twist'" in w
                for w in data["warnings"]), data["warnings"]
-    script.write_text('version = 1\n[[edit]]\ntype = "amplitude"\nfactor = 1.3\ntarget = "Walk_0"\n',
-                      encoding="utf-8")
-    done = run_cli("shot", "--script", script, "--output", tmp_path / "o2.blend", "--report", report, path)
-    data = json.loads(report.read_text(encoding="utf-8"))
-    assert done.returncode == 1 and any("none of the script's edits is for a rig" in e for e in data["errors"])
-    assert not (tmp_path / "o2.blend").exists()
+    (tmp_path / "o.blend").unlink()
+    code, data = edit_shot(tmp_path, aim.format("Walk_0"), path)
+    assert code == 1 and any("none of the script's edits is for a rig" in e for e in data["errors"])
+    assert not (tmp_path / "o.blend").exists()
