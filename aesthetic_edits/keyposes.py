@@ -20,6 +20,7 @@ import numpy as np
 
 DEFAULT_TOLERANCE = np.radians(4.0)
 MAX_TURN = np.radians(90.0)  # no joint turns farther than this between two key poses
+_GROUP_VALUES = 2 ** 21  # spans cut together hold at most about this many samples x values (or one span)
 
 
 def speed_minima(times: np.ndarray, values: np.ndarray, smooth: int = 3) -> np.ndarray:
@@ -81,19 +82,44 @@ class PoseCurve:
         joint's own timing: it may speed up and slow down but never turns back. At each sample it is as far along
         the arc as the joint has come so far (the nearest point of the arc, or the farthest point reached before, if
         the joint has since turned back)."""
-        qa, qb = self.quats[a], self.quats[b]
-        qb = np.where(np.sum(qa * qb, axis=1, keepdims=True) < 0, -qb, qb)  # the short way round
-        cos_arc = np.sum(qa * qb, axis=1, keepdims=True)
+        return self._rotation_deviations(np.array([a]), self.quats[a + 1:b][None], np.ones((1, b - a - 1), bool),
+                                         np.array([b]))[0]
+
+    def spans_deviation(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`deviation` of many spans at once: (spans, longest) deviations, padded with -inf after each span's own
+        samples, and those samples' indices (padding: the span's last sample)."""
+        lengths = b - a - 1
+        longest = int(lengths.max()) if len(lengths) else 0
+        offset = np.arange(longest)
+        inside = offset[None, :] < lengths[:, None]
+        rows = np.minimum(a[:, None] + 1 + offset[None, :], np.maximum(b - 1, a + 1)[:, None])
+        t = self.grid
+        w = (t[rows] - t[a][:, None]) / (t[b] - t[a])[:, None]
+        out = np.zeros(rows.shape)
+        if self.columns.shape[1]:
+            line = self.columns[a][:, None] * (1.0 - w[..., None]) + self.columns[b][:, None] * w[..., None]
+            out = np.abs(self.columns[rows] - line).max(axis=2)
+        if self.quats.shape[1]:
+            out = np.maximum(out, self._rotation_deviations(a, self.quats[rows], inside, b).max(axis=2))
+        return np.where(inside, out, -np.inf), rows
+
+    def _rotation_deviations(self, a: np.ndarray, q: np.ndarray, inside: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(spans, m, joints): `_rotation_deviation` of each span a..b, its samples' rotations q (spans, m, joints,
+        4); samples outside the span (`inside` false, only after its own) are padding."""
+        qa, qb = self.quats[a], self.quats[b]  # (S, J, 4)
+        qb = np.where(np.sum(qa * qb, axis=-1, keepdims=True) < 0, -qb, qb)  # the short way round
+        cos_arc = np.sum(qa * qb, axis=-1, keepdims=True)
         ortho = qb - cos_arc * qa
-        norm = np.linalg.norm(ortho, axis=1, keepdims=True)
-        e2 = np.where(norm > 1e-12, ortho / np.where(norm > 1e-12, norm, 1.0), 0.0)  # (J, 4), in the arc's plane
-        arc = np.arctan2(norm[:, 0], cos_arc[:, 0])  # half the rotation angle from a to b
-        q = self.quats[a + 1:b]  # (m, J, 4)
+        norm = np.linalg.norm(ortho, axis=-1, keepdims=True)
+        e2 = np.where(norm > 1e-12, ortho / np.where(norm > 1e-12, norm, 1.0), 0.0)  # (S, J, 4), in the arc's plane
+        arc = np.arctan2(norm[..., 0], cos_arc[..., 0])[:, None]  # half the rotation angle from a to b: (S, 1, J)
+        qa, e2 = qa[:, None], e2[:, None]
         x, y = np.sum(q * qa, axis=-1), np.sum(q * e2, axis=-1)
         facing = np.cos(0.5 * arc) * x + np.sin(0.5 * arc) * y < 0  # q and -q are one rotation: face the arc
         x, y = np.where(facing, -x, x), np.where(facing, -y, y)
         q = np.where(facing[..., None], -q, q)
-        phi = np.maximum.accumulate(np.clip(np.arctan2(y, x), 0.0, arc), axis=0)
+        phi = np.where(inside[..., None], np.clip(np.arctan2(y, x), 0.0, arc), -np.inf)
+        phi = np.maximum.accumulate(phi, axis=1)  # (padding comes after a span's samples: it changes none of them)
         blend = np.cos(phi)[..., None] * qa + np.sin(phi)[..., None] * e2
         # The angle between two unit quaternions as rotations, stable for small angles.
         return 4.0 * np.arctan2(np.linalg.norm(q - blend, axis=-1), np.linalg.norm(q + blend, axis=-1))
@@ -111,16 +137,50 @@ def simplify(curve: PoseCurve, tolerance: float, preferred: np.ndarray | None = 
         return np.arange(n)
     preferred = np.zeros(n, dtype=bool) if preferred is None else preferred
 
-    def cut(a: int, b: int) -> int | None:
-        dev = curve.deviation(a, b)
-        worst = int(np.argmax(dev))
-        if dev[worst] <= tolerance:
-            return None
-        liked = np.where(preferred[a + 1:b], dev, -1.0)
-        best = int(np.argmax(liked))
-        return a + 1 + (best if liked[best] > tolerance else worst)
+    def cut_group(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        dev, rows = curve.spans_deviation(a, b)
+        span = np.arange(len(a))
+        worst = np.argmax(dev, axis=1)
+        liked = np.where(preferred[rows] & np.isfinite(dev), dev, -1.0)
+        best = np.argmax(liked, axis=1)
+        k = a + 1 + np.where(liked[span, best] > tolerance, best, worst)
+        return np.where(dev[span, worst] <= tolerance, -1, k)
 
-    return prune(curve, divide(n, cut), tolerance, preferred)
+    def cuts(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        # Spans of like length together (padding at most doubles the work), in groups of bounded size.
+        out = np.empty(len(a), dtype=np.int64)
+        width = max(curve.quats.shape[1] * 4 + curve.columns.shape[1], 1)
+        length = b - a - 1
+        bucket = np.floor(np.log2(length)).astype(np.int64)
+        for level in np.unique(bucket):
+            group = np.flatnonzero(bucket == level)
+            per = max(1, _GROUP_VALUES // (width * int(length[group].max())))
+            for start in range(0, len(group), per):
+                g = group[start:start + per]
+                out[g] = cut_group(a[g], b[g])
+        return out
+
+    return prune(curve, divide_all(n, cuts), tolerance, preferred)
+
+
+def divide_all(n: int, cuts) -> np.ndarray:
+    """`divide` with the spans of each round cut together: `cuts(a, b)` (arrays of spans, each at least 2 samples
+    long) gives the sample to keep strictly inside each span, or -1. A span's cut depends on its ends alone, so the
+    samples kept are those `divide` keeps."""
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, n - 1]] = True
+    a, b = np.array([0]), np.array([n - 1])
+    while len(a):
+        wide = b - a >= 2
+        a, b = a[wide], b[wide]
+        if not len(a):
+            break
+        k = cuts(a, b)
+        cut = k >= 0
+        a, b, k = a[cut], b[cut], k[cut]
+        keep[k] = True
+        a, b = np.concatenate([a, k]), np.concatenate([k, b])
+    return np.flatnonzero(keep)
 
 
 def divide(n: int, cut) -> np.ndarray:

@@ -234,17 +234,16 @@ def find_loop(action: Action, mode: str, tolerance: float, loop_range: tuple[flo
     rep = getattr(action, "representation", None)
     size = _size(rep) if rep is not None else 1.0
     animated = {t.dof.bone for t in tracks}
+    ends = [t for t in tracks if len(t.times) >= 2 and abs(t.times[0] - start) <= POSE_TIME_TOLERANCE
+            and abs(t.times[-1] - end) <= POSE_TIME_TOLERANCE]
+    joined = _first_equals_last(ends, tolerance, size)
     spanning, closed = [], []
-    for track in tracks:
-        if len(track.times) < 2 or abs(track.times[0] - start) > POSE_TIME_TOLERANCE or \
-                abs(track.times[-1] - end) > POSE_TIME_TOLERANCE:
-            continue
+    for track, same in zip(ends, joined):
         travel = track.dof.channel == "location" and (
             track.dof.bone is None or rep is None or rep.skeleton.parent(track.dof.bone) not in animated)
-        joined = _first_equals_last(track, tolerance, size)
         if not travel:
-            spanning.append(joined)
-        if joined:
+            spanning.append(same)
+        if same:
             closed.append(track)
     declared = mode == "ON"
     if mode == "AUTO":
@@ -257,16 +256,27 @@ def find_loop(action: Action, mode: str, tolerance: float, loop_range: tuple[flo
     return Loop(start, end, reason or "Loop is On", declared)
 
 
-def _first_equals_last(track: Track, tolerance: float, size: float) -> bool:
-    a, b = track.values[:1], track.values[-1:]
-    channel = track.dof.channel
-    if track.dof.is_whole_rotation and channel != "rotation_euler":
-        qa = rot.quat_from_rotation_mode(a, track.dof.rotation_mode)
-        qb = rot.quat_from_rotation_mode(b, track.dof.rotation_mode)
-        return float(np.linalg.norm(rot.quat_log(rot.quat_mul(rot.quat_inverse(qa), qb)))) <= tolerance
-    limit = tolerance * size if channel == "location" else tolerance if channel in (
-        "rotation_euler", "scale", "rotation_quaternion") else 1e-6 * max(1.0, float(np.abs(a).max()))
-    return float(np.abs(a - b).max()) <= limit
+def _first_equals_last(tracks: list[Track], tolerance: float, size: float) -> list[bool]:
+    """Per track: are its first and last keys equal within the tolerance? Whole rotations compare by the angle
+    between them, all tracks of one rotation mode in one batch."""
+    out = [False] * len(tracks)
+    whole: dict[str, list[int]] = {}
+    for k, track in enumerate(tracks):
+        channel = track.dof.channel
+        if track.dof.is_whole_rotation and channel != "rotation_euler":
+            whole.setdefault(track.dof.rotation_mode, []).append(k)
+            continue
+        a, b = track.values[0], track.values[-1]
+        limit = tolerance * size if channel == "location" else tolerance if channel in (
+            "rotation_euler", "scale", "rotation_quaternion") else 1e-6 * max(1.0, float(np.abs(a).max()))
+        out[k] = float(np.abs(a - b).max()) <= limit
+    for mode, ks in whole.items():
+        qa = rot.quat_from_rotation_mode(np.stack([tracks[k].values[0] for k in ks]), mode)
+        qb = rot.quat_from_rotation_mode(np.stack([tracks[k].values[-1] for k in ks]), mode)
+        angle = np.linalg.norm(rot.quat_log(rot.quat_mul(rot.quat_inverse(qa), qb)), axis=-1)
+        for k, same in zip(ks, angle <= tolerance):
+            out[k] = bool(same)
+    return out
 
 
 @dataclass

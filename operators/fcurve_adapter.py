@@ -62,6 +62,7 @@ class Mapping:
     _tension_read: dict = field(default_factory=dict)
     _keys_read: dict = field(default_factory=dict)  # curve -> its key arrays, as `fingerprint` read them before a write
     _written: set = field(default_factory=set)  # curves written since (data_path, index)
+    _auto_handles: dict = field(default_factory=dict)  # curve -> are all its handles recomputed by update()?
     kept_hand_edits: object = None  # the `[hand edits]` copy keeping the original made (operators/originals.py)
 
     @property
@@ -477,8 +478,10 @@ def write(mapping: Mapping, *, force: bool = False) -> list[str]:
         # A resampled track's keys are not its curves' keys: it is written only when an edit changed it.
         if changed or (force and not track.resampled):
             for c, index in enumerate(track.dof.components):
-                _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, changed)
-                mapping._written.add((track.dof.data_path, index))
+                key = (track.dof.data_path, index)
+                fc = mapping.curves[key]
+                _write_curve(fc, track, c, changed, bool(changed) and _handles_recomputed(mapping, key, fc, track, c))
+                mapping._written.add(key)
             written.append(track.dof.data_path)
     _write_tension(mapping)
     return written
@@ -489,7 +492,7 @@ _FIELD_OF = {"co": ("times", "values"), "handle_left": ("handle_left",), "handle
              "handle_right_type": ("handle_right_type",)}
 
 
-def _write_curve(fc, track: Track, c: int, changed: set[str]) -> None:
+def _write_curve(fc, track: Track, c: int, changed: set[str], auto_handles: bool = False) -> None:
     """Write one component's keys: only the arrays that changed (all of them, verbatim, when nothing did and the
     write is forced), then `update()` if keys moved, then put back handles `update()` needlessly recomputed."""
     kp = fc.keyframe_points
@@ -511,9 +514,12 @@ def _write_curve(fc, track: Track, c: int, changed: set[str]) -> None:
         for name, values in extra.items():
             kp.foreach_set(name, values)
     new = {}
+    skip_handles = not verbatim and auto_handles
     for name, fields in _FIELD_OF.items():
         if name in track.unread or not (verbatim or resized or changed & set(fields)):
             continue
+        if skip_handles and name in ("handle_left", "handle_right"):
+            continue  # update() below computes them from the keys alone, whatever was written
         if name == "co":
             new[name] = np.stack([track.times, track.values[:, c]], axis=1).astype(np.float32)
         elif name in ("handle_left", "handle_right"):
@@ -526,6 +532,29 @@ def _write_curve(fc, track: Track, c: int, changed: set[str]) -> None:
     fc.update()
     if not resized and "co" in new:
         _restore_untouched_handles(kp, track, c, new)
+
+
+_RECOMPUTED_HANDLES = np.zeros(8, dtype=bool)
+_RECOMPUTED_HANDLES[[1, 2, 4]] = True  # AUTO, VECTOR, AUTO_CLAMPED (their foreach values)
+
+
+def _handles_recomputed(mapping: Mapping, key: tuple[str, int], fc, track: Track, c: int) -> bool:
+    """Are all of this curve's handles ones `update()` computes from the keys' co alone (auto, auto clamped or
+    vector on both sides)? Then writing them before `update()` changes no bit of the result. The handle types are
+    read once per mapping when the read left them out (writes keep them: new keys take their source key's types)."""
+    if "handle_left_type" not in track.unread and "handle_right_type" not in track.unread:
+        return bool(_RECOMPUTED_HANDLES[np.clip(track.handle_left_type[:, c], 0, 7)].all()
+                    and _RECOMPUTED_HANDLES[np.clip(track.handle_right_type[:, c], 0, 7)].all())
+    known = mapping._auto_handles.get(key)
+    if known is None:
+        kp = fc.keyframe_points
+        buf = np.empty(len(kp), dtype=np.int32)
+        known = True
+        for name in ("handle_left_type", "handle_right_type"):
+            kp.foreach_get(name, buf)
+            known = known and bool(_RECOMPUTED_HANDLES[np.clip(buf, 0, 7)].all())
+        mapping._auto_handles[key] = known
+    return known
 
 
 def _restore_untouched_handles(kp, track: Track, c: int, new: dict) -> None:
@@ -541,7 +570,7 @@ def _restore_untouched_handles(kp, track: Track, c: int, new: dict) -> None:
         return
     for name, original in (("handle_left", o_hl), ("handle_right", o_hr)):
         old = original[:, c].astype(np.float32)
-        wrote = new.get(name, old)
+        wrote = new[name] if name in new else getattr(track, name)[:, c].astype(np.float32)
         keep = steady & np.all(wrote == old, axis=1)
         if not keep.any():
             continue
@@ -557,8 +586,10 @@ def write_track(mapping: Mapping, track: Track, fields: set[str]) -> None:
     the arrays an edit changed. A live edit names also the arrays its previous update wrote, so they go back to
     what the track holds now (see operators/live.py)."""
     for c, index in enumerate(track.dof.components):
-        _write_curve(mapping.curves[(track.dof.data_path, index)], track, c, set(fields))
-        mapping._written.add((track.dof.data_path, index))
+        key = (track.dof.data_path, index)
+        fc = mapping.curves[key]
+        _write_curve(fc, track, c, set(fields), bool(fields) and _handles_recomputed(mapping, key, fc, track, c))
+        mapping._written.add(key)
 
 
 _SELECT = ("select_control_point", "select_left_handle", "select_right_handle")

@@ -94,3 +94,38 @@ def test_find_key_poses_on_sparse_keys_honours_the_tolerance(ext, scene, blender
         counts.append(len(action.poses))
     assert counts == sorted(counts) and counts[0] < counts[-1], counts
     assert counts[-1] == len(frames) - 1, "at 0.1 degrees every key of this sway is a pose"
+
+
+def test_spans_cut_together_keep_the_samples_one_at_a_time_would():
+    """`simplify` cuts every span of a round in one batch; a span's cut depends on its ends alone, so the poses are
+    exactly those of cutting one span at a time (the reference below), deviations included, on random paths."""
+    from aesthetic_edits import keyposes
+    from aesthetic_edits import rotations as rot
+
+    rng = np.random.default_rng(3)
+    for trial in range(6):
+        n, joints = int(rng.integers(20, 160)), int(rng.integers(1, 9))
+        steps = rng.normal(scale=0.05 + 0.1 * trial, size=(n, joints, 3)).cumsum(axis=0)
+        curve = keyposes.PoseCurve([], np.cumsum(rng.uniform(0.5, 2.0, n)))
+        curve.quats = rot.quat_make_continuous(rot.quat_exp(steps))
+        curve.columns = rng.normal(size=(n, 2)).cumsum(axis=0) * 0.01 * trial
+        preferred = rng.random(n) < 0.3
+        tolerance = np.radians([1.0, 4.0, 10.0][trial % 3])
+
+        def cut(a, b):  # the one-span rule, as simplify states it
+            dev = curve.deviation(a, b)
+            worst = int(np.argmax(dev))
+            if dev[worst] <= tolerance:
+                return None
+            liked = np.where(preferred[a + 1:b], dev, -1.0)
+            best = int(np.argmax(liked))
+            return a + 1 + (best if liked[best] > tolerance else worst)
+
+        one_by_one = keyposes.prune(curve, keyposes.divide(n, cut), tolerance, preferred)
+        batched = keyposes.simplify(curve, tolerance, preferred)
+        assert len(batched) > 2 or trial == 0
+        np.testing.assert_array_equal(batched, one_by_one)
+        dev, _ = curve.spans_deviation(np.array([0, 3]), np.array([n - 1, 9]))
+        np.testing.assert_array_equal(dev[0], curve.deviation(0, n - 1))
+        np.testing.assert_array_equal(dev[1, :5], curve.deviation(3, 9))
+        assert np.all(np.isneginf(dev[1, 5:]))

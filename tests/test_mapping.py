@@ -209,3 +209,40 @@ def test_components_keyed_on_different_frames_map_to_one_joint(ext, bu):
     np.testing.assert_array_equal(track.times, frames)
     expect = np.array([[fc.evaluate(f) for fc in fcs] for f in frames])
     np.testing.assert_allclose(track.values, expect, atol=1e-6)
+
+
+@pytest.mark.parametrize("types", [(4, 4), (1, 2), (2, 4), (0, 4), (3, 1)], ids=["clamped", "auto+vector",
+                                                                             "vector+clamped", "free", "aligned"])
+def test_edited_write_is_what_writing_every_handle_gives(ext, bu, types):
+    """A write skips handles that `update()` recomputes from the keys alone (auto, auto clamped, vector); the
+    result is the same, to the bit, as writing co and both handles and then `update()`; free or aligned handles
+    are written."""
+    fa = ext.operators.fcurve_adapter
+    rng = np.random.default_rng(7)
+    obj = bu.make_rig()
+    bu.new_action(obj)
+    frames = np.arange(1.0, 31.0)
+    n = len(frames)
+    left = np.where(np.arange(n) % 2 == 0, types[0], types[1])
+    right = np.where(np.arange(n) % 3 == 0, types[1], types[0])
+    bu.key_bone(obj, "spine", frames, rng.normal(size=(n, 3)))
+    for fc in bu.channelbag(obj).fcurves:
+        fc.keyframe_points.foreach_set("handle_left_type", left.astype(np.int32))
+        fc.keyframe_points.foreach_set("handle_right_type", right.astype(np.int32))
+        fc.update()
+    mapping = fa.read(obj)
+    track = mapping.representation.tracks[0]
+    track.values = track.values * 1.3
+    track.handle_left[:, :, 1] = track.handle_left[:, :, 1] * 1.3 + 0.25  # as an edit moves them (FREE keeps them)
+    track.handle_right[:, :, 1] = track.handle_right[:, :, 1] * 1.3 - 0.25
+    fa.write(mapping)
+    got = bu.snapshot(obj.animation_data.action)
+    for c, fc in enumerate(bu.channelbag(obj).fcurves):  # the long way: every array, then update()
+        kp = fc.keyframe_points
+        kp.foreach_set("co", np.stack([track.times, track.values[:, c]], axis=1).astype(np.float32).ravel())
+        kp.foreach_set("handle_left", track.handle_left[:, c].astype(np.float32).ravel())
+        kp.foreach_set("handle_right", track.handle_right[:, c].astype(np.float32).ravel())
+        fc.update()
+    assert bu.differences(bu.snapshot(obj.animation_data.action), got) == []
+    skipped = all(t in (1, 2, 4) for t in types)
+    assert mapping._auto_handles and all(v == skipped for v in mapping._auto_handles.values())
