@@ -471,20 +471,80 @@ def write(mapping: Mapping, *, force: bool = False) -> list[str]:
     """Write back the tracks whose keys changed (all tracks with force). Returns the data paths written.
 
     Raises ValueError, before writing anything, if a changed track holds keys Blender cannot store."""
-    check_writable([t for t in mapping.representation.tracks if t.keys_changed()])
+    tracks = mapping.representation.tracks
+    changes = [track.changed_fields() for track in tracks]
+    check_writable([t for t, changed in zip(tracks, changes) if changed])
     written = []
-    for track in mapping.representation.tracks:
-        changed = track.changed_fields()
+    for track, changed in zip(tracks, changes):
         # A resampled track's keys are not its curves' keys: it is written only when an edit changed it.
         if changed or (force and not track.resampled):
-            for c, index in enumerate(track.dof.components):
-                key = (track.dof.data_path, index)
-                fc = mapping.curves[key]
-                _write_curve(fc, track, c, changed, bool(changed) and _handles_recomputed(mapping, key, fc, track, c))
-                mapping._written.add(key)
+            _write_components(mapping, track, changed)
             written.append(track.dof.data_path)
     _write_tension(mapping)
     return written
+
+
+def _write_components(mapping: Mapping, track: Track, changed: set[str]) -> None:
+    """Write a track's curves (`_write_curve` for each), the key arrays of all its components made at once."""
+    path = track.dof.data_path
+    keys = [(path, index) for index in track.dof.components]
+    fcs = [mapping.curves[key] for key in keys]
+    mapping._written.update(keys)
+    n = len(track.times)
+    if not changed or track.resampled or any(len(fc.keyframe_points) != n for fc in fcs):
+        for c, (key, fc) in enumerate(zip(keys, fcs)):
+            _write_curve(fc, track, c, changed, bool(changed) and _handles_recomputed(mapping, key, fc, track, c))
+        return
+    auto = [_handles_recomputed(mapping, key, fc, track, c) for c, (key, fc) in enumerate(zip(keys, fcs))]
+    new: dict[str, np.ndarray] = {}  # name -> (components, n, ...) arrays, each component's rows contiguous
+    for name, fields in _FIELD_OF.items():
+        if name in track.unread or not changed.intersection(fields):
+            continue
+        if name == "co":
+            co = np.empty((len(fcs), n, 2), dtype=np.float32)
+            co[:, :, 0] = track.times
+            co[:, :, 1] = track.values.T
+            new[name] = co
+        elif name in ("handle_left", "handle_right"):
+            if all(auto):
+                continue  # update() below computes them from the keys alone, whatever was written
+            new[name] = np.ascontiguousarray(getattr(track, name).transpose(1, 0, 2), dtype=np.float32)
+        else:
+            new[name] = np.ascontiguousarray(getattr(track, name).T, dtype=np.int32)
+    for c, fc in enumerate(fcs):
+        kp = fc.keyframe_points
+        for name, arrays in new.items():
+            if not (auto[c] and name in ("handle_left", "handle_right")):
+                kp.foreach_set(name, arrays[c].ravel())
+        fc.update()
+    if "co" in new:
+        _restore_untouched_handles_of(fcs, track, new, auto)
+
+
+def _restore_untouched_handles_of(fcs: list, track: Track, new: dict, auto: list[bool]) -> None:
+    """`_restore_untouched_handles` for all of a track's components at once."""
+    o_times, o_values, o_hl, o_hr = track._original[:4]
+    old_co = np.empty(new["co"].shape, dtype=np.float32)
+    old_co[:, :, 0] = o_times
+    old_co[:, :, 1] = o_values.T
+    same = np.all(new["co"] == old_co, axis=2)
+    steady = same.copy()
+    steady[:, 1:] &= same[:, :-1]
+    steady[:, :-1] &= same[:, 1:]
+    if not steady.any():
+        return
+    for name, original in (("handle_left", o_hl), ("handle_right", o_hr)):
+        old = np.ascontiguousarray(original.transpose(1, 0, 2), dtype=np.float32)
+        wrote = new[name] if name in new else np.ascontiguousarray(getattr(track, name).transpose(1, 0, 2),
+                                                                   dtype=np.float32)
+        keep = steady & np.all(wrote == old, axis=2)
+        for c in np.flatnonzero(keep.any(axis=1)):
+            kp = fcs[c].keyframe_points
+            now = np.empty(2 * len(keep[c]), dtype=np.float32)
+            kp.foreach_get(name, now)
+            now = now.reshape(-1, 2)
+            now[keep[c]] = old[c][keep[c]]
+            kp.foreach_set(name, now.ravel())
 
 
 _FIELD_OF = {"co": ("times", "values"), "handle_left": ("handle_left",), "handle_right": ("handle_right",),
@@ -585,11 +645,7 @@ def write_track(mapping: Mapping, track: Track, fields: set[str]) -> None:
     """Write one track's curves: the named key arrays (`Track._FIELDS` names) from the track, as `write` does for
     the arrays an edit changed. A live edit names also the arrays its previous update wrote, so they go back to
     what the track holds now (see operators/live.py)."""
-    for c, index in enumerate(track.dof.components):
-        key = (track.dof.data_path, index)
-        fc = mapping.curves[key]
-        _write_curve(fc, track, c, set(fields), bool(fields) and _handles_recomputed(mapping, key, fc, track, c))
-        mapping._written.add(key)
+    _write_components(mapping, track, set(fields))
 
 
 _SELECT = ("select_control_point", "select_left_handle", "select_right_handle")
