@@ -51,15 +51,23 @@ _known: dict[int, tuple] = {}  # id -> (weak reference, digest) of read-only arr
 
 def _array_digest(a: np.ndarray) -> bytes:
     h = hashlib.blake2b(digest_size=20)
-    h.update(f"a{a.dtype.str}{a.shape}".encode())
-    h.update(np.ascontiguousarray(a).view(np.uint8).data)
+    _feed_array(h, a)
     return h.digest()
 
 
+def _feed_array(h, a: np.ndarray) -> None:
+    h.update(f"a{a.dtype.str}{a.shape}".encode())
+    h.update(a.data if a.flags.c_contiguous else np.ascontiguousarray(a).data)
+
+
+_PLAIN = frozenset((bool, int, float, str, bytes, type(None)))
+
+
 def _feed(h, part) -> None:
-    if isinstance(part, np.ndarray):
+    kind = type(part)
+    if kind is np.ndarray:
         if part.flags.writeable or part.base is not None:
-            h.update(_array_digest(part))
+            _feed_array(h, part)
             return
         # A read-only array owning its data (the keys as read) cannot change: its digest is found once.
         known = _known.get(id(part))
@@ -67,15 +75,22 @@ def _feed(h, part) -> None:
             if len(_known) > 100_000:
                 _known.clear()
             known = _known[id(part)] = (weakref.ref(part), _array_digest(part))
+        h.update(b"k")
         h.update(known[1])
-    elif isinstance(part, (tuple, list)):
+    elif kind is tuple or kind is list:
         h.update(f"t{len(part)}".encode())
         for item in part:
             _feed(h, item)
-    elif part is None or isinstance(part, (bool, int, float, str, bytes, np.generic)):
-        h.update(f"{type(part).__name__}:{part!r};".encode())
+    elif kind in _PLAIN or isinstance(part, np.generic):
+        h.update(f"{kind.__name__}:{part!r};".encode())
+    elif isinstance(part, np.ndarray):  # a subclass
+        _feed(h, np.asarray(part))
+    elif isinstance(part, (tuple, list)):
+        _feed(h, tuple(part))
+    elif isinstance(part, (bool, int, float, str, bytes)):
+        h.update(f"{kind.__name__}:{part!r};".encode())
     else:
-        raise TypeError(f"memo keys are arrays and plain values, not {type(part).__name__}")
+        raise TypeError(f"memo keys are arrays and plain values, not {kind.__name__}")
 
 
 def digest(*parts) -> bytes:

@@ -110,12 +110,20 @@ class Track:
 
     def changed_fields(self) -> set[str]:
         """Which key arrays differ from what was read (empty: nothing to write back)."""
-        return {name for name, b in zip(self._FIELDS, self._original)
-                if getattr(self, name).shape != b.shape or not np.array_equal(getattr(self, name), b)}
+        out = set()
+        for name, b in zip(self._FIELDS, self._original):
+            a = getattr(self, name)
+            if a is not b and (a.shape != b.shape or not (a == b).all()):
+                out.add(name)
+        return out
 
     def keys_changed(self) -> bool:
         """True when the keys differ from what was read, so the curves must be written back."""
-        return bool(self.changed_fields())
+        for name, b in zip(self._FIELDS, self._original):
+            a = getattr(self, name)
+            if a is not b and (a.shape != b.shape or not (a == b).all()):
+                return True
+        return False
 
     def original(self) -> "Track":
         """A copy of the track as it was read (before any edit)."""

@@ -185,3 +185,63 @@ def test_amplitude_on_dense_motion_does_not_amplify_capture_noise(ext, scene, bl
     assert np.ptp(after[inner]) == pytest.approx(factor * np.ptp(before[inner]), rel=0.05)
     energy = measure.high_frequency_energy(after) / measure.high_frequency_energy(before)
     assert energy < min(factor, 1.0) ** 2 * 1.2, f"high-frequency energy x{energy:.2f}"
+
+
+@pytest.mark.parametrize("take", ["bandai_walk_normal_002.bvh", "bandai_bye_normal_001.bvh"])
+def test_amplitude_scales_all_quaternion_tracks_together_exactly_as_one_by_one(ext, scene, blender, monkeypatch,
+                                                                               take):
+    """Amplitude applies its factors to every quaternion track in one batch (`_scale_batch`): the keys come out bit
+    for bit as the one-track-at-a-time `_scaled` gives them, on a real take (a loop, dense keys, contacts on) with a
+    joint flipped from q to -q half way (the hemisphere runs) and on keyed poses."""
+    import blendutil as bu
+
+    scale = ext.aesthetic_edits.edits._scale
+    batched = scale.scaled_quaternion_tracks
+    calls = []
+
+    def counted(items, plan_layout=None):
+        calls.append(len(items))
+        return batched(items, plan_layout)
+
+    def one_by_one(items, plan_layout=None):
+        calls.append(-len(items))
+        return [scale._scaled(track, plan, factors, None) for track, plan, factors in items]
+
+    obj = rigs.import_bvh(take)
+    action = obj.animation_data.action
+    for fc in bu.channelbag(obj).fcurves:  # a capture's sign flip on one joint, half way through
+        if fc.data_path.endswith('"LowerArm_L"].rotation_quaternion') or fc.data_path.endswith(
+                '"LeftForeArm"].rotation_quaternion'):
+            co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+            fc.keyframe_points.foreach_get("co", co)
+            co[1::2][len(co) // 4:] *= -1
+            fc.keyframe_points.foreach_set("co", co)
+            fc.update()
+    keyed = bu.make_rig("Keyed")
+    bu.new_action(keyed, "Keyed")
+    frames = np.array([1.0, 12.0, 30.0, 41.0, 60.0])
+    rng = np.random.default_rng(5)
+    for bone in ("upper_arm.L", "forearm.L", "spine", "neck"):
+        bu.key_bone(keyed, bone, frames, rot_keys(rng, len(frames)))
+    for obj_, props in ((obj, dict(factor=1.4, contacts=True)), (obj, dict(factor=0.6)), (keyed, dict(factor=1.7))):
+        source = obj_.animation_data.action
+        results = []
+        for fn in (counted, one_by_one):
+            monkeypatch.setattr(scale, "scaled_quaternion_tracks", fn)
+            copy = source.copy()
+            obj_.animation_data.action = copy
+            obj_.animation_data.action_slot = copy.slots[0]
+            call(blender, "amplitude", obj_, **props)
+            results.append(bu.snapshot(copy))
+            obj_.animation_data.action = source
+            obj_.animation_data.action_slot = source.slots[0]
+        assert bu.differences(results[0], results[1], ignore_props=True) == []
+        assert bu.differences(results[0], bu.snapshot(source), ignore_props=True) != []  # the edit did something
+    assert action is obj.animation_data.action
+    assert any(n > 1 for n in calls) and any(n < -1 for n in calls)
+
+
+def rot_keys(rng, n: int) -> np.ndarray:
+    from aesthetic_edits import rotations as rot
+
+    return rot.quat_exp(rng.normal(scale=0.5, size=(n, 3)))

@@ -22,6 +22,7 @@ from .. import memo
 from .. import rotations as rot
 from ..tracks import Track
 from ._common import as_quaternions, rotations_into, runs, segment_of_keys
+from ._scale_batch import key_factors, layout, scaled_quaternion_tracks
 
 
 def hermite(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -262,7 +263,26 @@ def scale_many(jobs: list[ScaleJob]) -> list[bool]:
             todo.append(job)
     for job, plan in zip(todo, _plans(todo)):
         plans[id(job)] = memo.put(keys[id(job)], plan) if keys else plan
-    return [_scaled(j.track, plans[id(j)], j.pose_factor, j.rotate) if id(j) in plans else False for j in jobs]
+    out = [False] * len(jobs)
+    # Quaternion tracks all at once (see _scale_batch); the others one by one.
+    batch = [k for k, j in enumerate(jobs) if id(j) in plans and j.sphere and j.rotate is None
+             and j.track.dof.channel == "rotation_quaternion"]
+    if len(batch) < 2:
+        batch = []
+    if batch:
+        pairs = [(jobs[k].track, plans[id(jobs[k])]) for k in batch]
+        if keys:  # the tracks' keys laid end to end, kept with the plans
+            plan_layout = memo.cached("scale layout", lambda: layout(pairs), *[keys[id(jobs[k])] for k in batch])
+        else:
+            plan_layout = layout(pairs)
+        items = [(track, plan, jobs[k].pose_factor) for k, (track, plan) in zip(batch, pairs)]
+        for k, changed in zip(batch, scaled_quaternion_tracks(items, plan_layout)):
+            out[k] = changed
+    together = set(batch)
+    for k, j in enumerate(jobs):
+        if id(j) in plans and k not in together:
+            out[k] = _scaled(j.track, plans[id(j)], j.pose_factor, j.rotate)
+    return out
 
 
 def _plans(jobs: list[ScaleJob]) -> list[SimpleNamespace]:
@@ -353,17 +373,7 @@ def _scaled(track: Track, plan: SimpleNamespace, pose_factor: np.ndarray, rotate
     p, times, old = track.pose_keys, track.times, track.values
     idx, sphere = plan.idx, plan.sphere
     values = plan.values if sphere else old
-    pose_factor = np.asarray(pose_factor, dtype=np.float64).copy()
-    if plan.seam_ends is not None:
-        ends_at, first_on, last_on = plan.seam_ends
-        ends = ([pose_factor[0]] if first_on else []) + ([pose_factor[-1]] if last_on else [])
-        pose_factor[ends_at] = float(np.mean(ends)) if ends else 1.0
-    pose_factor[plan.fixed] = 1.0
-    cf = pose_factor[plan.pose_in]
-    if plan.wrap_k:
-        k = plan.wrap_k
-        cf = np.concatenate([cf[-1 - k:-1], cf, cf[1:k + 1]])
-    a = np.interp(times[idx], plan.fx, cf)
+    a = key_factors(track, plan, pose_factor)
     new = values.copy()
     scaled = a[:, None] * plan.detail
     if plan.flicker is not None and np.any(a > 1.0):
