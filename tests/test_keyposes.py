@@ -129,3 +129,32 @@ def test_spans_cut_together_keep_the_samples_one_at_a_time_would():
         np.testing.assert_array_equal(dev[0], curve.deviation(0, n - 1))
         np.testing.assert_array_equal(dev[1, :5], curve.deviation(3, 9))
         assert np.all(np.isneginf(dev[1, 5:]))
+
+
+def test_turning_points_of_many_joints_together_are_each_joints_own():
+    """`turning_points_many` cuts the spans of every joint together; each joint's turning points are exactly the ones
+    `turning_points` finds for it alone: swings, spins (split half way), still joints, locations, short and long
+    paths, other thresholds."""
+    from aesthetic_edits import keyposes, turning
+    from aesthetic_edits import rotations as rot
+
+    rng = np.random.default_rng(11)
+    paths = []
+    for k in range(14):
+        n = [3, 40, 200, 250, 700, 1300][k % 6]
+        t = np.arange(n) / 24.0
+        if k % 4 == 3:  # a location (not on the sphere)
+            paths.append((np.cumsum(rng.normal(scale=0.02, size=(n, 3)), axis=0), False, 0.0))
+            continue
+        swing = 1.2 * np.sin(2 * np.pi * (0.4 + 0.3 * k) * t)[:, None] * np.array([0.0, 0.6, 0.8])
+        spin = (np.pi * 1.5 * t / t[-1])[:, None] * np.array([1.0, 0.0, 0.0]) if k % 5 == 1 else 0.0
+        noise = np.cumsum(rng.normal(scale=0.003, size=(n, 3)), axis=0) * (k % 3)
+        q = rot.quat_make_continuous(rot.quat_normalize(rot.quat_exp(0.5 * (swing + spin + noise))))
+        paths.append((q, True, np.radians(1.0)))
+    paths.append((np.zeros((50, 4)) + np.array([1.0, 0.0, 0.0, 0.0]), True, np.radians(1.0)))  # a still joint
+    for fraction, cap in ((keyposes.TURN_FRACTION, keyposes.TURN_CAP), (0.3, np.radians(15.0))):
+        together = turning.turning_points_many(paths, fraction=fraction, cap=cap)
+        for (path, sphere, floor), found in zip(paths, together):
+            alone = keyposes.turning_points(path, sphere, floor=floor, fraction=fraction, cap=cap)
+            np.testing.assert_array_equal(found, alone)
+        assert sum(len(f) > 2 for f in together) >= 5  # the paths do turn

@@ -23,6 +23,7 @@ from ..hierarchy import Target
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script
 from ..tracks import Track
+from ..turning import turning_points_many
 from ._common import as_quaternions, clamp_to_limits, first_key_moves, runs, targeted
 from ._scale import ScaleJob, run_endpoints, scale_many
 
@@ -160,20 +161,22 @@ TURN_FLOOR = np.radians(1.0)  # radians: a rotation turns back only where it com
 
 def joint_turn_averages_many(items: list[tuple[Track, bool]]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per (track, sphere) item, (key indices, references): a dense track's own turning points
-    (`keyposes.turning_points`, joint by joint) and the paper's inter-pose averages at them (all together), as if
+    (`keyposes.turning_points`, all joints together: `turning_points_many`) and the paper's inter-pose averages at them (all together), as if
     they were the joint's key poses.
 
     Found over the whole body, the key poses of dense motion fall mid-swing for limbs that move in antiphase (the
     arms and legs of a walk, a waving hand against the body's rhythm): averages there follow the swing itself and
     the range barely grows. At the joint's own turning points the averages are the centre of its swing."""
-    views = []
-    for track, sphere in items:
+    paths = []
+    for track, _ in items:
         rotation = track.dof.is_rotation and track.dof.is_whole_rotation
         if rotation:
             path = rot.quat_make_continuous(rot.quat_normalize(as_quaternions(track)))
         else:
             path = np.asarray(track.values, dtype=np.float64)
-        turns = keyposes.turning_points(path, rotation, floor=TURN_FLOOR if rotation else 0.0)
+        paths.append((path, rotation, TURN_FLOOR if rotation else 0.0))
+    views = []
+    for (track, sphere), turns in zip(items, turning_points_many(paths)):  # every joint's together
         views.append((SimpleNamespace(pose_keys=turns, segment_pose=np.zeros(len(turns) - 1, dtype=np.int64),
                                       seam=track.seam, values=track.values, dof=track.dof, times=track.times),
                       np.ones(len(turns) - 1, dtype=bool), sphere))
