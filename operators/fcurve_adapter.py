@@ -63,6 +63,7 @@ class Mapping:
     _keys_read: dict = field(default_factory=dict)  # curve -> its key arrays, as `fingerprint` read them before a write
     _written: set = field(default_factory=set)  # curves written since (data_path, index)
     _auto_handles: dict = field(default_factory=dict)  # curve -> are all its handles recomputed by update()?
+    _as_read: dict = field(default_factory=dict)  # data path -> a track's keys as read, in float32, per component
     kept_hand_edits: object = None  # the `[hand edits]` copy keeping the original made (operators/originals.py)
 
     @property
@@ -518,23 +519,35 @@ def _write_components(mapping: Mapping, track: Track, changed: set[str]) -> None
                 kp.foreach_set(name, arrays[c].ravel())
         fc.update()
     if "co" in new:
-        _restore_untouched_handles_of(fcs, track, new, auto)
+        _restore_untouched_handles_of(fcs, track, new, _as_read(mapping, track))
 
 
-def _restore_untouched_handles_of(fcs: list, track: Track, new: dict, auto: list[bool]) -> None:
-    """`_restore_untouched_handles` for all of a track's components at once."""
+def _as_read(mapping: Mapping, track: Track) -> dict[str, np.ndarray]:
+    """The track's co and handles as read (its `_original`), as Blender stores them: (components, n, 2) float32,
+    made once per mapping (a live edit writes the same tracks again and again)."""
+    kept = mapping._as_read.get(track.dof.data_path)
+    if kept is not None and kept[0] is track._original:
+        return kept[1]
     o_times, o_values, o_hl, o_hr = track._original[:4]
-    old_co = np.empty(new["co"].shape, dtype=np.float32)
-    old_co[:, :, 0] = o_times
-    old_co[:, :, 1] = o_values.T
-    same = np.all(new["co"] == old_co, axis=2)
+    co = np.empty((o_values.shape[1], len(o_times), 2), dtype=np.float32)
+    co[:, :, 0] = o_times
+    co[:, :, 1] = o_values.T
+    arrays = {"co": co, "handle_left": np.ascontiguousarray(o_hl.transpose(1, 0, 2), dtype=np.float32),
+              "handle_right": np.ascontiguousarray(o_hr.transpose(1, 0, 2), dtype=np.float32)}
+    mapping._as_read[track.dof.data_path] = (track._original, arrays)
+    return arrays
+
+
+def _restore_untouched_handles_of(fcs: list, track: Track, new: dict, as_read: dict) -> None:
+    """`_restore_untouched_handles` for all of a track's components at once."""
+    same = np.all(new["co"] == as_read["co"], axis=2)
     steady = same.copy()
     steady[:, 1:] &= same[:, :-1]
     steady[:, :-1] &= same[:, 1:]
     if not steady.any():
         return
-    for name, original in (("handle_left", o_hl), ("handle_right", o_hr)):
-        old = np.ascontiguousarray(original.transpose(1, 0, 2), dtype=np.float32)
+    for name in ("handle_left", "handle_right"):
+        old = as_read[name]
         wrote = new[name] if name in new else np.ascontiguousarray(getattr(track, name).transpose(1, 0, 2),
                                                                    dtype=np.float32)
         keep = steady & np.all(wrote == old, axis=2)

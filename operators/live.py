@@ -304,6 +304,18 @@ class LiveEdit:
             if k in curves:
                 self._co[k] = _co(curves[k])
 
+    def _note_written(self, track) -> None:
+        """Remember the co just written from a track: what the track holds, as Blender stores it (update() keeps
+        keys in place when their times increase; otherwise they are read back)."""
+        if len(track.times) > 1 and not np.all(np.diff(track.times.astype(np.float32)) > 0):
+            self._note_keys([(track.dof.data_path, index) for index in track.dof.components])
+            return
+        co = np.empty((len(track.times), 2), dtype=np.float32)
+        co[:, 0] = track.times
+        for c, index in enumerate(track.dof.components):
+            co[:, 1] = track.values[:, c]
+            self._co[(track.dof.data_path, index)] = co.ravel().copy()
+
     def _hand_changed(self) -> list:
         """The curves whose keys differ from how this session last left them (moved or re-valued by hand)."""
         if self._mapping is None or not self._co:
@@ -399,7 +411,7 @@ class LiveEdit:
             self._save(track)
             fa.write_track(mapping, track, fields | wrote)
             self._dirty[path] = (fields | wrote, resized)
-            self._note_keys([(path, index) for index in track.dof.components])
+            self._note_written(track)
         fa.write_tension(mapping)
         self.obj.update_tag(refresh={'OBJECT'})
 
