@@ -62,6 +62,11 @@ class PoseCurve:
         self.quats = np.stack(quats, axis=1) if quats else np.zeros((n, 0, 4))
         self.columns = np.stack(columns, axis=1) if columns else np.zeros((n, 0))
 
+    @property
+    def width(self) -> int:
+        """Values per sample (four per joint, one per other channel)."""
+        return self.quats.shape[1] * 4 + self.columns.shape[1]
+
     def deviation(self, a: int, b: int) -> np.ndarray:
         """(b - a - 1,) for each sample strictly between a and b: the largest deviation of any joint (radians) or
         weighted channel from the blend between samples a and b."""
@@ -105,24 +110,42 @@ class PoseCurve:
 
     def _rotation_deviations(self, a: np.ndarray, q: np.ndarray, inside: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(spans, m, joints): `_rotation_deviation` of each span a..b, its samples' rotations q (spans, m, joints,
-        4); samples outside the span (`inside` false, only after its own) are padding."""
+        4); samples outside the span (`inside` false, only after its own) are padding. Sums over the four
+        components are written out in numpy's own order (the same bits as `np.sum` over that axis, much faster)."""
         qa, qb = self.quats[a], self.quats[b]  # (S, J, 4)
-        qb = np.where(np.sum(qa * qb, axis=-1, keepdims=True) < 0, -qb, qb)  # the short way round
-        cos_arc = np.sum(qa * qb, axis=-1, keepdims=True)
+        qb = np.where(_dot4(qa, qb)[..., None] < 0, -qb, qb)  # the short way round
+        cos_arc = _dot4(qa, qb)[..., None]
         ortho = qb - cos_arc * qa
-        norm = np.linalg.norm(ortho, axis=-1, keepdims=True)
+        norm = np.sqrt(_dot4(ortho, ortho))[..., None]
         e2 = np.where(norm > 1e-12, ortho / np.where(norm > 1e-12, norm, 1.0), 0.0)  # (S, J, 4), in the arc's plane
         arc = np.arctan2(norm[..., 0], cos_arc[..., 0])[:, None]  # half the rotation angle from a to b: (S, 1, J)
         qa, e2 = qa[:, None], e2[:, None]
-        x, y = np.sum(q * qa, axis=-1), np.sum(q * e2, axis=-1)
+        q = [np.ascontiguousarray(q[..., c]) for c in range(4)]  # (S, m, J) each
+        x, y = _dot4(q, qa), _dot4(q, e2)
         facing = np.cos(0.5 * arc) * x + np.sin(0.5 * arc) * y < 0  # q and -q are one rotation: face the arc
         x, y = np.where(facing, -x, x), np.where(facing, -y, y)
-        q = np.where(facing[..., None], -q, q)
         phi = np.where(inside[..., None], np.clip(np.arctan2(y, x), 0.0, arc), -np.inf)
         phi = np.maximum.accumulate(phi, axis=1)  # (padding comes after a span's samples: it changes none of them)
-        blend = np.cos(phi)[..., None] * qa + np.sin(phi)[..., None] * e2
-        # The angle between two unit quaternions as rotations, stable for small angles.
-        return 4.0 * np.arctan2(np.linalg.norm(q - blend, axis=-1), np.linalg.norm(q + blend, axis=-1))
+        cos_phi, sin_phi = np.cos(phi), np.sin(phi)
+        # The angle between q and the blend (cos phi qa + sin phi e2) as rotations, stable for small angles; q faces
+        # the arc (for -q, q - blend and q + blend trade places, to the bit).
+        minus, plus = None, None
+        for c in range(4):
+            blend = cos_phi * qa[..., c] + sin_phi * e2[..., c]
+            d, t = q[c] - blend, q[c] + blend
+            minus, plus = (d * d, t * t) if c == 0 else (minus + d * d, plus + t * t)
+        minus, plus = np.sqrt(minus), np.sqrt(plus)
+        return 4.0 * np.arctan2(np.where(facing, plus, minus), np.where(facing, minus, plus))
+
+
+def _dot4(a, b) -> np.ndarray:
+    """The sum over the last axis of four of a * b (a may be a list of its four components), added as np.sum adds
+    four values: ((a0 b0 + a1 b1) + a2 b2) + a3 b3."""
+    out = None
+    for c in range(4):
+        term = a[c] * b[..., c] if isinstance(a, list) else a[..., c] * b[..., c]
+        out = term if out is None else out + term
+    return out
 
 
 def simplify(curve: PoseCurve, tolerance: float, preferred: np.ndarray | None = None) -> np.ndarray:
@@ -147,17 +170,9 @@ def simplify(curve: PoseCurve, tolerance: float, preferred: np.ndarray | None = 
         return np.where(dev[span, worst] <= tolerance, -1, k)
 
     def cuts(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        # Spans of like length together (padding at most doubles the work), in groups of bounded size.
         out = np.empty(len(a), dtype=np.int64)
-        width = max(curve.quats.shape[1] * 4 + curve.columns.shape[1], 1)
-        length = b - a - 1
-        bucket = np.floor(np.log2(length)).astype(np.int64)
-        for level in np.unique(bucket):
-            group = np.flatnonzero(bucket == level)
-            per = max(1, _GROUP_VALUES // (width * int(length[group].max())))
-            for start in range(0, len(group), per):
-                g = group[start:start + per]
-                out[g] = cut_group(a[g], b[g])
+        for g in span_groups(b - a - 1, curve.width):
+            out[g] = cut_group(a[g], b[g])
         return out
 
     return prune(curve, divide_all(n, cuts), tolerance, preferred)
@@ -203,17 +218,53 @@ def divide(n: int, cut) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
+def span_groups(length: np.ndarray, width: int, limit: int = _GROUP_VALUES, slack: int = 16):
+    """Index arrays of spans to lay out together, padded to the longest: spans sorted by length and grouped so the
+    padding adds at most a fifth to the work (plus `slack` samples a group), each group holding at most about
+    `limit` samples x values (or one span)."""
+    order = np.argsort(length, kind="stable")
+    sizes = np.maximum(length[order], 1)
+    width = max(int(width), 1)
+    start, total = 0, 0
+    for end in range(len(order)):
+        total += int(sizes[end])
+        padded = (end - start + 1) * int(sizes[end])
+        if end > start and (padded > 1.2 * total + slack or padded * width > limit):
+            yield order[start:end]
+            start, total = end, int(sizes[end])
+    if len(order):
+        yield order[start:]
+
+
+def _max_deviations(curve: PoseCurve, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """`curve.deviation(a, b).max()` of many spans (each with a sample inside) at once."""
+    out = np.empty(len(a))
+    for g in span_groups(b - a - 1, curve.width):
+        out[g] = curve.spans_deviation(a[g], b[g])[0].max(axis=1)
+    return out
+
+
 def prune(curve: PoseCurve, poses: np.ndarray, tolerance: float, preferred: np.ndarray) -> np.ndarray:
     """Drop the poses the blend does not need: a pose goes if the blend from the pose before it to the pose after it
     still follows every joint within the tolerance. Breakdowns (poses away from the moments of least motion) are
-    tried first."""
+    tried first. Each pass scans the poses in order; whether each could go is found for all of them at once, and
+    again only for the pose after one that goes (its neighbour changed)."""
     poses = list(poses)
     for keep_preferred in (False, True):
+        if len(poses) < 3:
+            break
+        p = np.asarray(poses)
+        ok = [False] * len(poses)
+        tried = np.flatnonzero(preferred[p[1:-1]] == keep_preferred) + 1  # the poses this pass may drop
+        for i, fits in zip(tried, _max_deviations(curve, p[tried - 1], p[tried + 1]) <= tolerance):
+            ok[i] = bool(fits)
         i = 1
         while i < len(poses) - 1:
-            a, k, b = poses[i - 1], poses[i], poses[i + 1]
-            if bool(preferred[k]) == keep_preferred and curve.deviation(a, b).max() <= tolerance:
+            if bool(preferred[poses[i]]) == keep_preferred and ok[i]:
                 del poses[i]
+                del ok[i]
+                if i < len(poses) - 1:
+                    ok[i] = bool(curve.deviation(poses[i - 1], poses[i + 1]).max() <= tolerance)
             else:
                 i += 1
     return np.asarray(poses, dtype=np.int64)

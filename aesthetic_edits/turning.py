@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .keyposes import SWING_TURN, TURN_CAP, TURN_FRACTION, _turn_back, joint_distances, turning_points
+from .keyposes import SWING_TURN, TURN_CAP, TURN_FRACTION, _turn_back, joint_distances, span_groups, turning_points
 
-_GROUP_VALUES = 2 ** 21  # spans cut together hold at most about this many samples x values (or one span)
 _LONG = 1024  # paths longer than this are found one by one
 _ALONE = 256  # spans longer than this are cut one by one (batching them gains nothing)
 
@@ -60,15 +59,12 @@ def _group(paths: list, sphere: bool, fraction: float, cap: float, max_turn: flo
             break
         k = np.empty(len(a), dtype=np.int64)
         length = b - a - 1
-        bucket = np.floor(np.log2(length)).astype(np.int64)
         for i in np.flatnonzero(length > _ALONE):  # long spans: one at a time costs no more
             k[i] = _cut_one(path, int(a[i]), int(b[i]), threshold[joint[i]], sphere, max_turn)
-        for level in np.unique(bucket[length <= _ALONE]):
-            members = np.flatnonzero((bucket == level) & (length <= _ALONE))
-            per = max(1, _GROUP_VALUES // (path.shape[1] * 4 * int(length[members].max())))
-            for start in range(0, len(members), per):
-                g = members[start:start + per]
-                k[g] = _cuts(path, a[g], b[g], threshold[joint[g]], sphere, max_turn)
+        short = np.flatnonzero(length <= _ALONE)
+        for g in span_groups(length[short], path.shape[1] * 4):
+            g = short[g]
+            k[g] = _cuts(path, a[g], b[g], threshold[joint[g]], sphere, max_turn)
         cut = k >= 0
         a, b, joint, k = a[cut], b[cut], joint[cut], k[cut]
         keep[k] = True

@@ -97,8 +97,9 @@ def test_find_key_poses_on_sparse_keys_honours_the_tolerance(ext, scene, blender
 
 
 def test_spans_cut_together_keep_the_samples_one_at_a_time_would():
-    """`simplify` cuts every span of a round in one batch; a span's cut depends on its ends alone, so the poses are
-    exactly those of cutting one span at a time (the reference below), deviations included, on random paths."""
+    """`simplify` cuts every span of a round in one batch, and `prune` finds which poses could go all at once; a span's
+    cut depends on its ends alone, so the poses are exactly those of cutting one span at a time and pruning one pose
+    at a time (the references below), deviations included, on random paths."""
     from aesthetic_edits import keyposes
     from aesthetic_edits import rotations as rot
 
@@ -121,7 +122,19 @@ def test_spans_cut_together_keep_the_samples_one_at_a_time_would():
             best = int(np.argmax(liked))
             return a + 1 + (best if liked[best] > tolerance else worst)
 
-        one_by_one = keyposes.prune(curve, keyposes.divide(n, cut), tolerance, preferred)
+        def prune(poses):  # the one-pose-at-a-time rule, as prune states it
+            poses = list(poses)
+            for keep_preferred in (False, True):
+                i = 1
+                while i < len(poses) - 1:
+                    a, k, b = poses[i - 1], poses[i], poses[i + 1]
+                    if bool(preferred[k]) == keep_preferred and curve.deviation(a, b).max() <= tolerance:
+                        del poses[i]
+                    else:
+                        i += 1
+            return np.asarray(poses)
+
+        one_by_one = prune(keyposes.divide(n, cut))
         batched = keyposes.simplify(curve, tolerance, preferred)
         assert len(batched) > 2 or trial == 0
         np.testing.assert_array_equal(batched, one_by_one)
