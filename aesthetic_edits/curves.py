@@ -536,6 +536,48 @@ def evaluate(
     return out.astype(np.float64).reshape(frames_arr.shape)
 
 
+def evaluate_many(curves: list[tuple], frames: ArrayLike) -> FloatArray:
+    """`evaluate` (constant extrapolation, default easing settings) of many curves at the same frames, in one
+    batch: `curves` is [(co, handle_left, handle_right, interpolation, easing), ...] with foreach ints. Returns
+    (len(frames), len(curves)) float64, each column to the bit what `evaluate` gives for that curve."""
+    f = np.asarray(frames, dtype=np.float64).ravel().astype(np.float32)
+    out = np.empty((len(curves), len(f)), dtype=np.float32)
+    arrays = [[], [], [], [], []]
+    segs, rows, frames_at = [], [], []
+    start = 0
+    for k, curve in enumerate(curves):
+        co = np.asarray(curve[0], dtype=np.float32).reshape(-1, 2)
+        n = len(co)
+        if n == 0:
+            out[k] = 0.0
+            continue
+        x = co[:, 0]
+        before = f <= x[0]
+        after = (f >= x[-1]) & ~before
+        out[k, before] = co[0, 1]
+        out[k, after] = co[-1, 1]
+        inside = np.flatnonzero(~(before | after))
+        if len(inside):
+            arrays[0].append(co)
+            for i in (1, 2):
+                arrays[i].append(np.asarray(curve[i], dtype=np.float32).reshape(n, 2))
+            arrays[3].append(np.broadcast_to(np.asarray(curve[3]).astype(np.int64), (n,)))
+            arrays[4].append(np.broadcast_to(np.asarray(curve[4]).astype(np.int64), (n,)))
+            segs.append(np.clip(np.searchsorted(x, f[inside], side="right") - 1, 0, n - 2) + start)
+            rows.append(np.full(len(inside), k))
+            frames_at.append(inside)
+            start += n
+    if segs:
+        co, hl, hr = (np.concatenate(a) for a in arrays[:3])
+        ipo, ease = np.concatenate(arrays[3]), np.concatenate(arrays[4])
+        m = len(co)
+        at = np.concatenate(frames_at)
+        out[np.concatenate(rows), at] = _interpolate_at(
+            f[at], np.concatenate(segs), co, hl, hr, ipo, ease, np.full(m, DEFAULT_BACK, dtype=np.float32),
+            np.full(m, DEFAULT_AMPLITUDE, dtype=np.float32), np.full(m, DEFAULT_PERIOD, dtype=np.float32))
+    return out.T.astype(np.float64)
+
+
 def _interpolate(
     f: F32Array,
     co: F32Array,
@@ -548,10 +590,16 @@ def _interpolate(
     per: F32Array,
 ) -> F32Array:
     """Values strictly between the first and last key, segment by segment type, vectorised over frames."""
+    seg = np.clip(np.searchsorted(co[:, 0], f, side="right") - 1, 0, len(co) - 2)
+    return _interpolate_at(f, seg, co, hl, hr, ipo, ease, back, amp, per)
+
+
+def _interpolate_at(f: F32Array, seg: NDArray, co: F32Array, hl: F32Array, hr: F32Array, ipo: IntArray,
+                    ease: IntArray, back: F32Array, amp: F32Array, per: F32Array) -> F32Array:
+    """`_interpolate` with each frame's segment given (the key it follows): keys of many curves may be laid end
+    to end, each frame's segment one of its own curve's."""
     x = co[:, 0]
     y = co[:, 1]
-    n = len(x)
-    seg = np.clip(np.searchsorted(x, f, side="right") - 1, 0, n - 2)
     val = np.empty(f.shape, dtype=np.float32)
 
     # Blender's key search treats a time within 1e-4 frames of a key as that key and returns its value.

@@ -137,12 +137,10 @@ class Track:
         at_keys = self._keys_at(t)
         if at_keys is not None:  # every time on a key (dense motion sampled on its frames): the keys' own values
             return self.values[at_keys].astype(np.float32).astype(np.float64)
-        out = np.empty((len(t), self.size))
-        for c in range(self.size):
-            co = np.stack([self.times, self.values[:, c]], axis=1)
-            out[:, c] = curves.evaluate(co, self.handle_left[:, c], self.handle_right[:, c],
-                                        self.interpolation[:, c], self.easing[:, c], t)
-        return out
+        # every component in one batch (the same bits as curves.evaluate one by one)
+        return curves.evaluate_many([(np.stack([self.times, self.values[:, c]], axis=1), self.handle_left[:, c],
+                                      self.handle_right[:, c], self.interpolation[:, c], self.easing[:, c])
+                                     for c in range(self.size)], t)
 
     def _keys_at(self, t: np.ndarray) -> np.ndarray | None:
         """The key each time falls on, as Blender's evaluation snaps a time to a key (`curves.evaluate`: within

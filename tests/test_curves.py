@@ -93,6 +93,29 @@ def test_segments_pass_through_their_keys(ipo: str, easing: str) -> None:
     assert np.allclose(out, [1.0, 1.0, 3.0, 3.0])
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_many_curves_in_one_batch_evaluate_as_each_alone(seed: int) -> None:
+    """`evaluate_many` lays many curves' keys end to end and evaluates them together: each column is, to the bit,
+    what `evaluate` gives for its curve, for every interpolation and easing, one-key and two-key curves, frames
+    before, on, between and after the keys."""
+    rng = np.random.default_rng(seed)
+    batch = []
+    for n in [1, 2, 3, 7, 12, 30, 2, 5]:
+        co = random_keys(rng, n)
+        hl, hr = random_handles(rng, co)
+        ipo = rng.integers(0, len(INTERPOLATIONS), n).astype(np.int32)
+        ease = rng.integers(0, len(EASINGS), n).astype(np.int32)
+        batch.append((co, hl, hr, ipo, ease))
+    lo = min(float(c[0][0, 0]) for c in batch) - 3.0
+    hi = max(float(c[0][-1, 0]) for c in batch) + 3.0
+    frames = np.concatenate([np.linspace(lo, hi, 997), batch[3][0][:, 0], batch[3][0][:, 0] + 5e-5])
+    together = curves.evaluate_many(batch, frames)
+    assert together.shape == (len(frames), len(batch))
+    for k, (co, hl, hr, ipo, ease) in enumerate(batch):
+        np.testing.assert_array_equal(together[:, k], curves.evaluate(co, hl, hr, ipo, ease, frames))
+    assert len(np.unique(together[:, 5])) > 100  # it does move between keys
+
+
 # -- Blender -----------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
