@@ -321,6 +321,11 @@ def read(obj, *, skip_unusable: bool = False, bones=None) -> Mapping:
                 name = f"{bone}.{channel}" if bone is not None and channel is not None else data_path
                 (locked if any(f.lock for f in fcs) else muted).append(name)
             continue
+        dof = Dof(len(tracks), data_path, tuple(f.array_index for f in fcs), bone, channel, mode)
+        track = _aligned_track(dof, fcs)  # the usual case, in bulk
+        if track is not None:
+            tracks.append(track)
+            continue
         keys = [_read_keys(fc, lazy=True) for fc in fcs]
         bad = [fc for fc, k in zip(fcs, keys) if not (np.isfinite(k["co"]).all() and np.isfinite(
             k["handle_left"]).all() and np.isfinite(k["handle_right"]).all())]
@@ -332,7 +337,6 @@ def read(obj, *, skip_unusable: bool = False, bones=None) -> Mapping:
         if any(len(k["co"]) == 0 for k in keys):
             warnings.append(f"{data_path}: an F-curve without keys was left alone")
             continue
-        dof = Dof(len(tracks), data_path, tuple(f.array_index for f in fcs), bone, channel, mode)
         tracks.append(_track_from_keys(dof, fcs, keys))
     if unusable and not skip_unusable:
         shown = "; ".join(unusable[:4]) + (f"; and {len(unusable) - 4} more" if len(unusable) > 4 else "")
@@ -352,6 +356,42 @@ def read(obj, *, skip_unusable: bool = False, bones=None) -> Mapping:
     mapping = Mapping(obj, action, cb, rep, curves, markers, warnings, notes)
     _read_tension(mapping)
     return mapping
+
+
+def _aligned_track(dof: Dof, fcs: list) -> Track | None:
+    """The track of curves keyed on the same frames, read straight into its arrays (what `_read_keys` and
+    `_track_from_keys` make of them, to the bit); None for anything else (keys on different frames, no keys, NaN),
+    which the general path reads and reports."""
+    n = len(fcs[0].keyframe_points)
+    if n == 0 or any(len(fc.keyframe_points) != n for fc in fcs[1:]):
+        return None
+    c = len(fcs)
+    floats = {name: np.empty((c, n, 2), dtype=np.float32) for name in _KEY_FLOATS}
+    interpolation = np.empty((c, n), dtype=np.int32)
+    for k, fc in enumerate(fcs):
+        kp = fc.keyframe_points
+        for name, buf in floats.items():
+            kp.foreach_get(name, buf[k].ravel())
+        kp.foreach_get("interpolation", interpolation[k])
+    co, hl, hr = floats["co"], floats["handle_left"], floats["handle_right"]
+    if not (np.isfinite(co).all() and np.isfinite(hl).all() and np.isfinite(hr).all()):
+        return None
+    if c > 1 and not (co[1:, :, 0] == co[0, :, 0]).all():
+        return None
+    easing = np.zeros((c, n), dtype=np.int32)
+    unread = {"handle_left_type", "handle_right_type"}
+    eased = (interpolation > 2).any(axis=1)  # easing shapes only the easing interpolations
+    if not eased.all():
+        unread.add("easing")
+    for k in np.flatnonzero(eased):
+        fcs[k].keyframe_points.foreach_get("easing", easing[k])
+    zeros = np.zeros((n, c), np.int32)
+    return Track(dof, co[0, :, 0].astype(np.float64), np.ascontiguousarray(co[:, :, 1].T, dtype=np.float64),
+                 np.ascontiguousarray(hl.transpose(1, 0, 2), dtype=np.float64),
+                 np.ascontiguousarray(hr.transpose(1, 0, 2), dtype=np.float64),
+                 np.ascontiguousarray(interpolation.T),
+                 zeros.copy() if "easing" in unread else np.ascontiguousarray(easing.T), zeros.copy(), zeros.copy(),
+                 unread=frozenset(unread))
 
 
 def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
