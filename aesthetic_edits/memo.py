@@ -63,11 +63,35 @@ def _feed_array(h, a: np.ndarray) -> None:
 _PLAIN = frozenset((bool, int, float, str, bytes, type(None)))
 
 
+_steady: dict | None = None  # inside `steady()`: id -> (array, digest) of arrays digested there
+
+
+@contextmanager
+def steady():
+    """A block in which no array is changed: each array's digest is found once there, however many keys it is part
+    of (an edit building the keys of its derived results from the same tracks)."""
+    global _steady
+    outer = _steady
+    if outer is None:
+        _steady = {}
+    try:
+        yield
+    finally:
+        if outer is None:
+            _steady = None
+
+
 def _feed(h, part) -> None:
     kind = type(part)
     if kind is np.ndarray:
         if part.flags.writeable or part.base is not None:
-            _feed_array(h, part)
+            if _steady is None:
+                h.update(_array_digest(part))
+                return
+            known = _steady.get(id(part))
+            if known is None or known[0] is not part:
+                known = _steady[id(part)] = (part, _array_digest(part))  # (held: its id stays its own)
+            h.update(known[1])
             return
         # A read-only array owning its data (the keys as read) cannot change: its digest is found once.
         known = _known.get(id(part))
@@ -75,7 +99,6 @@ def _feed(h, part) -> None:
             if len(_known) > 100_000:
                 _known.clear()
             known = _known[id(part)] = (weakref.ref(part), _array_digest(part))
-        h.update(b"k")
         h.update(known[1])
     elif kind is tuple or kind is list:
         h.update(f"t{len(part)}".encode())

@@ -106,6 +106,8 @@ def quat_normalize(q: ArrayLike) -> FloatArray:
     q = _as_float(q)
     norm = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]
     ok = norm > 1e-150
+    if ok.all():  # (the usual case: the same bits, without the two selections)
+        return q / norm
     return np.where(ok, q / np.where(ok, norm, 1.0), np.array([1.0, 0.0, 0.0, 0.0]))
 
 

@@ -123,3 +123,34 @@ def test_sphere_curves_of_many_joints_are_each_joints_own_curve():
             first, last = curve[len(x):][t[len(x):] <= x[0]], curve[len(x):][t[len(x):] >= x[-1]]
             assert np.allclose(first, first[:1]) and np.allclose(last, last[:1])
     assert np.allclose(sphere_curves([curves[0]])[0], sphere_curves([curves[0]])[0][0])
+
+
+def test_steady_blocks_digest_each_array_once_and_give_the_same_keys():
+    """Inside `memo.steady()` an array's digest is found once however many keys it is in; the keys are the ones
+    found outside such a block for the same content, and an array changed after the block gets a new key."""
+    a = np.arange(12.0).reshape(4, 3)
+    b = a.copy()
+    outside = memo.key("x", a, (b, 3), "y")
+    calls = []
+    original = memo._array_digest
+
+    def counted(x):
+        calls.append(x)
+        return original(x)
+
+    memo._array_digest = counted
+    try:
+        with memo.steady():
+            first = memo.key("x", a, (b, 3), "y")
+            again = memo.key("x", a, (b, 3), "y")
+            assert memo.key("x", b, (a, 3), "y") == first  # the same content, either array
+        assert len(calls) == 2  # a and b, once each
+    finally:
+        memo._array_digest = original
+    assert first == again
+    assert first == outside
+    frozen = a.copy()
+    frozen.flags.writeable = False
+    assert memo.key("x", frozen, (b, 3), "y") == outside  # a read-only array of that content: the same key
+    a[0, 0] = 99.0
+    assert memo.key("x", a, (b, 3), "y") != first

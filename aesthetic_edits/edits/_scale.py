@@ -247,13 +247,23 @@ class ScaleJob:
                 d.rotation_mode, turns)
 
 
-def scale_many(jobs: list[ScaleJob]) -> list[bool]:
+def _live(jobs: list[ScaleJob]) -> list[ScaleJob]:
+    return [j for j in jobs if len(j.track.pose_keys) >= 2 and j.targeted.any()]
+
+
+def plan_keys(jobs: list[ScaleJob]) -> dict:
+    """The session memo's keys of the jobs' plans (none outside a session), for `scale_many`."""
+    return {id(j): memo.key("scale plan", *j.key()) for j in _live(jobs)} if memo.active() else {}
+
+
+def scale_many(jobs: list[ScaleJob], keys: dict | None = None) -> list[bool]:
     """`scale_about` for many tracks: their plans are made together (the reference curves of all rotation tracks in
     one `sphere_curves` call), reused from the session memo where their inputs are unchanged; then each track's
-    factors are applied. Returns, per job, whether its track changed."""
-    live = [j for j in jobs if len(j.track.pose_keys) >= 2 and j.targeted.any()]
+    factors are applied. Returns, per job, whether its track changed. `keys`: the jobs' `plan_keys`, if found
+    already."""
+    live = _live(jobs)
     plans: dict[int, SimpleNamespace] = {}
-    keys = {id(j): memo.key("scale plan", *j.key()) for j in live} if memo.active() else {}
+    keys = plan_keys(jobs) if keys is None else keys
     todo = []
     for job in live:
         kept = memo.get(keys[id(job)]) if keys else None

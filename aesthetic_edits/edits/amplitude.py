@@ -25,7 +25,7 @@ from ..representation import Script
 from ..tracks import Track
 from ..turning import turning_points_many
 from ._common import as_quaternions, clamp_to_limits, first_key_moves, runs, targeted
-from ._scale import ScaleJob, run_endpoints, scale_many
+from ._scale import ScaleJob, plan_keys, run_endpoints, scale_many
 
 REST_VALUES = {"rotation_quaternion": (1.0, 0.0, 0.0, 0.0), "rotation_axis_angle": (0.0, 0.0, 1.0, 0.0),
                "rotation_euler": (0.0, 0.0, 0.0), "location": (0.0, 0.0, 0.0), "scale": (1.0, 1.0, 1.0)}
@@ -71,33 +71,35 @@ class Amplitude(MovementProperty):
             initial = first_key_moves(action, target)
             chosen = [(action.tracks[i], mask) for i, mask in targeted(action, target) if self.wants(action.tracks[i])]
             sphere = [t.dof.is_whole_rotation and t.dof.channel != "rotation_euler" for t, _ in chosen]
-            refs, turns = [None] * len(chosen), [None] * len(chosen)
-            if reference == "AVERAGE":  # the averages of all tracks at once (their slerps together)
-                refs = memo.cached_many("inter-pose averages", [(t, m, s) for (t, m), s in zip(chosen, sphere)],
-                                        lambda it: (it[0].values, it[0].pose_keys, it[0].segment_pose, it[1],
-                                                    it[0].seam, it[2], it[0].dof.rotation_mode),
-                                        inter_pose_averages_many)
-                dense = [k for k, (t, _) in enumerate(chosen) if t.dense]  # each joint's own swing's averages
-                for k, found in zip(dense, memo.cached_many(
-                        "turn averages", [(chosen[k][0], sphere[k]) for k in dense],
-                        lambda it: (it[0].values, it[0].times, it[0].seam, it[1], it[0].dof.channel,
-                                    it[0].dof.components, it[0].dof.rotation_mode), joint_turn_averages_many)):
-                    turns[k] = found
-            for (track, mask), sph, ref, turn in zip(chosen, sphere, refs, turns):
-                a = np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0)
-                seg_factor = np.where(mask, a, 1.0)
-                if reference != "AVERAGE":
-                    value = track.value_at(named[0].time)[0] if named is not None else \
-                        np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]
-                    if sph:
-                        value = rot.quat_from_rotation_mode(value[None], track.dof.rotation_mode)[0]
-                    ref = np.broadcast_to(value, (len(track.pose_keys), len(value))).copy()
-                run, _ = runs(track)
-                _, run_factor = run_endpoints(track, mask, seg_factor)
-                jobs.append(ScaleJob(track, ref, run_factor[run], mask, sph, initial=initial, turns=turn))
-                before.append(track.values.copy())
+            with memo.steady():  # nothing changes the tracks until scale_many: each array's digest found once
+                refs, turns = [None] * len(chosen), [None] * len(chosen)
+                if reference == "AVERAGE":  # the averages of all tracks at once (their slerps together)
+                    refs = memo.cached_many("inter-pose averages", [(t, m, s) for (t, m), s in zip(chosen, sphere)],
+                                            lambda it: (it[0].values, it[0].pose_keys, it[0].segment_pose, it[1],
+                                                        it[0].seam, it[2], it[0].dof.rotation_mode),
+                                            inter_pose_averages_many)
+                    dense = [k for k, (t, _) in enumerate(chosen) if t.dense]  # each joint's own swing's averages
+                    for k, found in zip(dense, memo.cached_many(
+                            "turn averages", [(chosen[k][0], sphere[k]) for k in dense],
+                            lambda it: (it[0].values, it[0].times, it[0].seam, it[1], it[0].dof.channel,
+                                        it[0].dof.components, it[0].dof.rotation_mode), joint_turn_averages_many)):
+                        turns[k] = found
+                for (track, mask), sph, ref, turn in zip(chosen, sphere, refs, turns):
+                    a = np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0)
+                    seg_factor = np.where(mask, a, 1.0)
+                    if reference != "AVERAGE":
+                        value = track.value_at(named[0].time)[0] if named is not None else \
+                            np.array(REST_VALUES.get(track.dof.channel, (0.0,) * track.size))[:track.size]
+                        if sph:
+                            value = rot.quat_from_rotation_mode(value[None], track.dof.rotation_mode)[0]
+                        ref = np.broadcast_to(value, (len(track.pose_keys), len(value))).copy()
+                    run, _ = runs(track)
+                    _, run_factor = run_endpoints(track, mask, seg_factor)
+                    jobs.append(ScaleJob(track, ref, run_factor[run], mask, sph, initial=initial, turns=turn))
+                    before.append(track.values.copy())
+                keys = plan_keys(jobs)
             # All the action's tracks at once: their reference curves are drawn together (see `scale_many`).
-            for job, was, changed in zip(jobs, before, scale_many(jobs)):
+            for job, was, changed in zip(jobs, before, scale_many(jobs, keys)):
                 if changed:
                     clamped += clamp_to_limits(job.track, action.representation.limits.get(job.track.dof.bone), was)
                     report.tracks_changed += 1
@@ -161,8 +163,8 @@ TURN_FLOOR = np.radians(1.0)  # radians: a rotation turns back only where it com
 
 def joint_turn_averages_many(items: list[tuple[Track, bool]]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per (track, sphere) item, (key indices, references): a dense track's own turning points
-    (`keyposes.turning_points`, all joints together: `turning_points_many`) and the paper's inter-pose averages at them (all together), as if
-    they were the joint's key poses.
+    (`keyposes.turning_points`, all joints together: `turning_points_many`) and the paper's inter-pose averages at
+    them (all together), as if they were the joint's key poses.
 
     Found over the whole body, the key poses of dense motion fall mid-swing for limbs that move in antiphase (the
     arms and legs of a walk, a waving hand against the body's rhythm): averages there follow the swing itself and
