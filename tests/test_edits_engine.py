@@ -597,3 +597,65 @@ def test_a_delay_that_exactly_fills_the_last_hold_keeps_its_timing_and_keeps_the
     assert len(track2.times) == 3 and track2.times[0] == 13.0 and track2.times[1] == 25.0
     assert track2.times[2] == pytest.approx(25.0 + MIN_SPACING)
     assert any("end moved 0.1 frame(s)" in n for n in report.notes)
+
+
+def _retime_one_span_at_a_time(track, delay):
+    """The reference for `retime`'s key times: each transition's keys moved by its shift (a shared key keeps the
+    earlier one's), each hold's inner keys spread linearly between its moved ends, one by one."""
+    from aesthetic_edits.edits._common import MIN_SPACING
+
+    segp, p, t = track.segment_pose, track.pose_keys, track.times
+    trans = np.flatnonzero(segp >= 0)
+    start_key, end_key = p[trans], p[trans + 1]
+    s, f = t[start_key], t[end_key]
+    dur = f - s
+    intervals = start_key[1:] - end_key[:-1]
+    offset = np.concatenate([[0.0], np.cumsum(dur[:-1] + intervals * MIN_SPACING)])
+    wanted = s + delay[trans]
+    if start_key[0] > 0:
+        wanted[0] = max(wanted[0], t[0] + start_key[0] * MIN_SPACING)
+    x = np.maximum.accumulate(wanted - offset) + offset
+    shift = x - s
+    new_t = t.copy()
+    for e in reversed(range(len(trans))):
+        new_t[start_key[e]:end_key[e] + 1] = t[start_key[e]:end_key[e] + 1] + shift[e]
+    n = len(t)
+    holds = [(0, start_key[0], t[0], x[0], False)] if start_key[0] > 0 else []
+    holds += [(end_key[e], start_key[e + 1], f[e] + shift[e], x[e + 1], False) for e in range(len(trans) - 1)
+              if start_key[e + 1] > end_key[e]]
+    if end_key[-1] < n - 1:
+        last = end_key[-1]
+        holds.append((last, n - 1, f[-1] + shift[-1], max(t[-1], f[-1] + shift[-1] + (n - 1 - last) * MIN_SPACING),
+                      True))
+    for a, b, ta, tb, tail in holds:
+        span = t[b] - t[a]
+        sigma = (tb - ta) / span if span > 0 else 1.0
+        inner = np.arange(a + 1, b + 1 if tail else b)
+        new_t[inner] = ta + (t[inner] - t[a]) * sigma
+    return new_t
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_retime_moves_every_transition_and_hold_at_once_as_one_by_one(seed):
+    """`retime` moves the keys of all transitions and holds in a few array operations: the key times are, to the
+    bit, those of moving them one by one (shared keys, holds before the first transition and after the last)."""
+    import copy
+
+    from aesthetic_edits.edits._common import retime
+
+    rng = np.random.default_rng(seed)
+    frames = np.unique(np.concatenate([[1.0], np.cumsum(rng.integers(1, 9, 14)).astype(float) + 1.0]))
+    _, action = posed_humanoid(frames=tuple(frames), seed=seed, key_poses="KEYS")
+    checked = split = 0
+    for track in action.tracks:
+        delay = np.round(rng.uniform(-1.0, 5.0, len(track.segment_pose)), 1)
+        expected = _retime_one_span_at_a_time(track, delay) if np.any(track.segment_pose >= 0) else None
+        moved = copy.deepcopy(track)
+        if not retime(moved, delay) or expected is None:
+            continue
+        # the keys a split added are copies (the same source key as the key before them): the others are checked
+        own = np.concatenate([[True], moved.source[1:] != moved.source[:-1]])
+        np.testing.assert_array_equal(moved.times[own], expected)
+        checked += 1
+        split += int(len(moved.times) > len(expected))
+    assert checked >= 5 and split >= 1

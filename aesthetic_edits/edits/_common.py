@@ -145,27 +145,40 @@ def retime(track: Track, delay: np.ndarray, end_limit: float | None = None, outc
 
     new_t = t.copy()
     scale = np.ones(len(t))
-    for e in reversed(range(len(trans))):  # a key shared with the transition before keeps that one's shift
-        new_t[start_key[e]:end_key[e] + 1] = t[start_key[e]:end_key[e] + 1] + shift[e]
+    # Each transition's keys move with it; a key shared with the transition before keeps that one's shift.
+    lengths = end_key - start_key + 1
+    owner = np.repeat(np.arange(len(trans)), lengths)
+    keys = np.repeat(start_key - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths) + np.arange(len(owner))
+    first = np.ones(len(keys), dtype=bool)
+    first[1:] = keys[1:] != keys[:-1]  # (a shared key appears twice in a row: its first owner is the earlier one)
+    keys, owner = keys[first], owner[first]
+    new_t[keys] = t[keys] + shift[owner]
     # Holds are squeezed or stretched linearly between the moved ends: (first key, last key, new times of both,
     # whether the last key moves with the hold or is the start of a transition that already moved).
     n = len(t)
-    holds = []
-    if start_key[0] > 0:
-        holds.append((0, start_key[0], t[0], x[0], False))
-    for e in range(len(trans) - 1):
-        if start_key[e + 1] > end_key[e]:
-            holds.append((end_key[e], start_key[e + 1], f[e] + shift[e], x[e + 1], False))
+    between = np.flatnonzero(start_key[1:] > end_key[:-1])
+    lead = int(start_key[0] > 0)
+    a = [np.zeros(lead, dtype=np.int64), end_key[between]]
+    b = [start_key[:lead], start_key[between + 1]]
+    ta = [t[:lead], f[between] + shift[between]]
+    tb = [x[:lead], x[between + 1]]
+    tail = [np.zeros(lead + len(between), dtype=bool)]
     last = end_key[-1]
     if last < n - 1:
-        holds.append((last, n - 1, f[-1] + shift[-1], max(t[-1], f[-1] + shift[-1] + (n - 1 - last) * MIN_SPACING),
-                      True))
-    for a, b, ta, tb, tail in holds:
+        a.append(np.array([last]))
+        b.append(np.array([n - 1]))
+        ta.append(np.array([f[-1] + shift[-1]]))
+        tb.append(np.array([max(t[-1], f[-1] + shift[-1] + (n - 1 - last) * MIN_SPACING)]))
+        tail.append(np.ones(1, dtype=bool))
+    a, b, ta, tb, tail = (np.concatenate(v) for v in (a, b, ta, tb, tail))
+    if len(a):
         span = t[b] - t[a]
-        sigma = (tb - ta) / span if span > 0 else 1.0
-        inner = np.arange(a + 1, b + 1 if tail else b)
-        new_t[inner] = ta + (t[inner] - t[a]) * sigma
-        scale[inner] = sigma
+        sigma = np.where(span > 0, (tb - ta) / np.where(span > 0, span, 1.0), 1.0)
+        count = np.maximum(b - a - 1 + tail, 0)  # the keys strictly inside (and a tail hold's last key)
+        hold = np.repeat(np.arange(len(a)), count)
+        inner = np.repeat(a + 1 - np.concatenate([[0], np.cumsum(count)[:-1]]), count) + np.arange(len(hold))
+        new_t[inner] = ta[hold] + (t[inner] - t[a][hold]) * sigma[hold]
+        scale[inner] = sigma[hold]
     moved = new_t - t
     for h in (track.handle_left, track.handle_right):
         h[:, :, 0] = new_t[:, None] + scale[:, None] * (h[:, :, 0] - t[:, None])
