@@ -48,18 +48,24 @@ class PoseCurve:
         from . import rotations as rot
 
         self.grid = grid
-        quats, columns = [], []
-        for track in tracks:
+        quats: dict[int, np.ndarray] = {}
+        columns = []
+        rotations: dict[str, list] = {}  # rotation mode -> [(track index, values on the grid)]
+        for k, track in enumerate(tracks):
             same = len(track.times) == len(grid) and np.array_equal(track.times, grid)
             values = np.asarray(track.values if same else track.value_at(grid), dtype=np.float64)
             if track.dof.is_rotation and track.dof.is_whole_rotation:
-                q = rot.quat_normalize(rot.quat_from_rotation_mode(values, track.dof.rotation_mode))
-                quats.append(rot.quat_make_continuous(q))
+                rotations.setdefault(track.dof.rotation_mode, []).append((k, values))
                 continue
             scale = location_weight if track.dof.channel in ("location", "scale") else 1.0
             columns += [scale * values[:, c] for c in range(values.shape[1])]
+        for mode, found in rotations.items():  # the joints of one rotation mode together (row for row the same)
+            q = rot.quat_normalize(rot.quat_from_rotation_mode(np.stack([v for _, v in found], axis=1), mode))
+            q = rot.quat_make_continuous(q, axis=0)
+            for j, (k, _) in enumerate(found):
+                quats[k] = q[:, j]
         n = len(grid)
-        self.quats = np.stack(quats, axis=1) if quats else np.zeros((n, 0, 4))
+        self.quats = np.stack([quats[k] for k in sorted(quats)], axis=1) if quats else np.zeros((n, 0, 4))
         self.columns = np.stack(columns, axis=1) if columns else np.zeros((n, 0))
 
     @property
