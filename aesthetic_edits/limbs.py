@@ -73,8 +73,17 @@ def _score(name: str, role: str) -> int:
 
 
 def find_arm_chains(skeleton: Skeleton, candidates: list[str] | None = None) -> list[ArmChain]:
-    """Left and right arm chains found by name and checked against the hierarchy."""
-    names = candidates if candidates is not None else skeleton.names
+    """Left and right arm chains found by name and checked against the hierarchy (found once per skeleton: a
+    skeleton does not change)."""
+    if candidates is None:
+        found = skeleton.__dict__.get("_arm_chains")
+        if found is None:
+            found = skeleton.__dict__["_arm_chains"] = tuple(_find_arm_chains(skeleton, skeleton.names))
+        return list(found)
+    return _find_arm_chains(skeleton, candidates)
+
+
+def _find_arm_chains(skeleton: Skeleton, names: list[str]) -> list[ArmChain]:
     chains = []
     for side in ("L", "R"):
         on_side = [n for n in names if side_of(n) == side]

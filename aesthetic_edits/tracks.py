@@ -12,6 +12,7 @@ enums. A key's interpolation shapes the segment to its right.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -130,6 +131,17 @@ class Track:
         t, v, hl, hr, it, ea, hlt, hrt = (a.copy() for a in self._original)
         return Track(self.dof, t, v, hl, hr, it, ea, hlt, hrt, resampled=self.resampled, dense=self.dense,
                      unread=self.unread)
+
+    def unedited(self) -> "Track":
+        """The track as it was read, sharing the read-only arrays it keeps (no copy: for reading only; writing to it
+        fails). `original()` gives a copy to edit."""
+        out = copy.copy(self)
+        (out.times, out.values, out.handle_left, out.handle_right, out.interpolation, out.easing,
+         out.handle_left_type, out.handle_right_type) = self._original
+        out.tension = np.full(len(out.times), np.nan)
+        out.pose_keys, out.source, out.segment_pose, out.seam = np.arange(len(out.times)), \
+            np.arange(len(out.times)), None, False
+        return out
 
     def value_at(self, t: float | np.ndarray) -> np.ndarray:
         """The DOF's value at t (Blender's interpolation, per component; rotations are not renormalised)."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import memo
 from .. import rotations as rot
 from ..hierarchy import Action, Target
 from ..kinematics import pose_matrices
@@ -304,10 +305,18 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         report.notes.append(f"{chain.side} arm: the hand '{chain.hand}' is not being edited, so it turns with the "
                             "forearm")
 
-    def solve(times: np.ndarray):
+    def frames_at(times: np.ndarray):
         q = [rot.quat_normalize(as_quaternions(t, t.value_at(times))) if t is not None else
              np.tile([1.0, 0, 0, 0], (len(times), 1)) for t in tracks]
         return _arm_frames(q, rel_f, rel_h)
+
+    def solve(times: np.ndarray):  # the arm as the tracks hold it (in a live edit: the same each update)
+        if not memo.active():
+            return frames_at(times)
+        with memo.steady():
+            return memo.cached("arm frames", lambda: frames_at(times), times, rel_f, rel_h, *[
+                (t.times, t.values, t.handle_left, t.handle_right, t.interpolation, t.easing, t.dof.rotation_mode)
+                if t is not None else None for t in tracks])
 
     *_, dist_pose = solve(pose_times)
     mean = float(dist_pose.mean())
