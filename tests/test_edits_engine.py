@@ -659,3 +659,27 @@ def test_retime_moves_every_transition_and_hold_at_once_as_one_by_one(seed):
         checked += 1
         split += int(len(moved.times) > len(expected))
     assert checked >= 5 and split >= 1
+
+
+def test_keys_inside_spans_are_found_for_all_spans_at_once_as_one_by_one():
+    """Reach extent's `_inside`: which keys fall in any span and the factor of the last span each falls in, all
+    spans at once, equal to going through the spans one by one (overlapping spans, keys on span ends)."""
+    from aesthetic_edits.edits._ik_extent import _inside
+
+    rng = np.random.default_rng(2)
+    times = np.cumsum(rng.uniform(0.2, 2.0, 300))
+    start = rng.uniform(0, times[-1], 40)
+    end = start + rng.uniform(0, 20, 40)
+    start[:5] = times[[3, 50, 51, 120, 299]]  # spans starting on keys
+    fac = rng.uniform(0.5, 2.0, 40)
+    inside, k = _inside(times, (start, end, fac))
+    ref_inside, ref_k = np.zeros(len(times), dtype=bool), np.ones(len(times))
+    for a, b, f in zip(start, end, fac):
+        sel = (times >= a - 1e-6) & (times <= b + 1e-6)
+        ref_inside |= sel
+        ref_k = np.where(sel, f, ref_k)
+    np.testing.assert_array_equal(inside, ref_inside)
+    np.testing.assert_array_equal(k, ref_k)
+    assert inside.any() and not inside.all()
+    empty = _inside(times, (np.zeros(0), np.zeros(0), np.zeros(0)))
+    assert not empty[0].any() and np.all(empty[1] == 1.0)

@@ -64,13 +64,22 @@ def _spans(track, mask, factor):
 
 
 def _inside(times, spans):
-    start, end, fac = spans
+    """Which times fall in any of the spans (start, end, factor), and the factor of the last span each falls in
+    (1 outside them all); all spans at once, a block of times at a time."""
+    start, end, fac = (np.asarray(x) for x in spans)
+    times = np.asarray(times)
     inside = np.zeros(len(times), dtype=bool)
     k = np.ones(len(times))
-    for a, b, f in zip(start, end, fac):
-        sel = (times >= a - 1e-6) & (times <= b + 1e-6)
-        inside |= sel
-        k = np.where(sel, f, k)
+    if len(start) == 0:
+        return inside, k
+    block = max(1, 2 ** 22 // len(start))
+    for i in range(0, len(times), block):
+        t = times[i:i + block]
+        sel = (t[None, :] >= (start - 1e-6)[:, None]) & (t[None, :] <= (end + 1e-6)[:, None])
+        found = sel.any(axis=0)
+        last = len(start) - 1 - np.argmax(sel[::-1], axis=0)
+        inside[i:i + block] = found
+        k[i:i + block] = np.where(found, fac[last], 1.0)
     return inside, k
 
 
