@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .keyposes import SWING_TURN, TURN_CAP, TURN_FRACTION, _turn_back, joint_distances, span_groups, turning_points
+from .keyposes import SWING_TURN, TURN_CAP, TURN_FRACTION, _turn_back, joint_distances, span_groups
 
-_LONG = 1024  # paths longer than this are found one by one
 _ALONE = 256  # spans longer than this are cut one by one (batching them gains nothing)
 
 
@@ -23,9 +22,7 @@ def turning_points_many(paths: list[tuple[np.ndarray, bool, float]], fraction: f
     out: list = [None] * len(paths)
     groups: dict[tuple, list[int]] = {}
     for k, (path, sphere, _) in enumerate(paths):
-        if len(path) > _LONG:  # long takes: their spans are long, and batching them gains nothing
-            out[k] = turning_points(path, sphere, floor=paths[k][2], fraction=fraction, cap=cap, max_turn=max_turn)
-        elif len(path) <= 2:
+        if len(path) <= 2:
             out[k] = np.arange(len(path))
         else:
             groups.setdefault((bool(sphere), path.shape[1]), []).append(k)
