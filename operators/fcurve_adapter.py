@@ -852,7 +852,7 @@ def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=f
         path = fc.data_path if path_of is None else path_of(fc.data_path)
         digest.update(f"{path}\0{fc.array_index}\0{fc.extrapolation}\0{n}\0".encode())
         for buf in arrays:
-            digest.update(buf.tobytes())
+            digest.update(buf)  # (contiguous: its bytes as they are, no copy)
     return digest.hexdigest()
 
 
@@ -870,7 +870,7 @@ def copy_channelbag(src, dst) -> None:
         target.extrapolation = fc.extrapolation
         source = _all_keys(fc)
         if len(target.keyframe_points) == len(fc.keyframe_points) and all(
-                a.tobytes() == b.tobytes() for a, b in zip(source, _all_keys(target))):
+                np.array_equal(a.view(np.uint8), b.view(np.uint8)) for a, b in zip(source, _all_keys(target))):
             continue
         _copy_keys(fc, target, source)
 
