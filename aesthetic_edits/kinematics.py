@@ -34,12 +34,25 @@ def _keys_of(track) -> tuple | None:
             track.handle_right, track.interpolation, track.easing)
 
 
+def rotation(track, times: np.ndarray) -> np.ndarray:
+    """(n, 4) the unit quaternions of a rotation track at the frames (what `basis` turns into its rotation). Kept
+    like `basis` in a live edit's memo session: the contacts read the same joints at the same frames for their
+    solve (through `basis`) and for how far it moves them."""
+    times = np.asarray(times, dtype=np.float64)
+    if not memo.active() or track._keys_at(times) is not None:
+        return _rotation(track, times)
+    return memo.cached("rotation", lambda: _rotation(track, times), _keys_of(track), times)
+
+
+def _rotation(track, times: np.ndarray) -> np.ndarray:
+    return rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(times), track.dof.rotation_mode))
+
+
 def _basis(track, loc, times: np.ndarray) -> np.ndarray:
     n = len(times)
     out = np.tile(np.eye(4), (n, 1, 1))
     if track is not None:
-        q = rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(times), track.dof.rotation_mode))
-        out[:, :3, :3] = rot.quat_to_matrix(q)
+        out[:, :3, :3] = rot.quat_to_matrix(rotation(track, times))
     if loc is not None and loc.dof.components == (0, 1, 2):
         out[:, :3, 3] = loc.value_at(times)
     return out

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from .. import rotations as rot
+from ..kinematics import rotation
 from ..tracks import Track
 
 JOINT_RATE = np.radians(3.0)  # per frame: the most the solve adds to a joint's turn beyond the edit's or original's
@@ -41,11 +41,12 @@ def limit_track(track: Track, was: Track | None, now: np.ndarray, rows: np.ndarr
     target[rows] = q
     fixed = np.ones(len(now), dtype=bool)
     fixed[rows] = held
-    budget = turns(now)
+    budget, rate = turns(now), JOINT_RATE * np.diff(track.times)
     if was is not None:
-        original = rot.quat_normalize(rot.quat_from_rotation_mode(was.value_at(track.times), was.dof.rotation_mode))
-        budget = np.maximum(budget, turns(original))
-    return rate_limited(target, fixed, budget + JOINT_RATE * np.diff(track.times))[rows]
+        if len(target) < 2 or not np.any(turns(target) > budget + rate + _SLACK):
+            return target[rows]  # the original's turns only add to a budget nothing is past
+        budget = np.maximum(budget, turns(rotation(was, track.times)))
+    return rate_limited(target, fixed, budget + rate)[rows]
 
 
 def limit_bend(bend: np.ndarray, now: np.ndarray, upper: np.ndarray, lower: np.ndarray, times: np.ndarray):
