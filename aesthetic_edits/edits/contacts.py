@@ -30,7 +30,7 @@ from .. import rotations as rot
 from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains, fk,
                         foot_signals, parse_user_contacts, sample_frames, weights)
 from ..hierarchy import Target
-from ..kinematics import pose_matrices
+from ..kinematics import pose_matrices, rotation
 from ..limbs import find_arm_chains
 from ..skeleton import side_of
 from ..properties import EditReport, MovementProperty, Parameter
@@ -62,12 +62,7 @@ class Contacts(MovementProperty):
             rep = action.representation
             if not any(t.keys_changed() for t in rep.tracks):
                 continue  # nothing was edited, so nothing can have been disturbed
-            original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps,
-                                                rep.limits)
-            # Never edited: its forward kinematics are computed once per bone and frames (in a live edit, once
-            # for the whole session: the key is the unedited keys themselves).
-            original._memo_key = memo.digest(*_content(rep)) if memo.active() else None
-            original._fk_cache = memo.shelf("unedited fk", original._memo_key) if memo.active() else {}
+            original = _unedited(rep)
             moved = _keep(rep, original, self, report)
             _close_seams(action, moved)
             report.tracks_changed += len(moved)
@@ -174,6 +169,28 @@ def _content(rep: UnderlyingRepresentation) -> tuple:
                                               + t._original[:6] for t in rep.tracks))
 
 
+def _unedited(rep: UnderlyingRepresentation) -> UnderlyingRepresentation:
+    """The motion as it was read, never edited: its forward kinematics are computed once per bone and frames. In a
+    live edit it is built once for the whole session (the key is the unedited keys themselves), with its key arrays
+    read-only so nothing can change it from one update to the next."""
+    if not memo.active():
+        original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps, rep.limits)
+        original._memo_key, original._fk_cache = None, {}
+        return original
+    key = memo.digest(*_content(rep))
+    kept = memo.shelf("unedited", key, rep.skeleton.names, rep.skeleton.parents, repr(rep.limits),
+                      tuple((t.dense, t.resampled, tuple(sorted(t.unread))) for t in rep.tracks))
+    if "rep" not in kept:
+        tracks = [t.original() for t in rep.tracks]
+        for track in tracks:
+            for name in Track._FIELDS:
+                getattr(track, name).flags.writeable = False
+        original = UnderlyingRepresentation(rep.skeleton, tracks, rep.fps, rep.limits)
+        original._memo_key, original._fk_cache = key, memo.shelf("unedited fk", key)
+        kept["rep"] = original
+    return kept["rep"]
+
+
 def _found(rep, original, feet: bool, user) -> tuple[list, list[str]]:
     """The limbs and contacts (found on the unedited motion) with what to tell the user about them."""
     report = EditReport("contacts")
@@ -191,12 +208,15 @@ def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
     report.notes.extend(notes)
     blend = float(edit["blend"])
     moved: set[str] = set()
-    disturbed = [(limb, cs) for limb, cs in limbs if _disturbed(rep, original, limb, cs)]
+    # The edited pose's forward kinematics, shared by the checks and the hips until the first key is written.
+    before: dict = {}
+    disturbed = [(limb, cs) for limb, cs in limbs if _disturbed(rep, original, limb, cs, before)]
     if not disturbed:
         return moved
     legs = [(limb, cs) for limb, cs in disturbed if isinstance(limb, LimbChain) and limb.kind == "leg"]
     if legs and edit["lower_hips"]:
-        moved |= _lower_hips(rep, original, legs, blend, report)
+        moved |= _lower_hips(rep, original, legs, blend, report, before)
+    # (keys are written from here on: `before` is not used again)
     disturbed = [(limb, _bridged(cs, 2 * blend)) for limb, cs in disturbed]
     for limb, cs in disturbed:
         if isinstance(limb, IkControl):
@@ -223,36 +243,83 @@ def _contact_frames(rep, contacts: list[Contact]) -> np.ndarray:
     return np.unique(np.concatenate(frames)) if frames else np.zeros(0)
 
 
-def _disturbed(rep, original, limb, contacts) -> bool:
+def _edited_fk(rep, bones, times: np.ndarray, known: dict) -> dict[str, np.ndarray]:
+    """`pose_matrices` of the edited pose, remembered in `known` per frames (ancestors included): only while no
+    key of `rep` changes, so the caller drops `known` before the first write."""
+    times = np.asarray(times, dtype=np.float64)
+    at = known.setdefault(times.tobytes(), {})
+    missing = [b for b in bones if b not in at]
+    if missing:
+        at.update(pose_matrices(rep, missing, times))
+    return {b: at[b] for b in bones}
+
+
+def _disturbed(rep, original, limb, contacts, known: dict) -> bool:
     """Did the edits move the end effector anywhere during its contacts?"""
     bone = _effector(limb)
     frames = _contact_frames(rep, contacts)
     if len(frames) == 0:
         return False
-    a = pose_matrices(rep, [bone], frames)[bone]
+    a = _edited_fk(rep, [bone], frames, known)[bone]
     b = fk(original, [bone], frames)[bone]
     size = max(float(np.ptp(rep.skeleton.rest[:, :3, 3], axis=0).max()), 1e-9)
     return bool(np.abs(a[:, :3, 3] - b[:, :3, 3]).max() > _SAME * size or np.abs(a[:, :3, :3] - b[:, :3, :3]).max()
                 > _SAME)
 
 
-def _goal(rep, original, bone: str, times: np.ndarray, w: np.ndarray):
-    """Where the end effector should be: its edited pose eased towards its original one by the weights."""
-    now = pose_matrices(rep, [bone], times)[bone]
+def _goal(rep, original, bone: str, times: np.ndarray, w: np.ndarray, now: np.ndarray | None = None):
+    """Where the end effector should be: its edited pose (`now`, its pose matrices at the times, if known) eased
+    towards its original one by the weights."""
+    now = pose_matrices(rep, [bone], times)[bone] if now is None else now
     was = fk(original, [bone], times)[bone]
-    pos = now[:, :3, 3] + w[:, None] * (was[:, :3, 3] - now[:, :3, 3])
     q_now = rot.matrix_to_quat(_orthonormal(now[:, :3, :3]))
-    q_was = rot.quat_match_sign(rot.matrix_to_quat(_orthonormal(was[:, :3, :3])), q_now)
-    return pos, rot.quat_to_matrix(rot.quat_slerp(q_now, q_was, w))
+    q_was = rot.quat_match_sign(_unedited_quat(original, bone, times, was), q_now)
+    return _goal_position(now, was, w), rot.quat_to_matrix(rot.quat_slerp(q_now, q_was, w))
+
+
+def _goal_position(now: np.ndarray, was: np.ndarray, w: np.ndarray) -> np.ndarray:
+    return now[:, :3, 3] + w[:, None] * (was[:, :3, 3] - now[:, :3, 3])
+
+
+def _unedited_quat(original, bone: str, times: np.ndarray, was: np.ndarray) -> np.ndarray:
+    """The original orientation of a bone (`was`, its pose matrices at the times) as quaternions: found once per
+    bone and frames in a live edit."""
+    if getattr(original, "_memo_key", None) is None:
+        return rot.matrix_to_quat(_orthonormal(was[:, :3, :3]))
+    return memo.cached("unedited orientation", lambda: rot.matrix_to_quat(_orthonormal(was[:, :3, :3])),
+                       original._memo_key, bone, np.asarray(times, dtype=np.float64))
+
+
+_POLAR_DONE = 1e-14  # |X^T X - I| below this: X is within about half of it of its polar factor
 
 
 def _orthonormal(m: np.ndarray) -> np.ndarray:
-    """The nearest rotations (the polar factor U V^T of the SVD) of 3x3 matrices."""
-    u, _, vt = np.linalg.svd(m)
-    return u @ vt
+    """The nearest rotations (the polar factor U V^T of the SVD) of 3x3 matrices. The matrices here are products of
+    rotations (quaternions and float32 rest matrices), orthonormal but for rounding, so Newton-Schulz steps
+    X <- X (3I - X^T X) / 2 find the polar factor (quadratically: two steps from float32's error) at a fraction of
+    an SVD's cost; any matrix that is not that close to one is still solved by the SVD."""
+    m = np.asarray(m, dtype=np.float64)
+    flat = m.reshape(-1, 3, 3)
+    x = flat
+    for _ in range(3):
+        e = np.matmul(x.transpose(0, 2, 1), x)
+        e[:, [0, 1, 2], [0, 1, 2]] -= 1.0
+        err = np.abs(e).reshape(len(x), 9).max(axis=1)
+        if not np.any(err > _POLAR_DONE):
+            return (x.copy() if x is flat else x).reshape(m.shape)
+        if np.any(err > 1e-3):
+            break  # far from a rotation: the SVD
+        x = x - 0.5 * np.matmul(x, e)
+    e = np.matmul(x.transpose(0, 2, 1), x)
+    e[:, [0, 1, 2], [0, 1, 2]] -= 1.0
+    far = np.abs(e).reshape(len(x), 9).max(axis=1) > _POLAR_DONE
+    u, _, vt = np.linalg.svd(flat[far])
+    x = x.copy() if x is flat else x
+    x[far] = u @ vt
+    return x.reshape(m.shape)
 
 
-def _lower_hips(rep, original, legs, blend: float, report: EditReport) -> set[str]:
+def _lower_hips(rep, original, legs, blend: float, report: EditReport, known: dict) -> set[str]:
     """Bring the root down along "up" where a leg cannot reach its contact, eased like the contacts."""
     sk = rep.skeleton
     chains = [limb for limb, _ in legs]
@@ -260,14 +327,15 @@ def _lower_hips(rep, original, legs, blend: float, report: EditReport) -> set[st
     frames = sample_frames(rep, None)
     if len(frames) == 0:
         return set()
-    up = foot_signals(original, chains, frames).up
+    up = _up(original, chains, frames)
     drop = np.zeros(len(frames))
     for limb, cs in legs:
         sel = weights(frames, cs, 0.0) >= 1.0
         if not sel.any():
             continue
-        goal, _ = _goal(rep, original, limb.end, frames[sel], np.ones(int(sel.sum())))
-        m = pose_matrices(rep, [limb.upper, limb.lower, limb.end], frames[sel])
+        m = _edited_fk(rep, [limb.upper, limb.lower, limb.end], frames[sel], known)
+        goal = _goal_position(m[limb.end], fk(original, [limb.end], frames[sel])[limb.end],
+                              np.ones(int(sel.sum())))
         hip, knee, ankle = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
         reach = (np.linalg.norm(knee - hip, axis=1) + np.linalg.norm(ankle - knee, axis=1)) * REACH
         r = hip - goal
@@ -301,6 +369,14 @@ def _lower_hips(rep, original, legs, blend: float, report: EditReport) -> set[st
     report.notes.append(f"hips lowered by up to {drop.max() / max(_leg_length(sk, chains[0]), 1e-9):.1%} of a "
                         "leg's length where a leg could not reach its contact")
     return {root}
+
+
+def _up(original, chains: list[LimbChain], frames: np.ndarray) -> np.ndarray:
+    """The unedited motion's up axis (found once in a live edit)."""
+    if getattr(original, "_memo_key", None) is None:
+        return foot_signals(original, chains, frames).up
+    return memo.cached("unedited up", lambda: foot_signals(original, chains, frames).up, original._memo_key,
+                       tuple((c.upper, c.lower, c.end, c.toe) for c in chains), frames)
 
 
 def _ease(frames: np.ndarray, x: np.ndarray, blend: float) -> np.ndarray:
@@ -424,7 +500,7 @@ def _hold_chain(rep, original, limb: LimbChain, contacts, blend: float, report: 
         track = tracks.get(bone)
         if track is None:
             continue
-        now = rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(T), track.dof.rotation_mode))
+        now = rotation(track, T)  # as the solve's forward kinematics read it (kept in a live edit)
         gap = np.maximum(gap, 2 * np.arccos(np.clip(np.abs(np.sum(now * q, axis=1)), 0, 1)))
     W = weights(T, contacts, 0.0, _ease_lengths(T, gap, contacts, blend, longest))
     missed &= W >= 1.0
@@ -472,8 +548,8 @@ def _ease_lengths(T, gap, contacts, blend: float, longest: float) -> list[tuple[
 def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray):
     """Local rotations putting the end effector at its original world position and orientation at times T, and
     where the limb cannot reach."""
-    goal_pos, goal_rot = _goal(rep, original, limb.end, T, np.ones(len(T)))
-    m = pose_matrices(rep, list(limb.bones), T)
+    m = pose_matrices(rep, list(limb.bones), T)  # and their ancestors
+    goal_pos, goal_rot = _goal(rep, original, limb.end, T, np.ones(len(T)), now=m[limb.end])
     H, K, A = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
     R_u, R_l = _orthonormal(m[limb.upper][:, :3, :3]), _orthonormal(m[limb.lower][:, :3, :3])
     a, b = np.linalg.norm(K - H, axis=1), np.linalg.norm(A - K, axis=1)
@@ -482,7 +558,7 @@ def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray):
     missed = d > hi * (1 + 1e-3)
     d = np.clip(d, lo, hi)
     to_u, to_e = H - K, A - K
-    normal = _bend_axes(R_u, np.cross(to_u, to_e), a * b, to_e, usual_bend_axis(original, limb))
+    normal = _bend_axes(R_u, np.cross(to_u, to_e), a * b, to_e, _usual_bend_axis(original, limb))
     # The bend now, signed about that axis (negative: bent backwards), and the bend that reaches the goal.
     now = np.arctan2(np.einsum("ij,ij->i", np.cross(to_u, to_e), normal), np.einsum("ij,ij->i", to_u, to_e))
     cos_new = np.clip((a * a + b * b - d * d) / np.maximum(2 * a * b, 1e-12), -1, 1)
@@ -495,13 +571,14 @@ def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray):
     A_bent = K + np.einsum("nij,nj->ni", bend, A - K)
     align = rot.quat_to_matrix(rot.quat_between(A_bent - H, goal_pos - H))
     new_world = {limb.upper: align @ R_u, limb.lower: align @ bend @ R_l, limb.end: goal_rot}
-    return _locals(rep, original, limb, T, new_world), missed
+    return _locals(rep, original, limb, T, new_world, m), missed
 
 
-def _locals(rep, original, limb: LimbChain, T, new_world: dict) -> dict[str, np.ndarray]:
+def _locals(rep, original, limb: LimbChain, T, new_world: dict, m: dict) -> dict[str, np.ndarray]:
     """Local rotations (quaternions) that give the chain bones their new world rotations, walking the parent chain
-    (helper bones in between, like Rigify's MCH bones, keep their own rotations). A toe takes its original local
-    rotation, so it has its original orientation too."""
+    (helper bones in between, like Rigify's MCH bones, keep their own rotations); `m` holds the edited pose
+    matrices of the upper bone's ancestors at T. A toe takes its original local rotation, so it has its original
+    orientation too."""
     sk = rep.skeleton
     order = [limb.end]
     while order[-1] != limb.upper:
@@ -510,7 +587,7 @@ def _locals(rep, original, limb: LimbChain, T, new_world: dict) -> dict[str, np.
     parent_of_upper = sk.parent(limb.upper)
     world = {}
     if parent_of_upper is not None:
-        world[parent_of_upper] = _orthonormal(pose_matrices(rep, [parent_of_upper], T)[parent_of_upper][:, :3, :3])
+        world[parent_of_upper] = _orthonormal(m[parent_of_upper][:, :3, :3])
     out = {}
     for bone in order:
         p = sk.parent(bone)
@@ -522,13 +599,20 @@ def _locals(rep, original, limb: LimbChain, T, new_world: dict) -> dict[str, np.
             out[bone] = rot.matrix_to_quat(np.einsum("nji,njk->nik", base, new_world[bone]))
         else:
             track = rep.rotation_track(bone)
-            own = np.eye(3) if track is None else rot.quat_to_matrix(rot.quat_normalize(
-                rot.quat_from_rotation_mode(track.value_at(T), track.dof.rotation_mode)))
+            own = np.eye(3) if track is None else rot.quat_to_matrix(rotation(track, T))
             world[bone] = base @ own
     was = original.rotation_track(limb.toe) if limb.toe else None
     if was is not None:
-        out[limb.toe] = rot.quat_normalize(rot.quat_from_rotation_mode(was.value_at(T), was.dof.rotation_mode))
+        out[limb.toe] = rotation(was, T)
     return out
+
+
+def _usual_bend_axis(original, limb: LimbChain) -> np.ndarray:
+    """`usual_bend_axis` of the unedited motion (found once in a live edit)."""
+    if getattr(original, "_memo_key", None) is None:
+        return usual_bend_axis(original, limb)
+    return memo.cached("usual bend axis", lambda: usual_bend_axis(original, limb), original._memo_key, limb.upper,
+                       limb.lower, limb.end)
 
 
 def usual_bend_axis(rep: UnderlyingRepresentation, limb: LimbChain) -> np.ndarray:
