@@ -36,8 +36,7 @@ def _keys_of(track) -> tuple | None:
 
 def rotation(track, times: np.ndarray) -> np.ndarray:
     """(n, 4) the unit quaternions of a rotation track at the frames (what `basis` turns into its rotation). Kept
-    like `basis` in a live edit's memo session: the contacts read the same joints at the same frames for their
-    solve (through `basis`) and for how far it moves them."""
+    like `basis` in a live edit's memo session (by the content of the track and the frames)."""
     times = np.asarray(times, dtype=np.float64)
     if not memo.active() or track._keys_at(times) is not None:
         return _rotation(track, times)
@@ -48,11 +47,11 @@ def _rotation(track, times: np.ndarray) -> np.ndarray:
     return rot.quat_normalize(rot.quat_from_rotation_mode(track.value_at(times), track.dof.rotation_mode))
 
 
-def _basis(track, loc, times: np.ndarray) -> np.ndarray:
+def _basis(track, loc, times: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
     n = len(times)
     out = np.tile(np.eye(4), (n, 1, 1))
     if track is not None:
-        out[:, :3, :3] = rot.quat_to_matrix(rotation(track, times))
+        out[:, :3, :3] = rot.quat_to_matrix(rotation(track, times) if q is None else q)
     if loc is not None and loc.dof.components == (0, 1, 2):
         out[:, :3, 3] = loc.value_at(times)
     return out
@@ -75,21 +74,28 @@ def relative_rest(parent_rest: np.ndarray, rest: np.ndarray) -> np.ndarray:
     return found
 
 
-def pose_matrices(rep: UnderlyingRepresentation, bones: list[str], times: np.ndarray) -> dict[str, np.ndarray]:
-    """(n, 4, 4) armature-space pose matrices of the bones (and, on the way, of their ancestors)."""
+def pose_matrices(rep: UnderlyingRepresentation, bones: list[str], times: np.ndarray,
+                  rotations: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """(n, 4, 4) armature-space pose matrices of the bones (and, on the way, of their ancestors). `rotations`:
+    bones whose `rotation` at the times the caller already has (the same quaternions, so the same matrices)."""
     sk = rep.skeleton
     times = np.asarray(times, dtype=np.float64)
     out: dict[str, np.ndarray] = {}
+
+    def local(bone: str) -> np.ndarray:
+        if rotations is None or bone not in rotations:
+            return basis(rep, bone, times)
+        return _basis(rep.rotation_track(bone), rep.track_for(bone, "location"), times, rotations[bone])
 
     def solve(bone: str) -> np.ndarray:
         if bone not in out:
             parent = sk.parent(bone)
             rest = sk.rest[sk.index(bone)]
             if parent is None:
-                out[bone] = rest @ basis(rep, bone, times)
+                out[bone] = rest @ local(bone)
             else:
                 rel = relative_rest(sk.rest[sk.index(parent)], rest)
-                out[bone] = solve(parent) @ rel @ basis(rep, bone, times)
+                out[bone] = solve(parent) @ rel @ local(bone)
         return out[bone]
 
     for bone in bones:

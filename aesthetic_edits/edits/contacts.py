@@ -491,7 +491,8 @@ def _hold_chain(rep, original, limb: LimbChain, contacts, blend: float, report: 
     if not sel.any():
         return set()
     T = times[sel]
-    solved, missed = _solve_chain(rep, original, limb, T)
+    local = {b: rotation(t, T) for b, t in tracks.items() if t is not None}  # the edit's, read once
+    solved, missed = _solve_chain(rep, original, limb, T, local)
     # How far the edit is from the solve at each key: each ease is long enough to spread that gap at EASE_RATE per
     # frame (at least `blend` frames, at most MAX_BLEND_SECONDS, and never more than half the way to the limb's
     # next contact).
@@ -500,8 +501,7 @@ def _hold_chain(rep, original, limb: LimbChain, contacts, blend: float, report: 
         track = tracks.get(bone)
         if track is None:
             continue
-        now = rotation(track, T)  # as the solve's forward kinematics read it (kept in a live edit)
-        gap = np.maximum(gap, 2 * np.arccos(np.clip(np.abs(np.sum(now * q, axis=1)), 0, 1)))
+        gap = np.maximum(gap, 2 * np.arccos(np.clip(np.abs(np.sum(local[bone] * q, axis=1)), 0, 1)))
     W = weights(T, contacts, 0.0, _ease_lengths(T, gap, contacts, blend, longest))
     missed &= W >= 1.0
     moved = set()
@@ -545,10 +545,10 @@ def _ease_lengths(T, gap, contacts, blend: float, longest: float) -> list[tuple[
     return out
 
 
-def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray):
+def _solve_chain(rep, original, limb: LimbChain, T: np.ndarray, local: dict | None = None):
     """Local rotations putting the end effector at its original world position and orientation at times T, and
-    where the limb cannot reach."""
-    m = pose_matrices(rep, list(limb.bones), T)  # and their ancestors
+    where the limb cannot reach. `local`: the limb bones' edited rotations at T, where already read."""
+    m = pose_matrices(rep, list(limb.bones), T, local)  # and their ancestors
     goal_pos, goal_rot = _goal(rep, original, limb.end, T, np.ones(len(T)), now=m[limb.end])
     H, K, A = (m[b][:, :3, 3] for b in (limb.upper, limb.lower, limb.end))
     R_u, R_l = _orthonormal(m[limb.upper][:, :3, :3]), _orthonormal(m[limb.lower][:, :3, :3])
