@@ -177,9 +177,18 @@ def _unedited(rep: UnderlyingRepresentation) -> UnderlyingRepresentation:
         original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps, rep.limits)
         original._memo_key, original._fk_cache = None, {}
         return original
-    key = memo.digest(*_content(rep))
-    kept = memo.shelf("unedited", key, rep.skeleton.names, rep.skeleton.parents, repr(rep.limits),
+    # Each update's tracks are copies sharing the keys as read (and their dofs): found again by identity, the
+    # objects themselves kept alongside so no id is reused while the session lasts.
+    seen = memo.shelf("unedited, by identity")
+    ident = (id(rep.skeleton), id(rep.limits), rep.fps,
+             tuple((id(t.dof), id(t._original), t.dense, t.resampled, t.unread) for t in rep.tracks))
+    hit = seen.get(ident)
+    if hit is not None and hit[0] is rep.skeleton and hit[1] is rep.limits and all(
+            dof is t.dof and keys is t._original for (dof, keys), t in zip(hit[2], rep.tracks)):
+        return hit[3]
+    key = memo.digest(*_content(rep), rep.skeleton.names, rep.skeleton.parents, repr(rep.limits),
                       tuple((t.dense, t.resampled, tuple(sorted(t.unread))) for t in rep.tracks))
+    kept = memo.shelf("unedited", key)
     if "rep" not in kept:
         tracks = [t.original() for t in rep.tracks]
         for track in tracks:
@@ -188,6 +197,7 @@ def _unedited(rep: UnderlyingRepresentation) -> UnderlyingRepresentation:
         original = UnderlyingRepresentation(rep.skeleton, tracks, rep.fps, rep.limits)
         original._memo_key, original._fk_cache = key, memo.shelf("unedited fk", key)
         kept["rep"] = original
+    seen[ident] = (rep.skeleton, rep.limits, [(t.dof, t._original) for t in rep.tracks], kept["rep"])
     return kept["rep"]
 
 
