@@ -15,7 +15,8 @@ jolt and turns back at the joint rate.
 The limit runs over the keys in order, forward then backward: a key past its budget turns only as far as the budget
 lets it from its neighbour (along the shortest arc); fixed keys never change. Forward keeps a joint from leaving a
 fixed key too fast, backward from arriving at one too fast. Where nothing is past its budget the input comes back
-bit for bit. The Python loop runs only over the keys it limits, never over a whole track.
+bit for bit. The Python loop runs only over the keys it limits, never over a whole track, and the original's
+turns are read only where the solve is past the edit's own budget (they can only raise it).
 """
 
 from __future__ import annotations
