@@ -15,7 +15,8 @@ jolt and turns back at the joint rate.
 The limit runs over the keys in order, forward then backward: a key past its budget turns only as far as the budget
 lets it from its neighbour (along the shortest arc); fixed keys never change. Forward keeps a joint from leaving a
 fixed key too fast, backward from arriving at one too fast. Where nothing is past its budget the input comes back
-bit for bit. The Python loop runs only over the keys it limits, never over a whole track.
+bit for bit. The Python loop runs only over the keys it limits, never over a whole track, and the original's
+turns are read only where the solve is past the edit's own budget (they can only raise it).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import math
 
 import numpy as np
 
-from .. import rotations as rot
+from ..kinematics import rotation
 from ..tracks import Track
 
 JOINT_RATE = np.radians(3.0)  # per frame: the most the solve adds to a joint's turn beyond the edit's or original's
@@ -41,11 +42,12 @@ def limit_track(track: Track, was: Track | None, now: np.ndarray, rows: np.ndarr
     target[rows] = q
     fixed = np.ones(len(now), dtype=bool)
     fixed[rows] = held
-    budget = turns(now)
+    budget, rate = turns(now), JOINT_RATE * np.diff(track.times)
     if was is not None:
-        original = rot.quat_normalize(rot.quat_from_rotation_mode(was.value_at(track.times), was.dof.rotation_mode))
-        budget = np.maximum(budget, turns(original))
-    return rate_limited(target, fixed, budget + JOINT_RATE * np.diff(track.times))[rows]
+        if len(target) < 2 or not np.any(turns(target) > budget + rate + _SLACK):
+            return target[rows]  # the original's turns only add to a budget nothing is past
+        budget = np.maximum(budget, turns(rotation(was, track.times)))
+    return rate_limited(target, fixed, budget + rate)[rows]
 
 
 def limit_bend(bend: np.ndarray, now: np.ndarray, upper: np.ndarray, lower: np.ndarray, times: np.ndarray):
