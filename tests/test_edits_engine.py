@@ -683,3 +683,21 @@ def test_keys_inside_spans_are_found_for_all_spans_at_once_as_one_by_one():
     assert inside.any() and not inside.all()
     empty = _inside(times, (np.zeros(0), np.zeros(0), np.zeros(0)))
     assert not empty[0].any() and np.all(empty[1] == 1.0)
+
+
+def test_an_unedited_view_is_the_original_without_a_copy_and_cannot_be_written():
+    """`Track.unedited()` is what `original()` gives, field for field, but shares the read-only keys as read (the
+    contacts pass reads the unedited motion of every track: at 2 M keys two copies of it were 200 MB)."""
+    _, action = posed_humanoid()
+    track = action.tracks[0]
+    track.values = track.values * 1.5  # an edit
+    view, copy_ = track.unedited(), track.original()
+    for name in ("times", "values", "handle_left", "handle_right", "interpolation", "easing", "handle_left_type",
+                 "handle_right_type", "pose_keys", "source"):
+        np.testing.assert_array_equal(getattr(view, name), getattr(copy_, name))
+    assert np.isnan(view.tension).all() and view.segment_pose is None and not view.seam
+    assert view.dof is track.dof and view.dense == track.dense
+    assert np.shares_memory(view.values, track._original[1]) and not view.values.flags.writeable
+    assert not np.array_equal(view.values, track.values)
+    with pytest.raises(ValueError):
+        view.values[0, 0] = 2.0

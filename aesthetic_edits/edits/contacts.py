@@ -2,7 +2,7 @@
 """Contacts: planted feet (and hands the user pins) keep where the unedited motion had them, through every edit.
 
 The paper leaves end-effector constraints to future work; this movement property runs after every other edit
-(stage 90). It compares the edited tracks with the tracks as they were read (`Track.original()`): during each
+(stage 90). It compares the edited tracks with the tracks as they were read (`Track.unedited()`): during each
 contact the end effector follows its original world position and orientation, frame by frame. The limb's two bones
 are solved with two-bone IK in the limb's own swivel plane, then the end bone's local rotation restores its world
 orientation (and a toe its original local rotation). Outside a contact the solve eases out over `blend` frames, so
@@ -173,8 +173,8 @@ def _unedited(rep: UnderlyingRepresentation) -> UnderlyingRepresentation:
     """The motion as it was read, never edited: its forward kinematics are computed once per bone and frames. In a
     live edit it is built once for the whole session (the key is the unedited keys themselves), with its key arrays
     read-only so nothing can change it from one update to the next."""
-    if not memo.active():
-        original = UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps, rep.limits)
+    if not memo.active():  # (read-only views of the keys as read: no copy of the whole motion)
+        original = UnderlyingRepresentation(rep.skeleton, [t.unedited() for t in rep.tracks], rep.fps, rep.limits)
         original._memo_key, original._fk_cache = None, {}
         return original
     # Each update's tracks are copies sharing the keys as read (and their dofs): found again by identity, the
@@ -190,10 +190,7 @@ def _unedited(rep: UnderlyingRepresentation) -> UnderlyingRepresentation:
                       tuple((t.dense, t.resampled, tuple(sorted(t.unread))) for t in rep.tracks))
     kept = memo.shelf("unedited", key)
     if "rep" not in kept:
-        tracks = [t.original() for t in rep.tracks]
-        for track in tracks:
-            for name in Track._FIELDS:
-                getattr(track, name).flags.writeable = False
+        tracks = [t.unedited() for t in rep.tracks]  # (their key arrays are the read-only keys as read)
         original = UnderlyingRepresentation(rep.skeleton, tracks, rep.fps, rep.limits)
         original._memo_key, original._fk_cache = key, memo.shelf("unedited fk", key)
         kept["rep"] = original
