@@ -107,8 +107,12 @@ def scaled_quaternion_tracks(items: list, plan_layout: SimpleNamespace | None = 
         new[outside] = rot.quat_match_sign(moved, values[outside])
     touched = np.any(new != values, axis=1)
     changed = np.logical_or.reduceat(touched, off) if n else np.zeros(0, dtype=bool)
-    out = old.copy()
-    out[touched] = rot.quat_normalize(new[touched])
+    every = bool(touched.all())  # (the usual case: whole arrays instead of selections, the same arithmetic)
+    if every:
+        out = rot.quat_normalize(new)
+    else:
+        out = old.copy()
+        out[touched] = rot.quat_normalize(new[touched])
     sign = np.ones(n)
     if L.any_dense:
         edited = touched.copy()
@@ -122,16 +126,20 @@ def scaled_quaternion_tracks(items: list, plan_layout: SimpleNamespace | None = 
     # Handles keep their offsets, scaled inside the region; untouched keys keep every bit.
     factor = np.ones(n)
     factor[idx] = a
-    scale = (factor * sign)[touched, None]
+    every = every or bool(touched.all())
+    scale = (factor * sign)[:, None] if every else (factor * sign)[touched, None]
     for name in ("handle_left", "handle_right"):
         h = np.concatenate([getattr(track, name) for track, _, _ in items])
-        h[touched, :, 1] = out[touched] + scale * (h[touched, :, 1] - old[touched])
+        if every:
+            h[:, :, 1] = out + scale * (h[:, :, 1] - old)
+        else:
+            h[touched, :, 1] = out[touched] + scale * (h[touched, :, 1] - old[touched])
         for (track, _, _), o, size, moved in zip(items, off, sizes, changed):
             if moved:
-                getattr(track, name)[...] = h[o:o + size]
+                setattr(track, name, h[o:o + size])
     for (track, _, _), o, size, moved in zip(items, off, sizes, changed):
         if moved:
-            track.values = out[o:o + size].copy()
+            track.values = out[o:o + size]
     return [bool(c) for c in changed]
 
 
