@@ -118,6 +118,12 @@ class Track:
                 out.add(name)
         return out
 
+    def as_keyed(self, name: str) -> np.ndarray:
+        """The key array `name` (a `_FIELDS` name) for a memo key: the read-only array as read when the track still
+        holds exactly that (its digest is known by identity), else the track's own."""
+        a, b = getattr(self, name), self._original[self._FIELDS.index(name)]
+        return b if a is b or (a.shape == b.shape and (a == b).all()) else a
+
     def keys_changed(self) -> bool:
         """True when the keys differ from what was read, so the curves must be written back."""
         for name, b in zip(self._FIELDS, self._original):

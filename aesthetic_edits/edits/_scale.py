@@ -242,7 +242,7 @@ class ScaleJob:
         """What its plan depends on (the session memo's key): everything but the factors."""
         t, d = self.track, self.track.dof
         turns = None if self.turns is None else (self.turns[0], np.asarray(self.turns[1], np.float64))
-        return (t.values, t.times, t.pose_keys, t.segment_pose, self.targeted,
+        return (t.as_keyed("values"), t.as_keyed("times"), t.pose_keys, t.segment_pose, self.targeted,
                 np.asarray(self.reference, dtype=np.float64), self.sphere, self.initial, t.seam, t.dense, d.channel,
                 d.rotation_mode, turns)
 

@@ -75,14 +75,16 @@ class Amplitude(MovementProperty):
                 refs, turns = [None] * len(chosen), [None] * len(chosen)
                 if reference == "AVERAGE":  # the averages of all tracks at once (their slerps together)
                     refs = memo.cached_many("inter-pose averages", [(t, m, s) for (t, m), s in zip(chosen, sphere)],
-                                            lambda it: (it[0].values, it[0].pose_keys, it[0].segment_pose, it[1],
-                                                        it[0].seam, it[2], it[0].dof.rotation_mode),
+                                            lambda it: (it[0].as_keyed("values"), it[0].pose_keys,
+                                                        it[0].segment_pose, it[1], it[0].seam, it[2],
+                                                        it[0].dof.rotation_mode),
                                             inter_pose_averages_many)
                     dense = [k for k, (t, _) in enumerate(chosen) if t.dense]  # each joint's own swing's averages
                     for k, found in zip(dense, memo.cached_many(
                             "turn averages", [(chosen[k][0], sphere[k]) for k in dense],
-                            lambda it: (it[0].values, it[0].times, it[0].seam, it[1], it[0].dof.channel,
-                                        it[0].dof.components, it[0].dof.rotation_mode), joint_turn_averages_many)):
+                            lambda it: (it[0].as_keyed("values"), it[0].as_keyed("times"), it[0].seam, it[1],
+                                        it[0].dof.channel, it[0].dof.components, it[0].dof.rotation_mode),
+                            joint_turn_averages_many)):
                         turns[k] = found
                 for (track, mask), sph, ref, turn in zip(chosen, sphere, refs, turns):
                     a = np.nan_to_num(factor[np.clip(track.segment_pose, 0, None)], nan=1.0)
