@@ -211,6 +211,22 @@ def log_make_continuous(v: ArrayLike) -> FloatArray:
     return np.where(flipped[:, None], other, v)
 
 
+def log_make_continuous_runs(v: ArrayLike, starts: ArrayLike) -> FloatArray:
+    """`log_make_continuous` of each run of rows (from each of `starts` to the next), all at once: row for row
+    what each run alone gives."""
+    v = np.array(_as_float(v), copy=True)
+    if len(v) < 2:
+        return v
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    other = np.where(norm > 0, v * (1.0 - 2.0 * np.pi / np.maximum(norm, 1e-300)), v)
+    jump = np.linalg.norm(other[1:] - v[:-1], axis=-1) < np.linalg.norm(v[1:] - v[:-1], axis=-1)
+    count = np.concatenate([[0], np.cumsum(jump)])
+    starts = np.asarray(starts, dtype=np.int64)
+    run = np.searchsorted(starts, np.arange(len(v)), side="right") - 1
+    flipped = (count - count[starts][run]) % 2 == 1  # the jumps since the run's own first row
+    return np.where(flipped[:, None], other, v)
+
+
 def quat_exp(v: ArrayLike) -> FloatArray:
     """Unit quaternion of a rotation vector (inverse of quat_log); stable near zero."""
     v = _as_float(v)

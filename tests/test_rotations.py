@@ -498,3 +498,20 @@ def test_axis_angle_of_a_subnormal_turn_has_a_unit_axis() -> None:
     aa = rot.axis_angle_from_quat(np.array([1.0, 0.0, 5e-324, 5e-324]))
     assert np.isclose(np.linalg.norm(aa[1:]), 1.0)
     assert np.allclose(aa[1:], [0.0, np.sqrt(0.5), np.sqrt(0.5)])
+
+
+def test_runs_made_continuous_together_are_each_run_alone():
+    """`log_make_continuous_runs` makes each run of rotation vectors continuous in one batch: row for row what
+    `log_make_continuous` gives each run alone (runs of one row, flips across a run's boundary ignored)."""
+    rng = np.random.default_rng(4)
+    runs = []
+    for n in (1, 5, 40, 2, 90, 1, 30):
+        angle = np.cumsum(rng.uniform(0.05, 0.4, n)) + rng.uniform(2.5, 3.5)  # passes the half turn
+        axis = rng.normal(size=3)
+        v = rot.quat_log(rot.quat_exp(angle[:, None] * (axis / np.linalg.norm(axis)) / 2.0))
+        runs.append(v)
+    starts = np.concatenate([[0], np.cumsum([len(r) for r in runs])[:-1]])
+    together = rot.log_make_continuous_runs(np.concatenate(runs), starts)
+    alone = np.concatenate([rot.log_make_continuous(r) for r in runs])
+    np.testing.assert_array_equal(together, alone)
+    assert not np.array_equal(alone, np.concatenate(runs))  # some run does flip

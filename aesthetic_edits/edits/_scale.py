@@ -304,7 +304,23 @@ def _plans(jobs: list[ScaleJob]) -> list[SimpleNamespace]:
         drawn = sphere_curves([(pre[k].cx, rot.quat_normalize(pre[k].cy), jobs[k].track.times) for k in on], sigma)
         for k, r in zip(on, drawn):
             curves[k] = r
-    return [_plan(j.track, c, curves[k]) for k, (j, c) in enumerate(zip(jobs, pre))]
+    details = _sphere_details([(pre[k], curves[k]) for k in range(len(jobs)) if pre[k].sphere])
+    return [_plan(j.track, c, curves[k], details.pop(0) if c.sphere else None)
+            for k, (j, c) in enumerate(zip(jobs, pre))]
+
+
+def _sphere_details(items: list) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(reference, detail) of many rotation plans' regions: each key's rotation from its reference curve, as a
+    rotation vector made continuous along the key's own track; all tracks' keys in one batch (row for row the
+    same as one track at a time)."""
+    if not items:
+        return []
+    r = [curve[c.idx] for c, curve in items]
+    q = np.concatenate([c.values[c.idx] for c, _ in items])
+    sizes = np.array([len(c.idx) for c, _ in items])
+    logs = rot.quat_log(rot.quat_mul(rot.quat_inverse(np.concatenate(r)), q))
+    detail = rot.log_make_continuous_runs(logs, np.concatenate([[0], np.cumsum(sizes)[:-1]]))
+    return list(zip(r, np.split(detail, np.cumsum(sizes)[:-1])))
 
 
 def _controls(track: Track, reference, targeted, sphere: bool, initial: bool, turns) -> SimpleNamespace:
@@ -359,11 +375,15 @@ def _controls(track: Track, reference, targeted, sphere: bool, initial: bool, tu
         closed=period is not None and bool(moves[0]) and bool(np.all(old[p[0]] == old[p[-1]])))
 
 
-def _plan(track: Track, c: SimpleNamespace, curve: np.ndarray | None) -> SimpleNamespace:
+def _plan(track: Track, c: SimpleNamespace, curve: np.ndarray | None, found: tuple | None = None
+          ) -> SimpleNamespace:
     """A plan from its controls and (rotation tracks) its reference curve drawn at every key: each key's detail
-    about the reference, what the factors leave alone."""
+    about the reference, what the factors leave alone. `found`: the rotation plan's (reference, detail), if made
+    already (`_sphere_details`)."""
     idx, values = c.idx, c.values
-    if c.sphere:
+    if c.sphere and found is not None:
+        r, detail = found
+    elif c.sphere:
         r = curve[idx]
         # Continuous in time, so a pose more than a half turn from the reference scales smoothly.
         detail = rot.log_make_continuous(rot.quat_log(rot.quat_mul(rot.quat_inverse(r), values[idx])))
