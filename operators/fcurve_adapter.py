@@ -704,16 +704,16 @@ def write_track(mapping: Mapping, track: Track, fields: set[str]) -> None:
 _SELECT = ("select_control_point", "select_left_handle", "select_right_handle")
 
 
-def curve_keys(fc) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def curve_keys(fc, arrays: list[np.ndarray] | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Every key array of a curve (as `fingerprint` reads them) and the keys' selection, to put back with
-    `set_curve_keys` exactly."""
+    `set_curve_keys` exactly. `arrays`: the key arrays if just read (by `fingerprint`), only the selection is read."""
     kp = fc.keyframe_points
     selection = []
     for name in _SELECT:
         buf = np.empty(len(kp), dtype=bool)
         kp.foreach_get(name, buf)
         selection.append(buf)
-    return _all_keys(fc), selection
+    return (arrays if arrays is not None and len(arrays[0]) == 2 * len(kp) else _all_keys(fc)), selection
 
 
 def set_selection(fc, selection: list[np.ndarray]) -> bool:
@@ -869,10 +869,22 @@ def copy_channelbag(src, dst) -> None:
             target = compat.new_fcurve(dst, fc.data_path, fc.array_index, fc.group.name if fc.group else "")
         target.extrapolation = fc.extrapolation
         source = _all_keys(fc)
-        if len(target.keyframe_points) == len(fc.keyframe_points) and all(
-                np.array_equal(a.view(np.uint8), b.view(np.uint8)) for a, b in zip(source, _all_keys(target))):
+        if len(target.keyframe_points) == len(fc.keyframe_points) and _holds(target, source):
             continue
         _copy_keys(fc, target, source)
+
+
+def _holds(fc, arrays: list[np.ndarray]) -> bool:
+    """Does the curve hold exactly these key arrays (`_all_keys`' order)? Read one array at a time, the co first:
+    a curve that differs is usually told by its first."""
+    kp = fc.keyframe_points
+    fields = [k for k in _KEY_FLOATS] + [k for k in _KEY_INTS] + [k for k, _ in _KEY_EXTRA]
+    for name, want in zip(fields, arrays):
+        buf = np.empty_like(want)
+        kp.foreach_get(name, buf)
+        if not np.array_equal(buf.view(np.uint8), want.view(np.uint8)):
+            return False
+    return True
 
 
 def _copy_keys(src, dst, arrays: list[np.ndarray]) -> None:

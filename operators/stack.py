@@ -355,13 +355,13 @@ def _fresh_base(obj) -> object | None:
     return originals.plain_copy(action, originals.suffixed(action, slot, "before the stack"))
 
 
-def hand_edited(obj, stack) -> bool:
+def hand_edited(obj, stack, keep: dict | None = None) -> bool:
     """Whether the keys differ from what the stack last produced (bones renamed since are no hand edit: see
-    `follow_renames`)."""
+    `follow_renames`). `keep`: filled with the key arrays read (`fa.fingerprint`'s keep)."""
     if not stack.fingerprint:
         return False
     cb = fa.channelbag_of(obj)[1]
-    return fa.fingerprint(cb) != stack.fingerprint and _renames(obj, stack, cb) is None
+    return fa.fingerprint(cb, keep=keep) != stack.fingerprint and _renames(obj, stack, cb) is None
 
 
 def _renames(obj, stack, cb) -> dict[str, str] | None:
@@ -578,8 +578,11 @@ def _signature(entry) -> tuple:
     return (entry.edit, entry.enabled, entry.all_bones, entry.bones, tuple(sorted(values_of(entry).items())))
 
 
-def _state(action, cb, slot) -> tuple:
-    curves = {(fc.data_path, fc.array_index): fa.curve_keys(fc) for fc in cb.fcurves}
+def _state(action, cb, slot, read: dict | None = None) -> tuple:
+    """Every curve's keys and selection, the tension and the structure (`read`: key arrays just read, by curve)."""
+    read = read or {}
+    curves = {(fc.data_path, fc.array_index): fa.curve_keys(fc, read.get((fc.data_path, fc.array_index)))
+              for fc in cb.fcurves}
     return curves, fa.tension_entries(action, slot), fa.read_structure(action, slot)
 
 
@@ -647,7 +650,8 @@ def recompute(obj, check: bool = True) -> list[str]:
                                   "run: Apply clears it and keeps the keys")
         raise fa.MappingError(f"Action '{action.name}' has no edit stack")
     renamed = follow_renames(obj, stack) if check else []
-    if check and hand_edited(obj, stack):
+    read: dict = {}  # the key arrays the hand-edit check reads: the state to put back on failure reuses them
+    if check and hand_edited(obj, stack, keep=read):
         raise HandEdited(f"The keys of '{action.name}' were changed by hand since the edit stack last ran: keep your "
                          "edits as the new original, or apply the stack, before changing the stack")
     source = fa.channelbag_for_slot(stack.base, slot) if stack.base is not None else None
@@ -662,7 +666,7 @@ def recompute(obj, check: bool = True) -> list[str]:
         _reedit.update(key=key, memo={}, at=0, signatures=(), state=None, notes=[], fingerprint="")
     r = _reedit
     signatures = [_signature(e) for e in stack.entries]
-    before = _state(action, cb, slot)  # to put back if an entry fails
+    before = _state(action, cb, slot, read)  # to put back if an entry fails
     end_before = _end(cb)
     notes, start = [], 0
     try:
