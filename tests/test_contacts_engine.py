@@ -138,3 +138,41 @@ def test_malformed_user_contacts_are_refused_in_words(user):
     with pytest.raises(ValueError, match="contact"):
         C.parse_user_contacts(user)
 
+
+
+def test_an_edit_of_the_arms_only_skips_finding_contacts_and_leaves_the_legs_alone(monkeypatch):
+    """When both legs are found and no bone at or above the feet changed, the contacts pass ends before finding any
+    contact (what it would find disturbed is nothing); an edit of the hips, which carry the legs, still runs it."""
+    from aesthetic_edits import rotations as rot
+    from aesthetic_edits.edits import Contacts
+    from aesthetic_edits.edits import contacts as edit_contacts
+    from aesthetic_edits.hierarchy import Target
+    from aesthetic_edits.representation import Script, UnderlyingRepresentation, build_action
+    from engine_fixtures import make_track
+
+    found = []
+    real = edit_contacts._found
+    monkeypatch.setattr(edit_contacts, "_found", lambda *a: found.append(1) or real(*a))
+    rows = [("Hips", None), ("Spine", "Hips"), ("Arm.L", "Spine"), ("Forearm.L", "Arm.L")]
+    for side in ("L", "R"):
+        rows += [(f"thigh.{side}", "Hips"), (f"shin.{side}", f"thigh.{side}"), (f"foot.{side}", f"shin.{side}")]
+    sk = chain_skeleton(rows)
+    frames = np.arange(1.0, 41.0)
+    tracks = []
+    for k, (bone, _) in enumerate(rows):
+        angle = 0.3 * np.sin(2 * np.pi * frames / 20.0 + k)[:, None] * np.array([1.0, 0.0, 0.0])
+        tracks.append(make_track(k, bone, "rotation_quaternion", frames, rot.quat_exp(angle)))
+    action = build_action("Walk", UnderlyingRepresentation(sk, tracks, 24.0))
+    assert {c.side for c in C.find_leg_chains(sk)} == {"L", "R"}
+    arm = next(t for t in action.tracks if t.dof.bone == "Forearm.L")
+    arm.values = arm.values[:, [0, 2, 1, 3]].copy()  # an edit of the arm
+    legs = {t.dof.bone: t.values.copy() for t in action.tracks if t.dof.bone[:4] in ("thig", "shin", "foot")}
+    report = Contacts().apply(Script([action]), Target())
+    assert found == [] and report.tracks_changed == 0
+    for t in action.tracks:
+        if t.dof.bone in legs:
+            assert t.values.tobytes() == legs[t.dof.bone].tobytes()
+    hips = next(t for t in action.tracks if t.dof.bone == "Hips")
+    hips.values = hips.values[:, [0, 2, 1, 3]].copy()  # the hips carry the legs
+    Contacts().apply(Script([action]), Target())
+    assert found == [1]

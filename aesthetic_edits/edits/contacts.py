@@ -207,6 +207,8 @@ def _found(rep, original, feet: bool, user) -> tuple[list, list[str]]:
 
 def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
     feet, user = bool(edit["feet"]), edit["user"]
+    if feet and not user and _legs_untouched(rep):
+        return set()  # (an edit of the arms only: the feet cannot have moved)
     if memo.active():
         limbs, notes = memo.cached("contacts found", lambda: _found(rep, original, feet, user),
                                    original._memo_key, feet, repr(user))
@@ -231,6 +233,21 @@ def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
         else:
             moved |= _hold_chain(rep, original, limb, cs, blend, report)
     return moved
+
+
+def _legs_untouched(rep) -> bool:
+    """Both legs (or IK feet) are found and no track of their feet's bones, or of any bone above them, changed: then
+    no contact can have been disturbed (what `_disturbed` would find for each), without finding the contacts."""
+    sk = rep.skeleton
+    legs = [c for c in find_leg_chains(sk) if rep.rotation_track(c.upper) and rep.rotation_track(c.lower)]
+    controls = [c for c in find_ik_controls(sk, set(rep.animated_bones())) if _ik_tracks(rep, c.bone)]
+    if {c.side for c in legs + controls} != {"L", "R"}:
+        return False  # (the contacts pass says what it misses)
+    changed = {t.dof.bone for t in rep.tracks if t.keys_changed()}
+    if None in changed:
+        return False
+    ends = [c.bone for c in controls] + [b for c in legs for b in (c.end, c.toe) if b]
+    return not any(b in changed or changed.intersection(sk.ancestors(b)) for b in ends)
 
 
 def _bridged(contacts: list[Contact], gap: float) -> list[Contact]:
