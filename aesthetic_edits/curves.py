@@ -575,7 +575,7 @@ def evaluate_many(curves: list[tuple], frames: ArrayLike) -> FloatArray:
         out[np.concatenate(rows), at] = _interpolate_at(
             f[at], np.concatenate(segs), co, hl, hr, ipo, ease, np.full(m, DEFAULT_BACK, dtype=np.float32),
             np.full(m, DEFAULT_AMPLITUDE, dtype=np.float32), np.full(m, DEFAULT_PERIOD, dtype=np.float32))
-    return out.T.astype(np.float64)
+    return np.ascontiguousarray(out.T, dtype=np.float64)  # (C order, as callers' arithmetic expects it)
 
 
 def _interpolate(

@@ -110,7 +110,7 @@ def test_many_curves_in_one_batch_evaluate_as_each_alone(seed: int) -> None:
     hi = max(float(c[0][-1, 0]) for c in batch) + 3.0
     frames = np.concatenate([np.linspace(lo, hi, 997), batch[3][0][:, 0], batch[3][0][:, 0] + 5e-5])
     together = curves.evaluate_many(batch, frames)
-    assert together.shape == (len(frames), len(batch))
+    assert together.shape == (len(frames), len(batch)) and together.flags.c_contiguous  # (layout changes bits later)
     for k, (co, hl, hr, ipo, ease) in enumerate(batch):
         np.testing.assert_array_equal(together[:, k], curves.evaluate(co, hl, hr, ipo, ease, frames))
     assert len(np.unique(together[:, 5])) > 100  # it does move between keys
