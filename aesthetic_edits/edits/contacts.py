@@ -62,6 +62,8 @@ class Contacts(MovementProperty):
             rep = action.representation
             if not any(t.keys_changed() for t in rep.tracks):
                 continue  # nothing was edited, so nothing can have been disturbed
+            if self["feet"] and not self["user"] and _legs_untouched(rep):
+                continue  # (an edit of the arms only: the feet cannot have moved)
             original = _unedited(rep)
             moved = _keep(rep, original, self, report)
             _close_seams(action, moved)
@@ -207,8 +209,6 @@ def _found(rep, original, feet: bool, user) -> tuple[list, list[str]]:
 
 def _keep(rep, original, edit: Contacts, report: EditReport) -> set[str]:
     feet, user = bool(edit["feet"]), edit["user"]
-    if feet and not user and _legs_untouched(rep):
-        return set()  # (an edit of the arms only: the feet cannot have moved)
     if memo.active():
         limbs, notes = memo.cached("contacts found", lambda: _found(rep, original, feet, user),
                                    original._memo_key, feet, repr(user))
