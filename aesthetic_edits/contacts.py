@@ -92,7 +92,15 @@ def _fits(name: str, role: str) -> int:
 
 
 def find_leg_chains(skeleton: Skeleton) -> list[LimbChain]:
-    """Left and right legs, thigh > shin > foot (> toe), found by name and checked against the hierarchy."""
+    """Left and right legs, thigh > shin > foot (> toe), found by name and checked against the hierarchy (once per
+    skeleton: a skeleton does not change)."""
+    found = skeleton.__dict__.get("_leg_chains")
+    if found is None:
+        found = skeleton.__dict__["_leg_chains"] = tuple(_find_leg_chains(skeleton))
+    return list(found)
+
+
+def _find_leg_chains(skeleton: Skeleton) -> list[LimbChain]:
     chains = []
     for side in ("L", "R"):
         on_side = [n for n in skeleton.names if side_of(n) == side]
