@@ -327,6 +327,11 @@ def read(obj, *, skip_unusable: bool = False, bones=None) -> Mapping:
             tracks.append(track)
             continue
         keys = [_read_keys(fc, lazy=True) for fc in fcs]
+        if any("easing" in k for k in keys):  # read for all components, or the track holds none of it
+            for fc, k in zip(fcs, keys):
+                if "easing" not in k:
+                    k["easing"] = np.empty(len(fc.keyframe_points), dtype=np.int32)
+                    fc.keyframe_points.foreach_get("easing", k["easing"])
         bad = [fc for fc, k in zip(fcs, keys) if not (np.isfinite(k["co"]).all() and np.isfinite(
             k["handle_left"]).all() and np.isfinite(k["handle_right"]).all())]
         if bad:
@@ -380,11 +385,13 @@ def _aligned_track(dof: Dof, fcs: list) -> Track | None:
         return None
     easing = np.zeros((c, n), dtype=np.int32)
     unread = {"handle_left_type", "handle_right_type"}
-    eased = (interpolation > 2).any(axis=1)  # easing shapes only the easing interpolations
-    if not eased.all():
+    # Easing shapes only the easing interpolations: read for every curve of the track if any of them uses one
+    # (a track's arrays are read for all its components or none).
+    if (interpolation > 2).any():
+        for k, fc in enumerate(fcs):
+            fc.keyframe_points.foreach_get("easing", easing[k])
+    else:
         unread.add("easing")
-    for k in np.flatnonzero(eased):
-        fcs[k].keyframe_points.foreach_get("easing", easing[k])
     zeros = np.zeros((n, c), np.int32)
     return Track(dof, co[0, :, 0].astype(np.float64), np.ascontiguousarray(co[:, :, 1].T, dtype=np.float64),
                  np.ascontiguousarray(hl.transpose(1, 0, 2), dtype=np.float64),

@@ -396,6 +396,9 @@ class LiveEdit:
 
     def _write(self, tracks, changed) -> None:
         mapping = self._mapping
+        # Handle types are read again each update: one set by hand since (a key's handles made free and moved)
+        # makes the write put the edit's handles there, as a write without that knowledge does.
+        mapping._auto_handles.clear()
         now = {track.dof.data_path: (track, track.changed_fields()) for track in changed}
         if not self._kept and (now or self._dirty or mapping._tension_read != fa._tension_of_tracks(tracks)):
             self._keep_original()

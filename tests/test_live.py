@@ -524,3 +524,34 @@ def test_a_rig_with_its_motion_in_strips_only_hears_how_to_edit_it(ext, scene, b
     blender.context.scene.collection.objects.link(empty)
     with pytest.raises(ext.operators.fcurve_adapter.MappingError, match="'Empty' is an empty, not an armature"):
         live.LiveEdit(empty, "amplitude", only_selected=False)
+
+
+def test_handles_made_free_by_hand_during_a_session_take_the_edits_handles_as_before(ext, scene, blender, live):
+    """Handle types are read again each update: a key whose handles the user makes FREE (and moves) between two
+    updates of an all-auto curve gets the edit's handles written at the next update, as a write that never knew the
+    curve was all auto does (a remembered 'all auto' would leave the user's handles in the result)."""
+    import blendutil as bu
+    from aesthetic_edits import rotations as rot
+
+    obj = bu.make_rig("Free")
+    bu.new_action(obj, "FreeAct")
+    frames = np.array([1, 6, 12, 20, 26, 32, 40, 46, 52, 60], float)
+    rng = np.random.default_rng(100)
+    bu.key_bone(obj, "hips", frames, rot.quat_exp(rng.normal(0, 0.5, (len(frames), 3))), interpolation=2,
+                handle_type=4)
+    session = live.LiveEdit(obj, "amplitude", factor=1.3, only_selected=False)
+    fc = next(f for f in bu.channelbag(obj).fcurves if f.array_index == 1)
+    key = fc.keyframe_points[4]
+    key.handle_left_type = key.handle_right_type = 'FREE'
+    key.handle_left = (key.co[0] - 2.0, key.co[1] + 0.3)
+    key.handle_right = (key.co[0] + 2.0, key.co[1] - 0.3)
+    moved = (tuple(key.handle_left), tuple(key.handle_right))
+    session.update(factor=1.6)
+    key = fc.keyframe_points[4]
+    track = next(t for t in session._mapping.representation.tracks if t.dof.bone == "hips")
+    written = track.handle_left[4, 1].astype(np.float32), track.handle_right[4, 1].astype(np.float32)
+    assert key.handle_left_type == 'FREE'
+    np.testing.assert_array_equal(np.array(key.handle_left, dtype=np.float32), written[0])
+    np.testing.assert_array_equal(np.array(key.handle_right, dtype=np.float32), written[1])
+    assert (tuple(key.handle_left), tuple(key.handle_right)) != moved
+    session.cancel()

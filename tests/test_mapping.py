@@ -246,3 +246,22 @@ def test_edited_write_is_what_writing_every_handle_gives(ext, bu, types):
     assert bu.differences(bu.snapshot(obj.animation_data.action), got) == []
     skipped = all(t in (1, 2, 4) for t in types)
     assert mapping._auto_handles and all(v == skipped for v in mapping._auto_handles.values())
+
+
+def test_a_track_with_easing_on_one_component_only_reads_every_components_easing(ext, bu):
+    """Easing is read for all of a track's curves when any uses an easing interpolation: the eased curve's values
+    between keys are Blender's (they were evaluated with no easing when another component had none)."""
+    fa = ext.operators.fcurve_adapter
+    obj = bu.make_rig()
+    bu.new_action(obj)
+    frames = np.array([1.0, 9.0, 20.0, 31.0])
+    path = 'pose.bones["spine"].rotation_euler'
+    bu.write_curve(obj, path, 0, frames, np.array([0.0, 1.0, -0.5, 0.7]), "spine", interpolation=2)
+    eased = bu.write_curve(obj, path, 1, frames, np.array([0.2, -1.0, 0.4, 0.0]), "spine", interpolation=6,
+                           easing=2)  # cubic, ease out: not the automatic easing (in)
+    bu.write_curve(obj, path, 2, frames, np.array([0.1, 0.3, -0.2, 0.5]), "spine", interpolation=2)
+    track = fa.read(obj).representation.tracks[0]
+    assert "easing" not in track.unread and np.all(track.easing[:, 1] == 2)
+    probe = np.array([3.3, 7.1, 14.0, 25.5])
+    got = track.value_at(probe)[:, 1]
+    np.testing.assert_allclose(got, [eased.evaluate(f) for f in probe], rtol=0, atol=1e-6)

@@ -329,6 +329,7 @@ def _orthonormal(m: np.ndarray) -> np.ndarray:
         e = np.matmul(x.transpose(0, 2, 1), x)
         e[:, [0, 1, 2], [0, 1, 2]] -= 1.0
         err = np.abs(e).reshape(len(x), 9).max(axis=1)
+        err[~np.isfinite(err)] = np.inf  # (NaN: the SVD's, as before)
         if not np.any(err > _POLAR_DONE):
             return (x.copy() if x is flat else x).reshape(m.shape)
         if np.any(err > 1e-3):
@@ -336,7 +337,7 @@ def _orthonormal(m: np.ndarray) -> np.ndarray:
         x = x - 0.5 * np.matmul(x, e)
     e = np.matmul(x.transpose(0, 2, 1), x)
     e[:, [0, 1, 2], [0, 1, 2]] -= 1.0
-    far = np.abs(e).reshape(len(x), 9).max(axis=1) > _POLAR_DONE
+    far = ~(np.abs(e).reshape(len(x), 9).max(axis=1) <= _POLAR_DONE)
     u, _, vt = np.linalg.svd(flat[far])
     x = x.copy() if x is flat else x
     x[far] = u @ vt
