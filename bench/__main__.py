@@ -544,6 +544,9 @@ def before_figures(args: argparse.Namespace) -> tuple[dict | None, dict | None, 
                          cwd=session.REPO_ROOT, check=True).stdout.strip()
     archive = subprocess.run(["git", "archive", args.before], capture_output=True, cwd=session.REPO_ROOT, check=True)
     subprocess.run(["tar", "-x", "-C", str(folder)], input=archive.stdout, check=True)
+    wheels = session.REPO_ROOT / "wheels"
+    if wheels.is_dir() and not (folder / "wheels").exists():  # (git-ignored: a manifest listing wheels needs them)
+        (folder / "wheels").symlink_to(wheels, target_is_directory=True)
     found = child_figures(args, folder, f"commit {rev}'s code")
     progress(f"peak memory on commit {rev}'s code (a fresh process)")
     return found, targets.memory(args.keys, folder), rev
