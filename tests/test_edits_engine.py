@@ -701,3 +701,26 @@ def test_an_unedited_view_is_the_original_without_a_copy_and_cannot_be_written()
     assert not np.array_equal(view.values, track.values)
     with pytest.raises(ValueError):
         view.values[0, 0] = 2.0
+
+
+def test_reach_solves_an_arm_keyed_together_once_for_all_its_tracks(monkeypatch):
+    """An arm whose tracks are keyed on the same frames, with the same share of the edit, has one two-bone solve
+    (it was solved again for each of its tracks, with the same inputs); the keys are those of solving per track."""
+    from aesthetic_edits.edits import extent as extent_module
+
+    solves = []
+    real = extent_module._two_bone
+    monkeypatch.setattr(extent_module, "_two_bone", lambda *a, **k: solves.append(1) or real(*a, **k))
+    rep, action = bent_arms()
+    run(action, Extent(method="REACH", factor=0.8))
+    once = [t.values.copy() for t in action.tracks]
+    arms = len([c for c in find_arm_chains(rep.skeleton) if rep.rotation_track(c.fore) is not None])
+    assert len(solves) == arms
+
+    solves.clear()
+    rep, action = bent_arms()
+    monkeypatch.setattr(extent_module, "_same_solve", lambda *a: False)  # one solve per track, the old way
+    run(action, Extent(method="REACH", factor=0.8))
+    assert len(solves) > arms
+    for t, values in zip(action.tracks, once):
+        assert t.values.tobytes() == values.tobytes()

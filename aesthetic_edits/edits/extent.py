@@ -324,6 +324,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
     # Solve every track's keys against the unedited arm first, then write, so no solve sees a half-edited arm.
     updates = []
     clipped_keys = 0
+    solved = None  # (times, goals, result) of the last two-bone solve
     for which, track in enumerate(tracks):
         if not editable[which]:
             continue
@@ -339,9 +340,15 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         inside &= own > 0
         if not inside.any():
             continue
-        q_u, q_f, q_h, S, E, H, dist = solve(t[inside])
+        times = t[inside]
+        q_u, q_f, q_h, S, E, H, dist = solve(times)
         goal = dist + own[inside] * (k_factor[inside] - 1.0) * mean
-        new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing=not fixed_upper)
+        if _same_solve(solved, times, goal):
+            new_u, new_f, new_h, clipped = solved[2]  # the arm's tracks keyed together: one solve for all of them
+        else:
+            new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h,
+                                                     swing=not fixed_upper)
+            solved = (times, goal, (new_u, new_f, new_h, clipped))
         clipped_keys = max(clipped_keys, clipped)
         updates.append((track, inside, (new_u, new_f, new_h)[which]))
     if clipped_keys:
@@ -390,6 +397,11 @@ def _bend_axes(q_u: np.ndarray, cross: np.ndarray, scale: np.ndarray, forearm: n
     world = world - along * np.einsum("ij,ij->i", world, along)[:, None]
     world /= np.maximum(np.linalg.norm(world, axis=1), 1e-12)[:, None]
     return np.where(bent[:, None], normal, world)
+
+
+def _same_solve(solved, times: np.ndarray, goal: np.ndarray) -> bool:
+    """Did the last two-bone solve of this arm have these key times and goals (so the same result)?"""
+    return solved is not None and np.array_equal(solved[0], times) and np.array_equal(solved[1], goal)
 
 
 def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing: bool = True):
