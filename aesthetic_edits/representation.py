@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import keyposes
+from . import keyposes, memo
 from . import rotations as rot
 from .hierarchy import POSE_TIME_TOLERANCE, Action, Loop
 from .skeleton import Skeleton
@@ -188,15 +188,15 @@ def _restore(name: str, representation: UnderlyingRepresentation, structure: dic
     tracks = representation.tracks
     if set(recorded) != {t.dof.data_path for t in tracks}:
         return None
+    arrays = _recorded_arrays(structure, recorded)
     found = []
     for track in tracks:
-        entry = recorded[track.dof.data_path]
-        frames = np.asarray(entry["keys"], dtype=np.float64)
+        frames, segments, dense = arrays[track.dof.data_path]
         idx = np.clip(np.searchsorted(track.times, frames - POSE_TIME_TOLERANCE), 0, len(track.times) - 1)
         if len(frames) < 1 or np.any(np.abs(track.times[idx] - frames) > POSE_TIME_TOLERANCE) or \
-                len(entry["segments"]) != len(frames) - 1 or idx[0] != 0 or idx[-1] != len(track.times) - 1:
+                len(segments) != len(frames) - 1 or idx[0] != 0 or idx[-1] != len(track.times) - 1:
             return None
-        found.append((idx, np.asarray(entry["segments"], dtype=np.int64), bool(entry.get("dense", False))))
+        found.append((idx, segments.copy(), dense))
     n_poses = len(structure["poses"])
     if any(len(seg) and seg.max() >= n_poses for _, seg, _ in found):
         return None
@@ -208,6 +208,20 @@ def _restore(name: str, representation: UnderlyingRepresentation, structure: dic
                     pose_starts=np.array([p.get("start", p["time"]) for p in poses]))
     action.representation = representation
     return action
+
+
+def _recorded_arrays(structure: dict, recorded: dict) -> dict:
+    """Each recorded track's pose-key frames and segment poses as arrays (kept with the structure object while a
+    live session lays the same structure over each update's tracks)."""
+    shelf = memo.shelf("recorded structure arrays") if memo.active() else {}
+    kept = shelf.get(id(structure))
+    if kept is not None and kept[0] is structure:
+        return kept[1]
+    arrays = {path: (np.asarray(entry["keys"], dtype=np.float64), np.asarray(entry["segments"], dtype=np.int64),
+                     bool(entry.get("dense", False))) for path, entry in recorded.items()}
+    if memo.active():
+        shelf[id(structure)] = (structure, arrays)  # (held: its id stays its own)
+    return arrays
 
 
 def find_loop(action: Action, mode: str, tolerance: float, loop_range: tuple[float, float] | None = None,

@@ -243,11 +243,9 @@ def _legs_untouched(rep) -> bool:
     controls = [c for c in find_ik_controls(sk, set(rep.animated_bones())) if _ik_tracks(rep, c.bone)]
     if {c.side for c in legs + controls} != {"L", "R"}:
         return False  # (the contacts pass says what it misses)
-    changed = {t.dof.bone for t in rep.tracks if t.keys_changed()}
-    if None in changed:
-        return False
     ends = [c.bone for c in controls] + [b for c in legs for b in (c.end, c.toe) if b]
-    return not any(b in changed or changed.intersection(sk.ancestors(b)) for b in ends)
+    carry = set(ends).union(*(sk.ancestors(b) for b in ends))  # the bones that move a foot
+    return not any((t.dof.bone is None or t.dof.bone in carry) and t.keys_changed() for t in rep.tracks)
 
 
 def _bridged(contacts: list[Contact], gap: float) -> list[Contact]:

@@ -315,7 +315,8 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
             return frames_at(times)
         with memo.steady():
             return memo.cached("arm frames", lambda: frames_at(times), times, rel_f, rel_h, *[
-                (t.times, t.values, t.handle_left, t.handle_right, t.interpolation, t.easing, t.dof.rotation_mode)
+                tuple(t.as_keyed(name) for name in ("times", "values", "handle_left", "handle_right",
+                                                    "interpolation", "easing")) + (t.dof.rotation_mode,)
                 if t is not None else None for t in tracks])
 
     *_, dist_pose = solve(pose_times)
