@@ -189,14 +189,22 @@ def _restore(name: str, representation: UnderlyingRepresentation, structure: dic
     if set(recorded) != {t.dof.data_path for t in tracks}:
         return None
     arrays = _recorded_arrays(structure, recorded)
+    shelf = memo.shelf("recorded structure fits") if memo.active() else {}
     found = []
     for track in tracks:
         frames, segments, dense = arrays[track.dof.data_path]
-        idx = np.clip(np.searchsorted(track.times, frames - POSE_TIME_TOLERANCE), 0, len(track.times) - 1)
-        if len(frames) < 1 or np.any(np.abs(track.times[idx] - frames) > POSE_TIME_TOLERANCE) or \
-                len(segments) != len(frames) - 1 or idx[0] != 0 or idx[-1] != len(track.times) - 1:
+        times = track.as_keyed("times")  # (the keys as read, while the track holds them: known by identity)
+        fit = shelf.get((id(frames), id(times)))
+        if fit is None or fit[0] is not frames or fit[1] is not times:
+            idx = np.clip(np.searchsorted(times, frames - POSE_TIME_TOLERANCE), 0, len(times) - 1)
+            ok = not (len(frames) < 1 or np.any(np.abs(times[idx] - frames) > POSE_TIME_TOLERANCE) or
+                      len(segments) != len(frames) - 1 or idx[0] != 0 or idx[-1] != len(times) - 1)
+            fit = (frames, times, idx if ok else None)
+            if memo.active() and not times.flags.writeable:  # only the keys as read stay as they are
+                shelf[(id(frames), id(times))] = fit
+        if fit[2] is None:
             return None
-        found.append((idx, segments.copy(), dense))
+        found.append((fit[2].copy(), segments.copy(), dense))
     n_poses = len(structure["poses"])
     if any(len(seg) and seg.max() >= n_poses for _, seg, _ in found):
         return None

@@ -18,6 +18,8 @@ evaluates, which the Blender layer supplies as a callable.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from .. import memo
@@ -310,14 +312,21 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
              np.tile([1.0, 0, 0, 0], (len(times), 1)) for t in tracks]
         return _arm_frames(q, rel_f, rel_h)
 
-    def solve(times: np.ndarray):  # the arm as the tracks hold it (in a live edit: the same each update)
+    def solve(times: np.ndarray, with_frame: bool = False):
+        """The arm as the tracks hold it at `times` (in a live edit: the same each update, so kept), and with
+        `with_frame` its two-bone frame (what the solve needs besides the goals)."""
         if not memo.active():
-            return frames_at(times)
+            arm = frames_at(times)
+            return (arm, _two_bone_frame(*arm[:6], rel_f, rel_h)) if with_frame else arm
         with memo.steady():
-            return memo.cached("arm frames", lambda: frames_at(times), times, rel_f, rel_h, *[
+            parts = (times, rel_f, rel_h, *[
                 tuple(t.as_keyed(name) for name in ("times", "values", "handle_left", "handle_right",
                                                     "interpolation", "easing")) + (t.dof.rotation_mode,)
                 if t is not None else None for t in tracks])
+            arm = memo.cached("arm frames", lambda: frames_at(times), *parts)
+            if not with_frame:
+                return arm
+            return arm, memo.cached("two-bone frame", lambda: _two_bone_frame(*arm[:6], rel_f, rel_h), *parts)
 
     *_, dist_pose = solve(pose_times)
     mean = float(dist_pose.mean())
@@ -342,13 +351,13 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         if not inside.any():
             continue
         times = t[inside]
-        q_u, q_f, q_h, S, E, H, dist = solve(times)
+        (q_u, q_f, q_h, S, E, H, dist), frame = solve(times, with_frame=True)
         goal = dist + own[inside] * (k_factor[inside] - 1.0) * mean
         if _same_solve(solved, times, goal):
             new_u, new_f, new_h, clipped = solved[2]  # the arm's tracks keyed together: one solve for all of them
         else:
             new_u, new_f, new_h, clipped = _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h,
-                                                     swing=not fixed_upper)
+                                                     swing=not fixed_upper, frame=frame)
             solved = (times, goal, (new_u, new_f, new_h, clipped))
         clipped_keys = max(clipped_keys, clipped)
         updates.append((track, inside, (new_u, new_f, new_h)[which]))
@@ -405,34 +414,43 @@ def _same_solve(solved, times: np.ndarray, goal: np.ndarray) -> bool:
     return solved is not None and np.array_equal(solved[0], times) and np.array_equal(solved[1], goal)
 
 
-def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing: bool = True):
-    """New local rotations giving |H - S| = goal, keeping the shoulder-to-hand direction (unless `swing` is off:
-    then only the elbow bends), the swivel plane and the hand's orientation. Works in the upper arm's rest-oriented
-    parent frame."""
+def _two_bone_frame(q_u, q_f, q_h, S, E, H, rel_f, rel_h) -> SimpleNamespace:
+    """What `_two_bone` needs of the arm besides the goals: the bones' lengths and reach, the elbow's bend axis and
+    angle, the forearm's and hand's world rotations."""
     a = np.linalg.norm(E - S, axis=1)
     b = np.linalg.norm(H - E, axis=1)
-    lo, hi = np.abs(a - b) + 1e-4 * (a + b), (a + b) * (1 - 1e-4)
-    clipped = int(np.sum((goal < lo) | (goal > hi)))
-    goal = np.clip(goal, lo, hi)
     to_s, to_h = S - E, H - E
     normal = _bend_axes(q_u, np.cross(to_s, to_h), a * b, to_h)
     cos_now = np.clip(np.einsum("ij,ij->i", to_s, to_h) / np.maximum(a * b, 1e-12), -1, 1)
+    rel_f_q = rot.matrix_to_quat(rel_f[:3, :3])
+    Q_f_old = rot.quat_mul(rot.quat_mul(q_u, np.broadcast_to(rel_f_q, q_f.shape)), q_f)
+    rel_h_q = rot.matrix_to_quat(rel_h[:3, :3])
+    Q_h = rot.quat_mul(rot.quat_mul(Q_f_old, np.broadcast_to(rel_h_q, q_h.shape)), q_h)
+    return SimpleNamespace(a=a, b=b, lo=np.abs(a - b) + 1e-4 * (a + b), hi=(a + b) * (1 - 1e-4), normal=normal,
+                           now=np.arccos(cos_now), rel_f_q=rel_f_q, Q_f_old=Q_f_old, rel_h_q=rel_h_q, Q_h=Q_h)
+
+
+def _two_bone(q_u, q_f, q_h, S, E, H, goal, rel_f, rel_h, swing: bool = True,
+              frame: SimpleNamespace | None = None):
+    """New local rotations giving |H - S| = goal, keeping the shoulder-to-hand direction (unless `swing` is off:
+    then only the elbow bends), the swivel plane and the hand's orientation. Works in the upper arm's rest-oriented
+    parent frame. `frame`: the arm's `_two_bone_frame`, if found already."""
+    f = frame if frame is not None else _two_bone_frame(q_u, q_f, q_h, S, E, H, rel_f, rel_h)
+    a, b = f.a, f.b
+    clipped = int(np.sum((goal < f.lo) | (goal > f.hi)))
+    goal = np.clip(goal, f.lo, f.hi)
     cos_new = np.clip((a * a + b * b - goal * goal) / np.maximum(2 * a * b, 1e-12), -1, 1)
     # Opening the elbow angle: rotate the forearm about the plane normal, away from the upper arm.
-    bend = rot.quat_exp(normal * (np.arccos(cos_new) - np.arccos(cos_now))[:, None])
+    bend = rot.quat_exp(f.normal * (np.arccos(cos_new) - f.now)[:, None])
     H_bent = E + rot.quat_rotate(bend, H - E)
     align = rot.quat_between(H_bent - S, H - S) if swing else np.tile([1.0, 0, 0, 0], (len(goal), 1))
     new_u = rot.quat_mul(align, q_u)
     # Forearm world rotation: align * bend * old; local = (Q_u' * rel_f)^-1 * world.
-    rel_f_q = rot.matrix_to_quat(rel_f[:3, :3])
-    Q_f_old = rot.quat_mul(rot.quat_mul(q_u, np.broadcast_to(rel_f_q, q_f.shape)), q_f)
-    Q_f_new = rot.quat_mul(rot.quat_mul(align, bend), Q_f_old)
-    parent_f = rot.quat_mul(new_u, np.broadcast_to(rel_f_q, q_f.shape))
+    Q_f_new = rot.quat_mul(rot.quat_mul(align, bend), f.Q_f_old)
+    parent_f = rot.quat_mul(new_u, np.broadcast_to(f.rel_f_q, q_f.shape))
     new_f = rot.quat_mul(rot.quat_inverse(parent_f), Q_f_new)
     # The hand keeps its orientation: same world rotation, new parent.
-    rel_h_q = rot.matrix_to_quat(rel_h[:3, :3])
-    Q_h = rot.quat_mul(rot.quat_mul(Q_f_old, np.broadcast_to(rel_h_q, q_h.shape)), q_h)
-    parent_h = rot.quat_mul(Q_f_new, np.broadcast_to(rel_h_q, q_h.shape))
-    new_h = rot.quat_mul(rot.quat_inverse(parent_h), Q_h)
+    parent_h = rot.quat_mul(Q_f_new, np.broadcast_to(f.rel_h_q, q_h.shape))
+    new_h = rot.quat_mul(rot.quat_inverse(parent_h), f.Q_h)
     return (rot.quat_match_sign(rot.quat_normalize(new_u), q_u), rot.quat_match_sign(rot.quat_normalize(new_f), q_f),
             rot.quat_match_sign(rot.quat_normalize(new_h), q_h), clipped)
