@@ -11,6 +11,7 @@ and within a stage in the order given. The order never depends on anything else,
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -119,6 +120,25 @@ class MovementProperty:
     stage: ClassVar[int] = 50
     parameters: ClassVar[tuple[Parameter, ...]] = ()
     description: ClassVar[str] = ""
+    # A track's key arrays are read-only while they are still the keys as read (`Track.writable`: copy on write,
+    # so reading an action keeps no second copy of its keys). An edit class whose `apply` calls `track.writable`
+    # before changing an array in place, or only assigns new arrays, says so here; for any other, every track is
+    # made writable before its `apply` runs (when it is not neutral), so an edit written as the README shows
+    # simply works.
+    copy_on_write: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("apply")
+        if own is not None and not cls.__dict__.get("copy_on_write", False):
+            @functools.wraps(own)
+            def apply(self, script: Script, target: Target) -> EditReport:
+                if not self.is_neutral():
+                    for action in script.actions:
+                        for track in action.tracks:
+                            track.writable()
+                return own(self, script, target)
+            cls.apply = apply
 
     def __init__(self, **values: Any) -> None:
         known = {p.name: p for p in self.parameters}

@@ -98,16 +98,35 @@ class Track:
         return self.values.shape[1]
 
     def _snapshot(self) -> tuple:
-        """The keys as read, read-only: never changed, so they can be shared by copies and known by identity."""
-        out = tuple(a.copy() for a in (self.times, self.values, self.handle_left, self.handle_right,
-                                       self.interpolation, self.easing, self.handle_left_type,
-                                       self.handle_right_type))
-        for a in out:
+        """The keys as read, read-only: never changed, so they can be shared by copies and known by identity.
+
+        Copy on write: the track's own key arrays *are* these until an edit changes one (`writable`), so reading a
+        track keeps no second copy of its keys. An array given to the track is adopted: one that owns its data is
+        made read-only in place (the caller must not keep writing to it), a writable view is copied first, and a
+        read-only array (a shared zero placeholder, say) is taken as it is."""
+        out = []
+        for name in self._FIELDS:
+            a = getattr(self, name)
+            if a.flags.writeable and not (a.flags.owndata and a.flags.c_contiguous):
+                a = a.copy()
             a.flags.writeable = False
-        return out
+            setattr(self, name, a)
+            out.append(a)
+        return tuple(out)
 
     _FIELDS = ("times", "values", "handle_left", "handle_right", "interpolation", "easing", "handle_left_type",
                "handle_right_type")
+
+    def writable(self, *names: str) -> "Track":
+        """Give the track its own copies of the key arrays `names` (`_FIELDS` names; none given: all of them) that
+        are still the read-only keys as read, so they can be changed in place. Every in-place write of a key array
+        goes through here first; a write without it fails (the arrays are read-only), never changing the original
+        silently. Returns the track."""
+        for name in names or self._FIELDS:
+            a = getattr(self, name)
+            if not a.flags.writeable:
+                setattr(self, name, a.copy())
+        return self
 
     def changed_fields(self) -> set[str]:
         """Which key arrays differ from what was read (empty: nothing to write back)."""
@@ -133,10 +152,9 @@ class Track:
         return False
 
     def original(self) -> "Track":
-        """A copy of the track as it was read (before any edit)."""
-        t, v, hl, hr, it, ea, hlt, hrt = (a.copy() for a in self._original)
-        return Track(self.dof, t, v, hl, hr, it, ea, hlt, hrt, resampled=self.resampled, dense=self.dense,
-                     unread=self.unread)
+        """A fresh track of the keys as they were read (before any edit): it shares the read-only arrays, which
+        it copies when it is edited (`writable`)."""
+        return Track(self.dof, *self._original, resampled=self.resampled, dense=self.dense, unread=self.unread)
 
     def unedited(self) -> "Track":
         """The track as it was read, sharing the read-only arrays it keeps (no copy: for reading only; writing to it

@@ -11,7 +11,10 @@
   recompute after its first entry's factor changes (every entry runs again, from the original), and after its last
   (active) entry's offset changes (the keys before it are kept), vs `graph.scale_average`: at most 3x;
 - peak memory of a 2 M-key amplitude edit in a fresh process: the growth of VmHWM over the resident size just before
-  the edit, vs the growth building the action caused: at most 2.5x.
+  the edit, vs the growth building the action caused: at most 2.5x. "Just before the edit" is after Blender has
+  evaluated the scene once with the new action, as every session showing it has: that evaluation keeps Blender's
+  own evaluated copy of the action (about the action's size again), reported on a line of its own and counted in
+  neither figure.
 
 Cases are interleaved per repetition (ours, then Blender's, on a fresh copy of the same input) and medians reported.
 `measure()` returns plain data (so an older commit's code can be measured in a child process, see __main__).
@@ -188,11 +191,15 @@ def memory_child(n_keys: int, source: Path | None = None) -> dict:
     before_build = _status("/proc/self/status")["VmRSS"]
     rig.build_dense_action(obj, n_keys=n_keys)
     gc.collect()
+    built = _status("/proc/self/status")["VmRSS"]
+    bpy.context.view_layer.update()  # Blender's own evaluated copy of the action, as a session showing it has
+    gc.collect()
     before_edit = _status("/proc/self/status")["VmRSS"]
     Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current resident size (Linux 4.0+)
     _operator(bpy, obj, "amplitude", dict(factor=1.3))
     peak = _status("/proc/self/status")["VmHWM"]
-    return dict(build=before_edit - before_build, edit=peak - before_edit, keys=rig.key_count(obj)[1])
+    return dict(build=built - before_build, evaluated=before_edit - built, edit=peak - before_edit,
+                keys=rig.key_count(obj)[1])
 
 
 def memory(n_keys: int, source: Path | None = None) -> dict:
@@ -257,4 +264,7 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
         memory_now["edit"], memory_now["build"], 2.5, old_edit, unit_scale=mb)
     lines.append("  (memory row: 'ours' is the peak growth over the resident size before the edit, 'Blender' the "
                  "resident growth building the action caused, in MB; its 'before' ratio is over this run's build)")
+    if "evaluated" in memory_now:
+        lines.append(f"  (before the edit, Blender's first evaluation of the new action grew the resident size by "
+                     f"{memory_now['evaluated'] * mb:.0f} MB, its evaluated copy; counted in neither figure)")
     return lines

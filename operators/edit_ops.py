@@ -308,6 +308,8 @@ class AESTHETIC_OT_succession(_AestheticEdit, bpy.types.Operator):
 class _SuccessionByPose(Succession):
     """Succession whose offsets may be listed per targeted pose, in order (the paper's bow: 0.2 s, then 0.3 s)."""
 
+    copy_on_write = True  # Succession's own apply does the writing
+
     def __init__(self, **values):
         offset = values.get("offset")
         self._listed = None

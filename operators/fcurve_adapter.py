@@ -392,12 +392,13 @@ def _aligned_track(dof: Dof, fcs: list) -> Track | None:
             fc.keyframe_points.foreach_get("easing", easing[k])
     else:
         unread.add("easing")
-    zeros = np.zeros((n, c), np.int32)
+    zeros = np.zeros((n, c), np.int32)  # one read-only placeholder for every array not read (copy on write)
+    zeros.flags.writeable = False
     return Track(dof, co[0, :, 0].astype(np.float64), np.ascontiguousarray(co[:, :, 1].T, dtype=np.float64),
                  np.ascontiguousarray(hl.transpose(1, 0, 2), dtype=np.float64),
                  np.ascontiguousarray(hr.transpose(1, 0, 2), dtype=np.float64),
                  np.ascontiguousarray(interpolation.T),
-                 zeros.copy() if "easing" in unread else np.ascontiguousarray(easing.T), zeros.copy(), zeros.copy(),
+                 zeros if "easing" in unread else np.ascontiguousarray(easing.T), zeros, zeros,
                  unread=frozenset(unread))
 
 

@@ -118,10 +118,11 @@ class _Settings:
 
 
 def _clone(track):
-    """A copy of a track whose arrays can be edited freely; the originals it compares against are shared."""
+    """A copy of a track whose arrays can be edited freely; the originals it compares against are shared, and so
+    are its key arrays while they are still those (read-only: an edit copies one before changing it)."""
     out = copy.copy(track)
     for name, value in vars(track).items():
-        if isinstance(value, np.ndarray):
+        if isinstance(value, np.ndarray) and value.flags.writeable:
             setattr(out, name, value.copy())
     return out
 

@@ -37,9 +37,9 @@ def test_polar_factor_matches_the_svd_on_products_of_rotations_and_falls_back_el
 
 
 def _jolted(by):  # the hips twist 15 degrees for frames 10 and 11, and rise 4 mm (the leg cannot reach)
-    by["hips", "rotation_quaternion"].values[:] = quat_keys(np.where((FRAMES >= 10) & (FRAMES <= 11), 15.0, 0.0),
+    by["hips", "rotation_quaternion"].writable().values[:] = quat_keys(np.where((FRAMES >= 10) & (FRAMES <= 11), 15.0, 0.0),
                                                             (0, 1, 0))
-    by["hips", "location"].values[(FRAMES >= 8) & (FRAMES <= 14), 1] = 0.02
+    by["hips", "location"].writable().values[(FRAMES >= 8) & (FRAMES <= 14), 1] = 0.02
 
 
 def _held(session: dict | None, monkeypatch=None):
@@ -89,7 +89,7 @@ def test_the_unedited_motion_is_built_once_per_session_and_cannot_change():
         assert all(not t.values.flags.writeable and not t.times.flags.writeable for t in first.tracks)
         np.testing.assert_array_equal(first.tracks[0].values, by["hips", "rotation_quaternion"].original().values)
         _, other, _ = standing_leg(lambda by: None)
-        other.tracks[1].values[3, 0] += 1e-3  # other keys as read: another unedited motion
+        other.tracks[1].writable().values[3, 0] += 1e-3  # other keys as read: another unedited motion
         other.tracks[1]._original = other.tracks[1]._snapshot()
         assert EC._unedited(other) is not first
         assert EC._unedited(other).tracks[1].values[3, 0] == other.tracks[1].values[3, 0]
@@ -101,7 +101,7 @@ def test_kept_rotations_follow_the_keys():
     with memo.session():
         a = rotation(track, between)
         np.testing.assert_array_equal(rotation(track, between), a)
-        track.values[5:9] = quat_keys(np.full(4, -30.0))
+        track.writable().values[5:9] = quat_keys(np.full(4, -30.0))
         track.handle_left[..., 1], track.handle_right[..., 1] = track.values, track.values
         b = rotation(track, between)
     assert not np.allclose(a, b)

@@ -278,6 +278,7 @@ def test_amplitude_range_grows_with_the_factor(motion, a1, a2, c):
     def ranges(a):
         fresh = [t.original() for t in rep.tracks]
         for t in fresh:
+            t.writable()
             t.values = rot.euler_from_quat(t.values, "XYZ")  # as Euler channels: scaled component by component
             if motion[2]:
                 padded = np.pad(t.values, ((9, 9), (0, 0)), mode="edge")
@@ -365,6 +366,7 @@ def bent_arms(seed=4, elbow=(80, 100, 100, 120, 90)):
     for side in "LR":
         track = rep.rotation_track(f"forearm.{side}")
         track.values = quat_keys(elbow, axis=(1.0, 0.0, 0.2))
+        track.writable()  # the keys as read are read-only until then
         for h in (track.handle_left, track.handle_right):
             h[:, :, 1] = track.values
     return rep, build_action("Act", rep)

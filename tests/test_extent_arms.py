@@ -160,6 +160,7 @@ def test_reach_with_an_unkeyed_upper_arm_bends_the_elbow_only_and_says_so():
     rep, _ = posed_humanoid(seed=5, bones=["chest", "forearm.L", "hand.L"])
     fore = rep.rotation_track("forearm.L")
     fore.values = quat_keys([80, 100, 100, 120, 90], axis=(1.0, 0.0, 0.2))
+    fore.writable()
     for h in (fore.handle_left, fore.handle_right):
         h[:, :, 1] = fore.values
     action = build_action("Act", rep)

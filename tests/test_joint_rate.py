@@ -39,6 +39,7 @@ def standing_leg(edit):
     by = {(t.dof.bone, t.dof.channel): t for t in tracks}
     edit(by)
     for t in tracks:  # flat handles on the edited values, as make_track gives
+        t.writable("handle_left", "handle_right")
         t.handle_left[..., 1] = t.values
         t.handle_right[..., 1] = t.values
     return action, rep, by
@@ -59,7 +60,7 @@ def local_turns(track):
 def test_a_jolt_of_the_hips_does_not_counter_turn_the_held_foot():
     def jolt(by):  # the hips twist 15 degrees for frames 10 and 11 only
         angles = np.where((FRAMES >= 10) & (FRAMES <= 11), 15.0, 0.0)
-        by["hips", "rotation_quaternion"].values[:] = quat_keys(angles, (0, 1, 0))
+        by["hips", "rotation_quaternion"].writable().values[:] = quat_keys(angles, (0, 1, 0))
 
     action, rep, by = standing_leg(jolt)
     planted = foot_pose(UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps))
@@ -75,7 +76,7 @@ def test_a_jolt_of_the_hips_does_not_counter_turn_the_held_foot():
 
 def test_a_nearly_straight_knee_does_not_snap_straight():
     def rise(by):  # the hips rise 4 mm (0.4% of the leg) for frames 10 to 12
-        by["hips", "location"].values[(FRAMES >= 10) & (FRAMES <= 12), 1] = 0.004  # +Y along the hips: up
+        by["hips", "location"].writable().values[(FRAMES >= 10) & (FRAMES <= 12), 1] = 0.004  # +Y along the hips: up
 
     action, rep, by = standing_leg(rise)
     planted = foot_pose(UnderlyingRepresentation(rep.skeleton, [t.original() for t in rep.tracks], rep.fps))

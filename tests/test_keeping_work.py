@@ -245,7 +245,7 @@ def test_values_or_handles_beyond_float32_are_refused_with_nothing_written(ext, 
         call(blender, "amplitude", obj, only_selected=False, factor=2.0, channels="ROTATION_LOCATION")
     mapping = fa.read(obj)
     track = mapping.representation.tracks[0]
-    track.values[0, 0] += 0.01  # a real change, with a handle Blender cannot hold
+    track.writable().values[0, 0] += 0.01  # a real change, with a handle Blender cannot hold
     track.handle_right[1, 0, 1] = 3.4e39
     with pytest.raises(ValueError, match="right handles on"):
         fa.write(mapping)

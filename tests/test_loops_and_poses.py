@@ -232,7 +232,7 @@ def test_a_loop_that_cannot_be_closed_again_limits_the_delay_and_says_so():
     passes the loop's end, and a note says so."""
     rep, action = walk(loop="ON")
     for t in action.tracks:
-        t.interpolation[:] = 12  # SINE
+        t.writable().interpolation[:] = 12  # SINE
     old = [t.times.copy() for t in action.tracks]
     report = Succession(offset=0.1).apply(Script([action]), Target())
     for t, o in zip(action.tracks, old):

@@ -233,6 +233,7 @@ def test_edited_write_is_what_writing_every_handle_gives(ext, bu, types):
     mapping = fa.read(obj)
     track = mapping.representation.tracks[0]
     track.values = track.values * 1.3
+    track.writable()  # the keys as read are read-only until then
     track.handle_left[:, :, 1] = track.handle_left[:, :, 1] * 1.3 + 0.25  # as an edit moves them (FREE keeps them)
     track.handle_right[:, :, 1] = track.handle_right[:, :, 1] * 1.3 - 0.25
     fa.write(mapping)

@@ -105,6 +105,7 @@ def clamp_to_limits(track: Track, limit, before: np.ndarray) -> int:
         track.values = np.where(bad[:, None], clamped, track.values)
     else:
         q = rot.quat_from_euler(clamped[bad], limit.order)
+        track.writable("values")
         track.values[bad] = rotations_into(track, np.flatnonzero(bad), q)
     return int(bad.sum())
 
@@ -180,6 +181,7 @@ def retime(track: Track, delay: np.ndarray, end_limit: float | None = None, outc
         new_t[inner] = ta[hold] + (t[inner] - t[a][hold]) * sigma[hold]
         scale[inner] = sigma[hold]
     moved = new_t - t
+    track.writable("handle_left", "handle_right")
     for h in (track.handle_left, track.handle_right):
         h[:, :, 0] = new_t[:, None] + scale[:, None] * (h[:, :, 0] - t[:, None])
     track.times = new_t
@@ -189,6 +191,7 @@ def retime(track: Track, delay: np.ndarray, end_limit: float | None = None, outc
         keys = end_key[:-1][shared]
         copies = track.insert_keys(keys, s[1:][shared] + shift[1:][shared])
         originals = copies - 1
+        track.writable("interpolation")
         track.interpolation[originals] = CONSTANT
     if track.dof.channel == "rotation_quaternion":
         make_sign_continuous(track)
@@ -209,5 +212,6 @@ def make_sign_continuous(track: Track) -> None:
     if np.all(sign > 0):
         return
     track.values = q * sign[:, None]
+    track.writable("handle_left", "handle_right")
     for h in (track.handle_left, track.handle_right):
         h[:, :, 1] *= sign[:, None]

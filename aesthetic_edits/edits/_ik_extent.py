@@ -110,6 +110,7 @@ def _move_location(rep, arm, track, rows, moved_to: np.ndarray, now: np.ndarray)
     delta = np.einsum("nij,nj->ni", np.linalg.inv(axes), moved_to - now)
     if not np.any(delta != 0):
         return False
+    track.writable("values", "handle_left", "handle_right")
     track.values[rows] += delta
     track.handle_left[rows, :, 1] += delta
     track.handle_right[rows, :, 1] += delta
@@ -230,6 +231,7 @@ def ik_shoulder(action, rep, arm: IKArm, reached: dict, factor: np.ndarray, repo
             before = track.values[rows]
             values = rotations_into(track, rows, new)
             if not np.array_equal(values, before):
+                track.writable("values", "handle_left", "handle_right")
                 track.values[rows] = values
                 track.handle_left[rows, :, 1] += values - before
                 track.handle_right[rows, :, 1] += values - before

@@ -127,6 +127,7 @@ def _split(track: Track, i: int, at: float) -> int | None:
             value[j] = S[1]
             hl[j], hr[j] = R0, R1
             right_of_i[j], left_of_next[j] = Q0, Q2
+    track.writable("handle_left", "handle_right")
     track.handle_right[i] = right_of_i
     track.handle_left[i + 1] = left_of_next
     k = i + 1

@@ -456,6 +456,7 @@ def _scaled(track: Track, plan: SimpleNamespace, pose_factor: np.ndarray, rotate
     # Handles keep their offsets, scaled inside the region; untouched keys keep every bit.
     factor = np.ones(len(times))
     factor[idx] = a
+    track.writable("handle_left", "handle_right")
     for h in (track.handle_left, track.handle_right):
         h[touched, :, 1] = out[touched] + (factor * sign)[touched, None] * (h[touched, :, 1] - old[touched])
     track.values = out

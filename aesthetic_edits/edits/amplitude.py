@@ -33,6 +33,7 @@ REST_VALUES = {"rotation_quaternion": (1.0, 0.0, 0.0, 0.0), "rotation_axis_angle
 
 class Amplitude(MovementProperty):
     name = "amplitude"
+    copy_on_write = True  # its in-place writes go through Track.writable
     stage = 10
     description = "Scale the joint ranges of the motion"
     parameters = (

@@ -47,6 +47,7 @@ _SAME = 1e-7  # relative to the limb's length, and radians: below this an edit d
 
 class Contacts(MovementProperty):
     name = "contacts"
+    copy_on_write = True  # its in-place writes go through Track.writable
     stage = 90  # after every other edit
     description = "Keep planted feet (and user-set contacts) where the unedited motion had them"
     parameters = (
@@ -86,6 +87,7 @@ def _close_seams(action, moved: set[str]) -> None:
         if np.array_equal(track.values[0], track.values[-1]):
             continue
         delta = track.values[0] - track.values[-1]
+        track.writable("values", "handle_left", "handle_right")
         track.values[-1] = track.values[0]
         track.handle_left[-1, :, 1] += delta
         track.handle_right[-1, :, 1] += delta
@@ -386,6 +388,7 @@ def _lower_hips(rep, original, legs, blend: float, report: EditReport, known: di
     changed = np.abs(delta).max(axis=1) > 0
     if not changed.any():
         return set()
+    track.writable("values", "handle_left", "handle_right")
     track.values[changed] += delta[changed]
     track.handle_left[changed, :, 1] += delta[changed]
     track.handle_right[changed, :, 1] += delta[changed]
@@ -439,6 +442,7 @@ def _write_rotations(track: Track, rows: np.ndarray, q: np.ndarray) -> bool:
     if np.array_equal(new, before):
         return False
     delta = new - before
+    track.writable("values", "handle_left", "handle_right")
     track.values[rows] = new
     track.handle_left[rows, :, 1] += delta
     track.handle_right[rows, :, 1] += delta
@@ -455,12 +459,14 @@ def _fill_gaps(track: Track, frames: np.ndarray, tolerance: float) -> None:
         # and a copy of it stays where it was.
         shift = frames[0] - track.times[0]
         first = float(track.times[0])
+        track.writable("times", "handle_left", "handle_right")
         track.times[0] = frames[0]
         track.handle_left[0, :, 0] += shift
         track.handle_right[0, :, 0] += shift
         pose_keys, segments = track.pose_keys.copy(), track.segment_pose
         track.insert_keys(np.array([0]), np.array([first]))
         track.pose_keys, track.segment_pose = np.where(pose_keys > 0, pose_keys + 1, 0), segments
+        track.writable("interpolation")
         track.interpolation[0] = track.interpolation[1]
     if frames[-1] > track.times[-1] + tolerance:
         # After the last key (held by constant extrapolation): a copy of the last key at the contact's last frame,
@@ -696,6 +702,7 @@ def _hold_control(rep, original, control: IkControl, contacts, blend: float) -> 
             # The basis is translation(location) @ rotation: the location is the basis's own translation.
             delta = basis[:, :3, 3] - track.values[rows]
             if np.abs(delta).max() > 0:
+                track.writable("values", "handle_left", "handle_right")
                 track.values[rows] += delta
                 track.handle_left[rows, :, 1] += delta
                 track.handle_right[rows, :, 1] += delta

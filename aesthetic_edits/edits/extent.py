@@ -41,6 +41,7 @@ FAR_MAX_RAISE = np.radians(175.0)  # far extent raises an arm at most this far f
 
 class Extent(MovementProperty):
     name = "extent"
+    copy_on_write = True  # its in-place writes go through Track.writable
     stage = 20
     description = "Bring the arms' movement nearer the body or farther out into space"
     parameters = (
@@ -369,6 +370,7 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         new_vals = rotations_into(track, np.flatnonzero(inside), new_q)
         if not np.array_equal(new_vals, before):
             delta = new_vals - before
+            track.writable("values", "handle_left", "handle_right")
             track.values[inside] = new_vals
             track.handle_left[inside, :, 1] += delta
             track.handle_right[inside, :, 1] += delta

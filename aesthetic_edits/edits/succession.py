@@ -21,6 +21,7 @@ from ._loop import retime_loop
 
 class Succession(MovementProperty):
     name = "succession"
+    copy_on_write = True  # its in-place writes go through Track.writable
     stage = 30
     description = "Spread each transition's start through the joint hierarchy"
     parameters = (

@@ -17,6 +17,7 @@ from ._common import targeted
 
 class Tension(MovementProperty):
     name = "tension"
+    copy_on_write = True  # its in-place writes go through Track.writable
     stage = 0
     description = "Set the tension of transition elements (used by the simulate pass)"
     parameters = (
