@@ -144,6 +144,7 @@ def nudge(representation: object) -> None:
     """Change every track slightly: values *= 1.0001, handles moved by the same delta."""
     for track in representation.tracks:
         delta = track.values * 1e-4
+        track.writable("values", "handle_left", "handle_right")  # the keys as read are read-only (copy on write)
         track.values += delta
         track.handle_left[..., 1] += delta
         track.handle_right[..., 1] += delta
