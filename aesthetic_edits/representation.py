@@ -110,8 +110,31 @@ def build_action(name: str, representation: UnderlyingRepresentation, markers: d
     if not np.isfinite(pose_window) or pose_window < 0:
         raise ValueError(f"the pose window must be a finite number of frames, at least 0, not {pose_window}")
     action = _build(name, representation, markers, key_poses, tolerance, script_properties, structure, pose_window)
-    action.loop = find_loop(action, loop, tolerance, loop_range, loop_reason)
+    action.loop = _found_loop(action, loop, tolerance, loop_range, loop_reason)
     return action
+
+
+def _found_loop(action: Action, mode: str, tolerance: float, loop_range, reason) -> Loop | None:
+    """`find_loop`, kept for the session while every track holds its keys as read (read-only, known by identity):
+    a live edit lays the same keys out on each update, so the loop and its seams are found once."""
+    tracks = action.tracks
+    rep = getattr(action, "representation", None)
+    if not memo.active() or rep is None or any(t.times.flags.writeable or t.values.flags.writeable
+                                                  for t in tracks):
+        return find_loop(action, mode, tolerance, loop_range, reason)
+    shelf = memo.shelf("loop found")
+    held = (rep.skeleton, len(action.poses), [(t.dof, t.times, t.values) for t in tracks])
+    key = (mode, float(tolerance), None if loop_range is None else tuple(map(float, loop_range)), reason,
+           id(rep.skeleton), len(action.poses), tuple((id(t.dof), id(t.times), id(t.values)) for t in tracks))
+    kept = shelf.get(key)
+    if kept is not None and kept[0][0] is held[0] and all(
+            a is x and b is y and c is z for (a, b, c), (x, y, z) in zip(kept[0][2], held[2])):
+        for track, seam in zip(tracks, kept[2]):
+            track.seam = seam
+        return kept[1]
+    loop = find_loop(action, mode, tolerance, loop_range, reason)
+    shelf[key] = (held, loop, [t.seam for t in tracks])  # (held: the ids stay theirs)
+    return loop
 
 
 def _build(name, representation, markers, key_poses, tolerance, script_properties, structure, pose_window):

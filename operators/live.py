@@ -153,7 +153,7 @@ class LiveEdit:
         self._keep_notes: list[str] = []  # what keeping the original said (hand edits kept before the session)
         self._chosen = None  # the selected bones, taken at the start and when only_selected is switched on
         self._scopes: dict = {}  # (time scope, bones) -> its frames, taken when first used (see edit_ops.time_scope)
-        self._co: dict = {}  # (data path, index) -> the curve's key co as this session last left it
+        self._co: dict = {}  # (data path, index) -> the curve's key co as this session last left it (float32 bytes)
         self._mapping = None
         self._read_key = None
         self._pristine: list = []  # the tracks as read, before any structure was laid over them
@@ -303,7 +303,7 @@ class LiveEdit:
         curves = self._mapping.curves
         for k in (curves if keys is None else keys):
             if k in curves:
-                self._co[k] = _co(curves[k])
+                self._co[k] = _co(curves[k]).tobytes()
 
     def _note_written(self, track) -> None:
         """Remember the co just written from a track: what the track holds, as Blender stores it (update() keeps
@@ -315,14 +315,14 @@ class LiveEdit:
         co[:, 0] = track.times
         for c, index in enumerate(track.dof.components):
             co[:, 1] = track.values[:, c]
-            self._co[(track.dof.data_path, index)] = co.ravel().copy()
+            self._co[(track.dof.data_path, index)] = co.tobytes()
 
     def _hand_changed(self) -> list:
         """The curves whose keys differ from how this session last left them (moved or re-valued by hand)."""
         if self._mapping is None or not self._co:
             return []
-        return [k for k, fc in self._mapping.curves.items() if k in self._co and not np.array_equal(
-            _co(fc), self._co[k])]
+        # Bit for bit, as Blender stores them (a bytes compare: a hand edit to -0.0 counts, as any other would)
+        return [k for k, fc in self._mapping.curves.items() if k in self._co and _co(fc).tobytes() != self._co[k]]
 
     def _refuse_hand_edits(self) -> None:
         changed = self._hand_changed()

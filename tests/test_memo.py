@@ -154,3 +154,27 @@ def test_steady_blocks_digest_each_array_once_and_give_the_same_keys():
     assert memo.key("x", frozen, (b, 3), "y") == outside  # a read-only array of that content: the same key
     a[0, 0] = 99.0
     assert memo.key("x", a, (b, 3), "y") != first
+
+
+def test_a_session_finds_the_loop_once_for_the_keys_as_read_and_again_for_changed_keys(monkeypatch):
+    from aesthetic_edits import representation
+    from test_loops_and_poses import walk
+
+    rep, alone = walk()
+    assert alone.loop is not None and any(t.seam for t in rep.tracks)
+    seams = [t.seam for t in rep.tracks]
+    calls = []
+    real = representation.find_loop
+    monkeypatch.setattr(representation, "find_loop", lambda *a, **k: calls.append(1) or real(*a, **k))
+    with memo.session():
+        first = build_action("Walk", rep)
+        for t in rep.tracks:
+            t.seam = False
+        again = build_action("Walk", rep)
+        assert len(calls) == 1 and again.loop is first.loop
+        assert [t.seam for t in rep.tracks] == seams  # the seams are laid again from what was found
+        rep.tracks[0].writable("values")  # keys an edit changed: not known by identity, found afresh
+        build_action("Walk", rep)
+        assert len(calls) == 2
+    assert (first.loop.start, first.loop.end, first.loop.reason) == (alone.loop.start, alone.loop.end,
+                                                                     alone.loop.reason)
