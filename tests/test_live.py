@@ -306,7 +306,8 @@ def test_a_later_edit_reads_only_the_curves_it_wrote_to_record_their_fingerprint
         rigs.compat().select_pose_bone(pb, pb.name == "upper_arm.L")
     reads = []
     real = fa._all_keys
-    monkeypatch.setattr(fa, "_all_keys", lambda fc: reads.append((fc.data_path, fc.array_index)) or real(fc))
+    monkeypatch.setattr(ext.operators.fcurve_keys, "_all_keys",
+                        lambda fc: reads.append((fc.data_path, fc.array_index)) or real(fc))
     blender.context.view_layer.objects.active = obj
     with blender.context.temp_override(object=obj, active_object=obj,
                                        selected_pose_bones=[obj.pose.bones["upper_arm.L"]]):
@@ -314,7 +315,7 @@ def test_a_later_edit_reads_only_the_curves_it_wrote_to_record_their_fingerprint
     n_curves = len(bu.channelbag(obj).fcurves)
     arm = [r for r in reads if '"upper_arm.L"' in r[0]]
     assert len(reads) == n_curves + 4 and len(arm) == 8, reads  # every curve once before the write, 4 again after
-    monkeypatch.setattr(fa, "_all_keys", real)
+    monkeypatch.setattr(ext.operators.fcurve_keys, "_all_keys", real)
     action = obj.animation_data.action
     entry = action["aesthetic_originals"][str(obj.animation_data.action_slot.handle)]
     assert entry["fingerprint"] == fa.fingerprint(bu.channelbag(obj)) and entry["hand_edited"] == 0
@@ -329,7 +330,7 @@ def test_the_fingerprint_keeps_a_bounded_copy_of_the_keys(ext, scene, blender, m
     kept: dict = {}
     digest = fa.fingerprint(cb, keep=kept)
     assert len(kept) == len(cb.fcurves)
-    monkeypatch.setattr(fa, "_KEEP_BYTES", 1)  # one curve's arrays, then no more
+    monkeypatch.setattr(ext.operators.fcurve_keys, "_KEEP_BYTES", 1)  # one curve's arrays, then no more
     bounded: dict = {}
     assert fa.fingerprint(cb, keep=bounded) == digest and len(bounded) == 1
     assert fa.fingerprint(cb, known=bounded, stale=set()) == digest
