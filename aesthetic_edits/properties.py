@@ -121,23 +121,24 @@ class MovementProperty:
     parameters: ClassVar[tuple[Parameter, ...]] = ()
     description: ClassVar[str] = ""
     # A track's key arrays are read-only while they are still the keys as read (`Track.writable`: copy on write,
-    # so reading an action keeps no second copy of its keys). An edit class whose `apply` calls `track.writable`
-    # before changing an array in place, or only assigns new arrays, says so here; for any other, every track is
-    # made writable before its `apply` runs (when it is not neutral), so an edit written as the README shows
-    # simply works.
+    # so reading an action keeps no second copy of its keys). The class whose body defines the `apply` that runs
+    # says `copy_on_write = True` when that `apply` calls `track.writable` before changing an array in place (or
+    # only assigns new arrays); for any other edit (an `apply` from a mixin, set on the class later, or a subclass
+    # of a built-in edit with its own `apply`) every track is made writable before its `apply` runs, so an edit
+    # written as the README shows simply works (`writes_in_place`).
     copy_on_write: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
+        # An `apply` written in the class body is wrapped, so calling it directly works too; `apply_edits` (the
+        # path of the operators, live edits, scripts and batch) also covers any other way an `apply` comes in.
         super().__init_subclass__(**kwargs)
         own = cls.__dict__.get("apply")
         if own is not None and not cls.__dict__.get("copy_on_write", False):
             @functools.wraps(own)
             def apply(self, script: Script, target: Target) -> EditReport:
-                if not self.is_neutral():
-                    for action in script.actions:
-                        for track in action.tracks:
-                            track.writable()
+                make_writable(script)
                 return own(self, script, target)
+            apply._writable_first = True
             cls.apply = apply
 
     def __init__(self, **values: Any) -> None:
@@ -189,7 +190,33 @@ def edit_types() -> dict[str, type[MovementProperty]]:
     return dict(_REGISTRY)
 
 
+def writes_in_place(edit: MovementProperty) -> bool:
+    """Does the edit's `apply` need writable tracks? Unless the class whose body defines the `apply` that runs
+    says `copy_on_write = True` (its writes go through `Track.writable`), it does."""
+    if "apply" in vars(edit):  # set on the instance
+        return True
+    found = type(edit).apply
+    for klass in type(edit).__mro__:
+        if vars(klass).get("apply") is found:
+            return not vars(klass).get("copy_on_write", False) and not getattr(found, "_writable_first", False)
+    return True
+
+
+def make_writable(script: Script) -> None:
+    """Give every track of the script its own writable key arrays (`Track.writable`). Neutral edits too: an edit's
+    `is_neutral` only knows the parameters that declare a neutral value."""
+    for action in script.actions:
+        for track in action.tracks:
+            track.writable()
+
+
 def apply_edits(script: Script, edits: list[tuple[MovementProperty, Target]]) -> list[EditReport]:
     """Apply several edits in the documented order: by stage, then as given."""
     order = sorted(range(len(edits)), key=lambda i: (edits[i][0].stage, i))
-    return [edits[i][0].apply(script, edits[i][1]) for i in order]
+    reports = []
+    for i in order:
+        edit, target = edits[i]
+        if writes_in_place(edit):
+            make_writable(script)
+        reports.append(edit.apply(script, target))
+    return reports

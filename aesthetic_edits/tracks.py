@@ -56,6 +56,26 @@ class Dof:
         return self.data_path
 
 
+def frozen(a: np.ndarray) -> bool:
+    """Is the array read-only all the way down: it and every array it views (so no numpy write can reach its
+    bytes)? A track shares such an array as it is (`Track._snapshot`)."""
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    return a is None or isinstance(a, bytes)
+
+
+def freeze(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Make arrays that nobody else holds (nor any array they are views of) read-only, with the arrays they view,
+    so a `Track` made of them shares them instead of copying. Returns them."""
+    for a in arrays:
+        while isinstance(a, np.ndarray):
+            a.flags.writeable = False
+            a = a.base
+    return arrays
+
+
 @dataclass
 class Track:
     """The keys of one DOF, with the tension of each transition element and the key-pose structure."""
@@ -101,15 +121,15 @@ class Track:
         """The keys as read, read-only: never changed, so they can be shared by copies and known by identity.
 
         Copy on write: the track's own key arrays *are* these until an edit changes one (`writable`), so reading a
-        track keeps no second copy of its keys. An array given to the track is adopted: one that owns its data is
-        made read-only in place (the caller must not keep writing to it), a writable view is copied first, and a
-        read-only array (a shared zero placeholder, say) is taken as it is."""
+        track keeps no second copy of its keys. An array given to the track is copied, unless it is read-only all
+        the way down (it and every array it is a view of), as the mapping's reads and `original()` give them: only
+        then can nothing write to it, so it is shared as it is."""
         out = []
         for name in self._FIELDS:
             a = getattr(self, name)
-            if a.flags.writeable and not (a.flags.owndata and a.flags.c_contiguous):
+            if not frozen(a):
                 a = a.copy()
-            a.flags.writeable = False
+                a.flags.writeable = False
             setattr(self, name, a)
             out.append(a)
         return tuple(out)

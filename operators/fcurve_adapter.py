@@ -25,7 +25,7 @@ from bpy_extras import anim_utils
 from ..aesthetic_edits import curves
 from ..aesthetic_edits.representation import JointLimit, UnderlyingRepresentation
 from ..aesthetic_edits.skeleton import Skeleton
-from ..aesthetic_edits.tracks import EULER_ORDERS, ROTATION_CHANNELS, TRANSFORM_CHANNELS, Dof, Track
+from ..aesthetic_edits.tracks import EULER_ORDERS, ROTATION_CHANNELS, TRANSFORM_CHANNELS, Dof, Track, freeze
 from .action_props import (ORIGINAL_PROP, STRUCTURE_PROP, TENSION_PROP, _slot_key, _tension_of_tracks,  # noqa: F401
                            read_structure, set_tension_entries, tension_entries, write_structure)
 from .fcurve_keys import (_KEEP_BYTES, _all_keys, _copy_keys, _holds, channelbag_for_slot,  # noqa: F401
@@ -386,14 +386,14 @@ def _aligned_track(dof: Dof, fcs: list) -> Track | None:
             fc.keyframe_points.foreach_get("easing", easing[k])
     else:
         unread.add("easing")
-    zeros = np.zeros((n, c), np.int32)  # one read-only placeholder for every array not read (copy on write)
-    zeros.flags.writeable = False
-    return Track(dof, co[0, :, 0].astype(np.float64), np.ascontiguousarray(co[:, :, 1].T, dtype=np.float64),
-                 np.ascontiguousarray(hl.transpose(1, 0, 2), dtype=np.float64),
-                 np.ascontiguousarray(hr.transpose(1, 0, 2), dtype=np.float64),
-                 np.ascontiguousarray(interpolation.T),
-                 zeros if "easing" in unread else np.ascontiguousarray(easing.T), zeros, zeros,
-                 unread=frozenset(unread))
+    zeros = np.zeros((n, c), np.int32)  # one placeholder for every array not read
+    # Read-only, as nothing else holds them: the track shares them as the keys as read (copy on write)
+    arrays = freeze(co[0, :, 0].astype(np.float64), np.ascontiguousarray(co[:, :, 1].T, dtype=np.float64),
+                    np.ascontiguousarray(hl.transpose(1, 0, 2), dtype=np.float64),
+                    np.ascontiguousarray(hr.transpose(1, 0, 2), dtype=np.float64),
+                    np.ascontiguousarray(interpolation.T),
+                    zeros if "easing" in unread else np.ascontiguousarray(easing.T), zeros, zeros)
+    return Track(dof, *arrays, unread=frozenset(unread))
 
 
 def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
@@ -405,11 +405,11 @@ def _track_from_keys(dof: Dof, fcs: list, keys: list[dict]) -> Track:
         ints = {name: np.zeros((n, len(keys)), np.int32) if name in unread else
                 np.stack([k[name] for k in keys], axis=1) for name in _KEY_INTS}
         co = np.stack([k["co"] for k in keys], axis=1).astype(np.float64)  # (n, c, 2)
-        return Track(dof, co[:, 0, 0].copy(), co[:, :, 1].copy(),
-                     np.stack([k["handle_left"] for k in keys], axis=1).astype(np.float64),
-                     np.stack([k["handle_right"] for k in keys], axis=1).astype(np.float64),
-                     ints["interpolation"], ints["easing"], ints["handle_left_type"], ints["handle_right_type"],
-                     unread=unread)
+        return Track(dof, *freeze(co[:, 0, 0].copy(), co[:, :, 1].copy(),
+                                  np.stack([k["handle_left"] for k in keys], axis=1).astype(np.float64),
+                                  np.stack([k["handle_right"] for k in keys], axis=1).astype(np.float64),
+                                  ints["interpolation"], ints["easing"], ints["handle_left_type"],
+                                  ints["handle_right_type"]), unread=unread)
     # Components keyed on different frames: bring them onto the union of their frames (the joint is one DOF).
     union = np.unique(np.concatenate(times)).astype(np.float64)
     n, c = len(union), len(keys)
