@@ -223,8 +223,7 @@ class LiveEdit:
         self._check_rig(changing=False)
         mapping, pending = self._mapping, self.result
         self.notes = list(pending.notes) + self._keep_notes
-        if self._hand_changed():
-            self.notes.append("keys changed by hand during the live edit are kept as they are now")
+        hand = self._hand_changed()
         changed = bool(self._dirty or pending.tension_set)
         if changed:
             fa.write_structure(mapping.action, _recorded(pending), mapping.slot)
@@ -240,10 +239,28 @@ class LiveEdit:
         self.notes += self._recorder.commit(self.edit, self.properties, self._chosen if self.properties[
             "only_selected"] else None, changed, mapping,
             scope=stack.recorded_scope(pending.options, self.properties["time_scope"]))
+        if hand:
+            self.notes.append(self._keep_hand_edits(changed))
         self.obj.update_tag(refresh={'OBJECT'})
         self._finish()
         if undo_push:
             bpy.ops.ed.undo_push(message=f"Aesthetic {self._operator.bl_label}")
+
+    def _keep_hand_edits(self, changed: bool) -> str:
+        """Keys changed by hand during the session stay as they are, and count as hand edits from now on: the
+        records just made read them as the edit's own, so they are marked, and the stack asks (keep them as the
+        new original, or apply the stack) before it runs again, and a restore keeps a copy of them first."""
+        from . import stack
+
+        action, slot = self._action, self._slot
+        if not changed:
+            return "keys changed by hand during the live edit are kept as they are now"
+        originals.mark_hand_edited(action, slot)
+        own = stack.stack_of(action, slot)
+        if own is not None:
+            own.fingerprint = stack.HAND_EDITED
+        return ("keys changed by hand during the live edit are kept as they are now, as hand edits: the edit stack "
+                "asks what to do with them before it runs again, and Restore Original keeps a copy of them")
 
     def cancel(self) -> None:
         """Put back every key (and the tension, the recorded structure, the kept original) exactly as before."""

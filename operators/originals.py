@@ -212,6 +212,14 @@ def fingerprint_of(action, slot) -> str | None:
     return entry.get("fingerprint") if entry is not None else None
 
 
+def mark_hand_edited(action, slot) -> None:
+    """The slot's keys hold hand edits the recorded fingerprint cannot tell (kept by a live edit's confirm): a
+    restore keeps a copy of the keys it replaces."""
+    entry = _own_entry(action, slot)
+    if entry is not None:
+        entry["hand_edited"] = max(int(entry.get("hand_edited", 0)), 1)
+
+
 def set_fingerprint(action, slot, fingerprint: str) -> None:
     """Record the slot's keys as written by the aesthetic edits (the edit stack after a recompute)."""
     entry = _own_entry(action, slot)

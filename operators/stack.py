@@ -40,6 +40,11 @@ _NOT_PARAMETERS = ("only_selected",)  # an entry records its bones instead
 _quiet = [0]  # > 0 while the stack sets its own properties: no recompute from the update callbacks
 
 
+# The fingerprint of a stack whose keys hold hand edits it could not record otherwise (kept by a live edit's
+# confirm): never a digest, so the keys always differ from it.
+HAND_EDITED = "hand edits kept by a live edit"
+
+
 class HandEdited(fa.MappingError):
     """The keys differ from what the stack produced: they were edited by hand."""
 

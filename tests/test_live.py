@@ -448,6 +448,32 @@ def test_keys_changed_by_hand_during_a_session_are_never_lost_without_a_word(ext
             assert any("changed by hand" in n for n in session.notes)
 
 
+def test_hand_edits_a_confirm_keeps_stay_hand_edits_for_the_stack_and_restore(ext, scene, blender, live):
+    """A key changed by hand during a session and kept by confirm is not taken for the edit's own: the edit stack
+    refuses to run over it (keep it as the new original, or apply the stack), and Restore Original keeps a copy."""
+    import blendutil as bu
+
+    stack = ext.operators.stack
+    obj = arm_rig(bu)
+    path = 'pose.bones["forearm.L"].rotation_euler'
+    session = live.LiveEdit(obj, "amplitude", only_selected=False, factor=1.3)
+    fc = _set_key(obj, path, 0, 3, 1.0392)
+    session.confirm(undo_push=False)
+    assert any("as hand edits" in n for n in session.notes)
+    action, slot = obj.animation_data.action, obj.animation_data.action_slot
+    own = stack.stack_of(action, slot)
+    assert stack.hand_edited(obj, own)
+    blender.context.view_layer.objects.active = obj
+    own.entries[0].enabled = False  # a stack change: refused, the keys stay as they are
+    assert "changed by hand" in own.message
+    assert own.entries[0].enabled and fc.keyframe_points[3].co.y == pytest.approx(1.0392)
+    by_hand = keys(bu, obj)
+    with blender.context.temp_override(object=obj, active_object=obj):
+        assert blender.ops.aesthetic.restore_original() == {'FINISHED'}
+    kept = next(a for a in blender.data.actions if a.name.endswith("[before restore]"))
+    assert same(bu, by_hand, {k: v for k, v in bu.snapshot(kept).items() if k != "__props__"}) == []
+
+
 def test_cancel_leaves_no_hand_edits_copy_of_keys_it_puts_back(ext, scene, blender, live):
     import blendutil as bu
 
