@@ -135,12 +135,18 @@ def fk(rep: UnderlyingRepresentation, bones, times: np.ndarray) -> dict[str, np.
     cache = getattr(rep, "_fk_cache", None)
     if cache is None:
         return pose_matrices(rep, list(bones), times)
+    return fk_remembered(rep, bones, times, cache)
+
+
+def fk_remembered(rep: UnderlyingRepresentation, bones, times: np.ndarray, known: dict) -> dict[str, np.ndarray]:
+    """`pose_matrices` of the bones at `times`, remembered in `known` per frames and bone: only valid while no key
+    of `rep` changes (the caller owns `known` and drops it then)."""
     times = np.asarray(times, dtype=np.float64)
-    known = cache.setdefault(times.tobytes(), {})
-    missing = [b for b in bones if b not in known]
+    at = known.setdefault(times.tobytes(), {})
+    missing = [b for b in bones if b not in at]
     if missing:
-        known.update(pose_matrices(rep, missing, times))
-    return {b: known[b] for b in bones}
+        at.update(pose_matrices(rep, missing, times))
+    return {b: at[b] for b in bones}
 
 
 @dataclass(frozen=True)

@@ -200,15 +200,7 @@ def log_make_continuous(v: ArrayLike) -> FloatArray:
     about the axis, and scaling the series would then jump. Between such flips the equivalent long-way vector
     `v - 2 pi v/|v|` is used instead.
     """
-    v = np.array(_as_float(v), copy=True)
-    if len(v) < 2:
-        return v
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    other = np.where(norm > 0, v * (1.0 - 2.0 * np.pi / np.maximum(norm, 1e-300)), v)
-    # Neighbours are on opposite sheets when the long way round of one is nearer the other than its short way.
-    jump = np.linalg.norm(other[1:] - v[:-1], axis=-1) < np.linalg.norm(v[1:] - v[:-1], axis=-1)
-    flipped = np.concatenate([[0], np.cumsum(jump)]) % 2 == 1
-    return np.where(flipped[:, None], other, v)
+    return log_make_continuous_runs(v, [0])
 
 
 def log_make_continuous_runs(v: ArrayLike, starts: ArrayLike) -> FloatArray:
@@ -219,6 +211,7 @@ def log_make_continuous_runs(v: ArrayLike, starts: ArrayLike) -> FloatArray:
         return v
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
     other = np.where(norm > 0, v * (1.0 - 2.0 * np.pi / np.maximum(norm, 1e-300)), v)
+    # Neighbours are on opposite sheets when the long way round of one is nearer the other than its short way.
     jump = np.linalg.norm(other[1:] - v[:-1], axis=-1) < np.linalg.norm(v[1:] - v[:-1], axis=-1)
     count = np.concatenate([[0], np.cumsum(jump)])
     starts = np.asarray(starts, dtype=np.int64)

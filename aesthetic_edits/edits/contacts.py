@@ -28,7 +28,7 @@ import numpy as np
 from .. import memo
 from .. import rotations as rot
 from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains, fk,
-                        foot_signals, parse_user_contacts, sample_frames, weights)
+                        fk_remembered, foot_signals, parse_user_contacts, sample_frames, weights)
 from ..hierarchy import Target
 from ..kinematics import pose_matrices, rotation
 from ..limbs import find_arm_chains
@@ -268,14 +268,9 @@ def _contact_frames(rep, contacts: list[Contact]) -> np.ndarray:
 
 
 def _edited_fk(rep, bones, times: np.ndarray, known: dict) -> dict[str, np.ndarray]:
-    """`pose_matrices` of the edited pose, remembered in `known` per frames (ancestors included): only while no
-    key of `rep` changes, so the caller drops `known` before the first write."""
-    times = np.asarray(times, dtype=np.float64)
-    at = known.setdefault(times.tobytes(), {})
-    missing = [b for b in bones if b not in at]
-    if missing:
-        at.update(pose_matrices(rep, missing, times))
-    return {b: at[b] for b in bones}
+    """`pose_matrices` of the edited pose, remembered in `known` per frames: only while no key of `rep` changes, so
+    the caller drops `known` before the first write."""
+    return fk_remembered(rep, bones, times, known)
 
 
 def _disturbed(rep, original, limb, contacts, known: dict) -> bool:
