@@ -10,6 +10,10 @@
 - issue 10's edit stack: a three-entry stack (amplitude, reach extent, succession) on the 48,000-key action, the
   recompute after its first entry's factor changes (every entry runs again, from the original), and after its last
   (active) entry's offset changes (the keys before it are kept), vs `graph.scale_average`: at most 3x;
+- (no target) the floor of Blender's Python API on the same keys: every curve's co read and set again with
+  `foreach_get`/`foreach_set` and one `update()` each, as any edit that moves every key pays before computing anything
+  (Keyframe `co` and handles have RNA accessor functions, so `foreach_*` goes key by key, not as one memory copy);
+  beside `scale_average` it shows how much of the 2x and 3x budgets the API alone takes;
 - peak memory of a 2 M-key amplitude edit in a fresh process: the growth of VmHWM over the resident size just before
   the edit, vs the growth building the action caused: at most 2.5x. "Just before the edit" is after Blender has
   evaluated the scene once with the new action, as every session showing it has: that evaluation keeps Blender's
@@ -104,6 +108,17 @@ def _raw_get_co(fcurves) -> None:
         kp.foreach_get("co", buf)
 
 
+def _raw_write(fcurves) -> None:
+    """The least a write of every key through Blender's Python API costs: each curve's co set in one foreach_set
+    (the keys it has, so nothing moves) and one update(), as any edit that moves every key must do."""
+    for fc in fcurves:
+        kp = fc.keyframe_points
+        buf = np.empty(2 * len(kp), dtype=np.float32)
+        kp.foreach_get("co", buf)
+        kp.foreach_set("co", buf)
+        fc.update()
+
+
 def _scale_average(editor, rig, obj, source) -> float:
     rig.fresh_copy(obj, source)
     editor.show(obj)
@@ -141,6 +156,9 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                     add(f"live {_label(edit, first)}", _timed(lambda: session.update(**first)))
                     session.cancel()
                     add("scale_average", _scale_average(editor, rig, obj, source))
+                rig.fresh_copy(obj, source)
+                fcurves = rig.fcurves_of(obj)
+                add("raw get, set and update", _timed(lambda: _raw_write(fcurves)))
                 if modal is not None:  # one modal step: a mouse move, the recompute and the write
                     rig.fresh_copy(obj, source)
                     tool = modal.SlideTool(obj, "amplitude", dict(only_selected=False), 0)
@@ -225,10 +243,11 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
     def row(label, ours, theirs, target, old=None, unit_scale=1e3):
         ratio = ours / theirs if theirs else float("nan")
         met = "yes" if ratio <= target else "NO"
-        if not np.isfinite(ours):
-            met, ratio = "-", float("nan")
+        if not np.isfinite(ours) or target is None:
+            met, ratio = "-", ratio if target is None else float("nan")
+        goal = "-" if target is None else f"{target:.1f}x"
         text = (f"  {label:<70} {ours * unit_scale:9.1f} {theirs * unit_scale:10.1f} {ratio:6.2f}x "
-                f"{target:5.1f}x {met:>5}")
+                f"{goal:>6} {met:>5}")
         if before is not None:
             if old is None or not np.isfinite(old):
                 text += f"  {'n/a':>9} {'':>7}"
@@ -244,6 +263,9 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
             if case in cases:
                 row(f"{name} ({keys}): LiveEdit.update {_label(edit, first)} vs scale_average", cases[case],
                     cases["scale_average"], 2.0, old_cases.get(case))
+        if "raw get, set and update" in cases:  # what any edit of every key pays to Blender's API (no target)
+            row(f"{name}: floor, raw foreach_get + foreach_set co + update() vs scale_average",
+                cases["raw get, set and update"], cases["scale_average"], None, old_cases.get("raw get, set and update"))
         if "modal amplitude drag" in cases:
             row(f"{name}: modal drag step (amplitude) vs scale_average", cases["modal amplitude drag"],
                 cases["scale_average"], 2.0, old_cases.get("modal amplitude drag"))

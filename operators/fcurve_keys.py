@@ -42,19 +42,29 @@ def set_selection(fc, selection: list[np.ndarray]) -> bool:
     return True
 
 
-def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]]) -> None:
-    """Put back keys read with `curve_keys`, to the bit (no `update()`: the arrays are what Blender had)."""
+_NAMES = list(_KEY_FLOATS) + list(_KEY_INTS) + [k for k, _ in _KEY_EXTRA]
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]],
+                   now: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> None:
+    """Put back keys read with `curve_keys`, to the bit (no `update()`: the arrays are what Blender had). `now`: the
+    curve's keys as they are (read with `curve_keys` since its last change), if known: then only the arrays that
+    differ are written (each key array is independent of the others, so the result is the same to the bit)."""
     arrays, selection = state
     n = len(arrays[0]) // 2
     kp = fc.keyframe_points
+    known = now is not None and len(kp) == n and len(now[0]) == len(arrays) and len(now[1]) == len(selection)
     if len(kp) != n:
         kp.clear()
         kp.add(n)
-    names = list(_KEY_FLOATS) + list(_KEY_INTS) + [k for k, _ in _KEY_EXTRA]
-    for name, buf in zip(names, arrays):
-        kp.foreach_set(name, buf)
-    for name, buf in zip(_SELECT, selection):
-        kp.foreach_set(name, buf)
+    for name, buf, was in zip(_NAMES + list(_SELECT), list(arrays) + list(selection),
+                              (list(now[0]) + list(now[1])) if known else [None] * (len(_NAMES) + len(_SELECT))):
+        if was is None or not _same(buf, was):
+            kp.foreach_set(name, buf)
 
 
 # -- whole channelbags: fingerprints and exact copies (for the kept originals) ------------------------------------
@@ -115,9 +125,11 @@ def fingerprint(cb, keep: dict | None = None, known: dict | None = None, stale=f
     return digest.hexdigest()
 
 
-def copy_channelbag(src, dst) -> None:
+def copy_channelbag(src, dst, known: dict | None = None) -> None:
     """Make `dst`'s F-curves exactly `src`'s: the same curves (missing ones made, extra ones removed), keys to the
-    bit, extrapolation. Curves that are already equal are not rewritten."""
+    bit, extrapolation. Curves that are already equal are not rewritten. `known`: dst's key arrays by curve as
+    `fingerprint` kept them, read since dst last changed: a curve with as many keys then gets only the arrays that
+    differ written (nothing read from it)."""
     wanted = {(f.data_path, f.array_index): f for f in src.fcurves}
     for fc in [f for f in dst.fcurves if (f.data_path, f.array_index) not in wanted]:
         dst.fcurves.remove(fc)
@@ -126,9 +138,17 @@ def copy_channelbag(src, dst) -> None:
         target = have.get(key)
         if target is None:
             target = compat.new_fcurve(dst, fc.data_path, fc.array_index, fc.group.name if fc.group else "")
-        target.extrapolation = fc.extrapolation
+        if target.extrapolation != fc.extrapolation:
+            target.extrapolation = fc.extrapolation
         source = _all_keys(fc)
-        if len(target.keyframe_points) == len(fc.keyframe_points) and _holds(target, source):
+        n = len(fc.keyframe_points)
+        now = (known or {}).get(key)
+        if now is not None and len(target.keyframe_points) == n and len(now[0]) == 2 * n:
+            for name, buf, was in zip(_NAMES, source, now):
+                if not _same(buf, was):
+                    target.keyframe_points.foreach_set(name, buf)
+            continue
+        if len(target.keyframe_points) == n and _holds(target, source):
             continue
         _copy_keys(fc, target, source)
 

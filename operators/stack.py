@@ -612,13 +612,15 @@ def _as_left(cb, state) -> None:
             fa.set_selection(fc, kept[1])
 
 
-def _put_state(action, cb, slot, state) -> bool:
+def _put_state(action, cb, slot, state, now: tuple | None = None) -> bool:
+    """Put back a `_state`; `now`: the `_state` the action has (read since its last change), so only the key arrays
+    that differ are written."""
     curves, tension, structure = state
     present = {(fc.data_path, fc.array_index): fc for fc in cb.fcurves}
     if set(present) != set(curves):
         return False
     for key, fc in present.items():
-        fa.set_curve_keys(fc, curves[key])
+        fa.set_curve_keys(fc, curves[key], now[0].get(key) if now is not None else None)
     fa.set_tension_entries(action, slot, tension)
     fa.write_structure(action, structure, slot)
     return True
@@ -677,11 +679,11 @@ def recompute(obj, check: bool = True) -> list[str]:
     try:
         if check and r["state"] is not None and r["fingerprint"] == stack.fingerprint and \
                 0 < r["at"] < len(signatures) and tuple(signatures[:r["at"]]) == r["signatures"] and \
-                _put_state(action, cb, slot, r["state"]):
+                _put_state(action, cb, slot, r["state"], now=before):
             start, notes = r["at"], list(r["notes"])
         else:
             r["state"] = None
-            fa.copy_channelbag(source, cb)
+            fa.copy_channelbag(source, cb, known=read)
             originals.strips_as_kept(obj, action, slot)  # a strip an earlier run lengthened: as long as it was
             fa.set_tension_entries(action, slot, fa.tension_entries(stack.base, slot))
             fa.write_structure(action, fa.read_structure(stack.base, slot), slot)

@@ -612,7 +612,7 @@ def test_dragging_the_active_entry_reuses_the_keys_above_it_to_the_bit(ext, bu, 
     fa = ext.operators.fcurve_adapter
     runs = []
     real = fa.copy_channelbag
-    monkeypatch.setattr(fa, "copy_channelbag", lambda *a: runs.append(1) or real(*a))
+    monkeypatch.setattr(fa, "copy_channelbag", lambda *a, **k: runs.append(1) or real(*a, **k))
     for offset in (0.3, 0.05, 0.2):  # the first change keeps the keys above the active entry, the others reuse them
         s.entries[2].succession.offset = offset
     assert st._reedit["at"] == 2 and len(runs) == 1, "only the first drag ran the stack from its base"
@@ -688,3 +688,32 @@ def test_a_copy_can_still_revert_after_its_source_reverted(ext, bu, blender, st)
     assert not st.broken(stack(b)), "the copy's stack still has the original it inherited"
     assert op(blender, "restore_original", b) == {"FINISHED"}
     assert same(bu, before, bu.snapshot(copy)) == []
+
+
+def test_copies_that_know_the_keys_write_only_the_arrays_that_differ_and_are_exact(ext, bu, blender):
+    """The stack's recompute puts keys back knowing the keys the action has (read by its hand-edit check): only the
+    key arrays that differ are written, and the result is the source to the bit, whichever arrays differ."""
+    fa = ext.operators.fcurve_adapter
+    a, _ = fresh(bu, "A")
+    b, _ = fresh(bu, "B")
+    src, dst = bu.channelbag(a), bu.channelbag(b)
+    fcs = list(dst.fcurves)
+    fcs[0].keyframe_points[1].interpolation = 'LINEAR'  # one array differs, not the co
+    fcs[1].keyframe_points[0].handle_left_type = 'FREE'
+    fcs[1].keyframe_points[0].handle_left.y += 0.5
+    fcs[2].keyframe_points[2].easing = 'EASE_IN'
+    fcs[3].keyframe_points[1].co.y += 0.25  # and one co
+    assert fa.fingerprint(dst) != fa.fingerprint(src)
+    known: dict = {}
+    fa.fingerprint(dst, keep=known)
+    fa.copy_channelbag(src, dst, known=known)
+    assert fa.fingerprint(dst) == fa.fingerprint(src), "every array is the source's again"
+    # set_curve_keys with the curve's keys as they are: the same result as writing everything
+    fc, other = fcs[0], next(f for f in src.fcurves if (f.data_path, f.array_index) ==
+                             (fcs[0].data_path, fcs[0].array_index))
+    state = fa.curve_keys(other)
+    fc.keyframe_points[0].easing = 'EASE_OUT'
+    fc.keyframe_points[2].select_control_point = not fc.keyframe_points[2].select_control_point
+    fa.set_curve_keys(fc, state, fa.curve_keys(fc))
+    now = fa.curve_keys(fc)
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(now[0] + now[1], state[0] + state[1]))
