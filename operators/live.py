@@ -154,6 +154,8 @@ class LiveEdit:
         self._chosen = None  # the selected bones, taken at the start and when only_selected is switched on
         self._scopes: dict = {}  # (time scope, bones) -> its frames, taken when first used (see edit_ops.time_scope)
         self._co: dict = {}  # (data path, index) -> the curve's key co as this session last left it (float32 bytes)
+        self._rest: dict = {}  # (data path, index) -> the rest a hand edit can change, as left (`_rest`)
+        self._whole: set = set()  # data paths the current write rewrites whole (keys added or removed)
         self._mapping = None
         self._read_key = None
         self._pristine: list = []  # the tracks as read, before any structure was laid over them
@@ -305,6 +307,7 @@ class LiveEdit:
                 for k in gone:  # deleted by the user: never touched again
                     del mapping.curves[k]
                     self._co.pop(k, None)
+                    self._rest.pop(k, None)
                     self._saved.pop(k, None)
                 if changing:
                     raise RuntimeError(f"F-curves were deleted during the live edit ({gone[0][0]}[{gone[0][1]}]"
@@ -321,28 +324,60 @@ class LiveEdit:
         for k in (curves if keys is None else keys):
             if k in curves:
                 self._co[k] = _co(curves[k]).tobytes()
+                self._rest[k] = _rest(curves[k])
 
-    def _note_written(self, track) -> None:
+    def _note_written(self, track, fields: set[str], resized: bool) -> None:
         """Remember the co just written from a track: what the track holds, as Blender stores it (update() keeps
-        keys in place when their times increase; otherwise they are read back)."""
+        keys in place when their times increase; otherwise they are read back). The rest of `_rest` is read back
+        only where the write can have changed it (types, interpolation or easing written, keys added or removed,
+        handles update() does not recompute)."""
+        keys = [(track.dof.data_path, index) for index in track.dof.components]
         if len(track.times) > 1 and not np.all(np.diff(track.times.astype(np.float32)) > 0):
-            self._note_keys([(track.dof.data_path, index) for index in track.dof.components])
+            self._note_keys(keys)
             return
         co = np.empty((len(track.times), 2), dtype=np.float32)
         co[:, 0] = track.times
-        for c, index in enumerate(track.dof.components):
+        again = resized or bool(fields & _REST_FIELDS)
+        for c, key in enumerate(keys):
             co[:, 1] = track.values[:, c]
-            self._co[(track.dof.data_path, index)] = co.tobytes()
+            self._co[key] = co.tobytes()
+            if again or key not in self._rest or self._rest[key][1]:
+                self._rest[key] = _rest(self._mapping.curves[key])
 
-    def _hand_changed(self) -> list:
-        """The curves whose keys differ from how this session last left them (moved or re-valued by hand)."""
+    def _hand_changed(self, rest_of=None, co: bool = True, full: bool = True) -> list:
+        """The curves whose keys differ from how this session last left them: moved or re-valued, or (on the curves
+        of the data paths `rest_of`, all if None) a handle type, interpolation or easing changed, or a handle moved
+        that update() does not recompute (a moved auto handle becomes aligned: its type tells). `co=False`: the
+        rest only; `full=False`: of the rest, only the handle types (and handles) except on curves rewritten whole
+        (`_whole`: keys added or removed)."""
         if self._mapping is None or not self._co:
             return []
         # Bit for bit, as Blender stores them (a bytes compare: a hand edit to -0.0 counts, as any other would)
-        return [k for k, fc in self._mapping.curves.items() if k in self._co and _co(fc).tobytes() != self._co[k]]
+        return [k for k, fc in self._mapping.curves.items() if k in self._co and (
+            (co and _co(fc).tobytes() != self._co[k])
+            or ((rest_of is None or k[0] in rest_of) and self._rest_changed(k, fc, full or k[0] in self._whole)))]
 
-    def _refuse_hand_edits(self) -> None:
-        changed = self._hand_changed()
+    def _rest_changed(self, key, fc, full: bool = True) -> bool:
+        """`full=False`: only the handle types (and handles), what a write that keeps the keys' count depends on (it
+        leaves interpolation and easing as they are)."""
+        was = self._rest.get(key)
+        if was is None:
+            return True
+        if full:
+            return _rest(fc, was[1]) != was
+        kp = fc.keyframe_points
+        n = len(kp)
+        types = np.empty(2 * n, dtype=np.int32)
+        kp.foreach_get("handle_left_type", types[:n])
+        kp.foreach_get("handle_right_type", types[n:])
+        if types.tobytes() != was[0][:8 * n] or len(was[0]) != 16 * n + (16 * n if was[1] else 0):
+            return True
+        return was[1] and _rest(fc, True) != was
+
+    def _refuse_hand_edits(self, rest_of=(), co: bool = True, full: bool = True) -> None:
+        """Refuse (RuntimeError) keys moved by hand anywhere, and other hand edits on the curves of `rest_of` (those
+        the next write rewrites: elsewhere they stay as the user left them, whatever this session does)."""
+        changed = self._hand_changed(rest_of, co, full)
         if changed:
             raise RuntimeError(f"keys of {_names(changed)} were changed outside the live edit since its last update: "
                                "confirm it (the keys stay as they are now) or cancel it (the keys go back to how "
@@ -385,6 +420,7 @@ class LiveEdit:
             raise ValueError(str(error)) from None
         self._mapping = mapping
         self._co.clear()
+        self._rest.clear()
         self._note_keys()
         self._read_key = read_key
         self._pristine = [_clone(t) for t in self._mapping.representation.tracks]
@@ -414,10 +450,13 @@ class LiveEdit:
 
     def _write(self, tracks, changed) -> None:
         mapping = self._mapping
-        # Handle types are read again each update: one set by hand since (a key's handles made free and moved)
-        # makes the write put the edit's handles there, as a write without that knowledge does.
-        mapping._auto_handles.clear()
+        # (the handle types the write found stay right: one changed by hand since is refused, `_hand_changed`)
         now = {track.dof.data_path: (track, track.changed_fields()) for track in changed}
+        # Before anything is written: hand edits the write would overwrite, or that change what it writes (handle
+        # types); interpolation and easing only where whole curves are rewritten (keys added or removed).
+        self._whole = {p for p, (t, _) in now.items() if len(t.times) != len(t._original[0]) or t.resampled} | {
+            p for p, (_, resized) in self._dirty.items() if resized}
+        self._refuse_hand_edits(set(now) | set(self._dirty), co=False, full=False)
         if not self._kept and (now or self._dirty or mapping._tension_read != fa._tension_of_tracks(tracks)):
             self._keep_original()
         by_path = {t.dof.data_path: t for t in tracks}
@@ -427,12 +466,12 @@ class LiveEdit:
             resized = len(track.times) != len(track._original[0]) or track.resampled
             wrote, was_resized = self._dirty.get(path, (set(), False))
             if resized or was_resized:  # start from the original keys, as a one-shot edit does
-                self._restore_track(track)
+                self._restore_track(track, note=False)
                 wrote = set()
             self._save(track)
             fa.write_track(mapping, track, fields | wrote)
             self._dirty[path] = (fields | wrote, resized)
-            self._note_written(track)
+            self._note_written(track, fields | wrote, resized or was_resized)
         fa.write_tension(mapping)
         self.obj.update_tag(refresh={'OBJECT'})
 
@@ -450,12 +489,15 @@ class LiveEdit:
             if key not in self._saved:
                 self._saved[key] = fa.curve_keys(self._mapping.curves[key])
 
-    def _restore_track(self, track) -> None:
+    def _restore_track(self, track, note: bool = True) -> None:
+        """The track's curves back as they were before the session wrote them (`note=False`: for a write that
+        follows at once, which notes them)."""
         for index in track.dof.components:
             key = (track.dof.data_path, index)
             if key in self._saved:
                 fa.set_curve_keys(self._mapping.curves[key], self._saved[key])
-                self._note_keys([key])
+                if note:
+                    self._note_keys([key])
         self._dirty.pop(track.dof.data_path, None)
 
     def _put_back(self) -> None:
@@ -495,6 +537,32 @@ def _co(fc) -> np.ndarray:
     buf = np.empty(2 * len(kp), dtype=np.float32)
     kp.foreach_get("co", buf)
     return buf
+
+
+_REST_FIELDS = {"handle_left_type", "handle_right_type", "interpolation", "easing"}
+_FREE_OR_ALIGNED = np.zeros(8, dtype=bool)
+_FREE_OR_ALIGNED[[0, 3]] = True  # handle types update() leaves where they are (by their foreach values)
+
+
+def _rest(fc, handles: bool | None = None) -> tuple[bytes, bool]:
+    """What a hand edit can change on a curve besides the keys' co, as bytes: the handle types, interpolation and
+    easing (raw arrays, quick to read), and the handles themselves where some are free or aligned (update()
+    recomputes the others from the co, and dragging one makes it aligned); and whether handles are in it.
+    `handles`: whether to read the handles, if known (a check against a `_rest` taken earlier: if the types are
+    the same, so is that answer)."""
+    kp = fc.keyframe_points
+    n = len(kp)
+    ints = np.empty(4 * n, dtype=np.int32)
+    for row, name in enumerate(("handle_left_type", "handle_right_type", "interpolation", "easing")):
+        kp.foreach_get(name, ints[row * n:(row + 1) * n])
+    if handles is None:
+        handles = bool(_FREE_OR_ALIGNED[np.clip(ints[:2 * n], 0, len(_FREE_OR_ALIGNED) - 1)].any())
+    if not handles:
+        return ints.tobytes(), False
+    floats = np.empty(4 * n, dtype=np.float32)
+    kp.foreach_get("handle_left", floats[:2 * n])
+    kp.foreach_get("handle_right", floats[2 * n:])
+    return ints.tobytes() + floats.tobytes(), True
 
 
 def _names(keys) -> str:

@@ -553,10 +553,10 @@ def test_a_rig_with_its_motion_in_strips_only_hears_how_to_edit_it(ext, scene, b
         live.LiveEdit(empty, "amplitude", only_selected=False)
 
 
-def test_handles_made_free_by_hand_during_a_session_take_the_edits_handles_as_before(ext, scene, blender, live):
-    """Handle types are read again each update: a key whose handles the user makes FREE (and moves) between two
-    updates of an all-auto curve gets the edit's handles written at the next update, as a write that never knew the
-    curve was all auto does (a remembered 'all auto' would leave the user's handles in the result)."""
+def test_handles_types_and_interpolation_changed_by_hand_during_a_session_are_hand_edits(ext, scene, blender, live):
+    """A key whose handles the user makes FREE and moves, a handle type, an interpolation or an easing changed by
+    hand between two updates (the co unchanged) is a hand edit like a moved key: the next update refuses, naming
+    the curve, and changes nothing; cancel keeps the hand-edited keys as a copy before putting the keys back."""
     import blendutil as bu
     from aesthetic_edits import rotations as rot
 
@@ -566,19 +566,70 @@ def test_handles_made_free_by_hand_during_a_session_take_the_edits_handles_as_be
     rng = np.random.default_rng(100)
     bu.key_bone(obj, "hips", frames, rot.quat_exp(rng.normal(0, 0.5, (len(frames), 3))), interpolation=2,
                 handle_type=4)
+    before = bu.snapshot(obj.animation_data.action)
+    curves = {f.array_index: f for f in bu.channelbag(obj).fcurves}
+
+    def free(key):
+        key.handle_left_type = key.handle_right_type = 'FREE'
+        key.handle_left = (key.co[0] - 2.0, key.co[1] + 0.3)
+
+    def vector(key):
+        key.handle_right_type = 'VECTOR'
+
+    def constant(key):
+        key.interpolation = 'CONSTANT'
+
+    def easing(key):
+        key.easing = 'EASE_IN'
+
+    # handle types (what the write's handles depend on) everywhere; interpolation and easing where keys are added
+    # or removed (a succession's retimed curves are rewritten whole); elsewhere the update leaves them as they are
+    cases = [(1, free, True), (2, vector, True), (3, constant, False), (0, easing, False)]
+    for index, change, refused in cases:
+        session = live.LiveEdit(obj, "amplitude", factor=1.3, only_selected=False)
+        values = dict(factor=1.6)
+        fc = curves[index]
+        change(fc.keyframe_points[4])
+        edited = bu.snapshot(obj.animation_data.action)
+        key = fc.keyframe_points[4]
+        kept = (key.interpolation, key.easing)
+        if refused:
+            with pytest.raises(RuntimeError, match=r"hips.*changed outside the live edit"):
+                session.update(**values)
+            assert bu.differences(edited, bu.snapshot(obj.animation_data.action)) == [], "the refusal writes nothing"
+        else:
+            session.update(**values)
+            key = fc.keyframe_points[4]
+            assert (key.interpolation, key.easing) == kept, "the update leaves the hand edit as it is"
+        session.cancel()
+        copy = blender.data.actions.get("FreeAct [hand edits]")
+        assert copy is not None, f"{change.__name__}: the hand edit is kept as a copy"
+        assert any("kept" in note and "hand edits" in note for note in session.notes)
+        blender.data.actions.remove(copy)
+        assert bu.differences(before, bu.snapshot(obj.animation_data.action), ignore_props=True) == []
+    # a succession that splits shared keys rewrites its curves whole: interpolation and easing are refused there
+    from test_keeping_work import no_holds
+
+    wave = no_holds(bu)
+    path = 'pose.bones["forearm.R"].rotation_quaternion'
+    for change in (constant, easing):
+        session = live.LiveEdit(wave, "succession", offsets="0.05, 0.15, 0.1", only_selected=False)
+        track = next(t for t in session._mapping.representation.tracks if t.dof.data_path == path)
+        assert len(track.times) != len(track._original[0]), "the succession split the curve's keys"
+        fc = next(f for f in bu.channelbag(wave).fcurves if f.data_path == path and f.array_index == 1)
+        key = next(k for k in fc.keyframe_points if k.interpolation == 'BEZIER' and k.easing == 'AUTO')
+        change(key)
+        with pytest.raises(RuntimeError, match=r"forearm\.R.*changed outside the live edit"):
+            session.update(offsets="0.1, 0.2, 0.05")
+        session.cancel()
+        blender.data.actions.remove(blender.data.actions["Wave [hand edits]"])
+    # a moved handle of a free (or aligned) key whose type stays: its handles are compared too
+    fc = curves[1]
+    key = fc.keyframe_points[2]
+    key.handle_left_type = key.handle_right_type = 'ALIGNED'
     session = live.LiveEdit(obj, "amplitude", factor=1.3, only_selected=False)
-    fc = next(f for f in bu.channelbag(obj).fcurves if f.array_index == 1)
-    key = fc.keyframe_points[4]
-    key.handle_left_type = key.handle_right_type = 'FREE'
-    key.handle_left = (key.co[0] - 2.0, key.co[1] + 0.3)
-    key.handle_right = (key.co[0] + 2.0, key.co[1] - 0.3)
-    moved = (tuple(key.handle_left), tuple(key.handle_right))
-    session.update(factor=1.6)
-    key = fc.keyframe_points[4]
-    track = next(t for t in session._mapping.representation.tracks if t.dof.bone == "hips")
-    written = track.handle_left[4, 1].astype(np.float32), track.handle_right[4, 1].astype(np.float32)
-    assert key.handle_left_type == 'FREE'
-    np.testing.assert_array_equal(np.array(key.handle_left, dtype=np.float32), written[0])
-    np.testing.assert_array_equal(np.array(key.handle_right, dtype=np.float32), written[1])
-    assert (tuple(key.handle_left), tuple(key.handle_right)) != moved
+    key = fc.keyframe_points[2]
+    key.handle_right = (key.handle_right[0] + 0.5, key.handle_right[1] + 0.2)
+    with pytest.raises(RuntimeError, match="changed outside the live edit"):
+        session.update(factor=1.6)
     session.cancel()
