@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import fnmatch
 import re
 from dataclasses import dataclass, field
 
@@ -356,7 +355,9 @@ class Target:
         return Target(action, fields[0], fields[1], fields[2], fields[3], bones)
 
     def matches_action(self, name: str) -> bool:
-        return self.action is None or fnmatch.fnmatchcase(name, self.action)
+        """The target's action is this one: by its whole name, as Blender spells it (brackets, `*` or `?` in a name
+        are its own characters: `Walk [v2]` is no pattern), or any action for `*` (None)."""
+        return self.action is None or name == self.action
 
     def with_bones(self, bones) -> "Target":
         return dataclasses.replace(self, bones=frozenset(bones) if bones is not None else None)

@@ -221,6 +221,23 @@ def test_refuses_unknown_target_label(ext, bu, blender):
                                           ext.operators.run.EditOptions(label="Wave_3_9"))
 
 
+@pytest.mark.parametrize("name", ["Walk[v2]", "Walk [v2]", "Shot [hand edits]", "Walk*", "Walk?", "W[!a]lk"])
+def test_target_labels_on_action_names_with_brackets_and_stars(ext, bu, blender, name):
+    """An action's name in a label is its own characters, not a pattern: `Walk [v2]_0_1` targets pose 1 of
+    `Walk [v2]` (the `[hand edits]` copies the README says to assign have such names), and `Walk*_0_1` does not
+    target another action."""
+    obj = keyed(bu)
+    action = obj.animation_data.action
+    action.name = name
+    before = bu.snapshot(action)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5, target=f"{name}_0_1") == {"FINISHED"}
+    assert bu.differences(before, bu.snapshot(action)) != []
+    other = keyed(bu, "Other")
+    other.animation_data.action.name = "Walk01"
+    with pytest.raises(RuntimeError, match="names action"):
+        call(blender, "amplitude", other, only_selected=False, factor=1.5, target=f"{name}_0_1")
+
+
 def test_no_selection_is_refused(ext, bu, blender):
     obj = keyed(bu)
     before = bu.snapshot(obj.animation_data.action)
