@@ -124,6 +124,7 @@ class _AestheticEdit:
     """Shared properties and the execute path of the edit operators."""
 
     bl_options = {'REGISTER', 'UNDO'}
+    records_last = False  # its stack entry goes where the stage order puts it (a slider's goes last)
 
     only_selected: BoolProperty(name="Only Selected", default=True,
                                 description="Edit the selected pose bones only (otherwise every animated bone)")
@@ -224,7 +225,8 @@ class _AestheticEdit:
         values = {name: getattr(self, name) for name in edit_stack.parameter_names(edit)}
         for recorder, (_, bones), p, result in zip(recorders, rigs, pending, results):  # each rig's own entry
             result.notes += recorder.commit(edit, values, bones, bool(result.changed), p.mapping,
-                                            scope=edit_stack.recorded_scope(p.options, self.time_scope))
+                                            scope=edit_stack.recorded_scope(p.options, self.time_scope),
+                                            last=self.records_last)
         self.report({'INFO'}, summarise(self.bl_label, results))
         return {'FINISHED'}
 

@@ -240,7 +240,7 @@ class LiveEdit:
         from . import stack  # (stack imports this module)
         self.notes += self._recorder.commit(self.edit, self.properties, self._chosen if self.properties[
             "only_selected"] else None, changed, mapping,
-            scope=stack.recorded_scope(pending.options, self.properties["time_scope"]))
+            scope=stack.recorded_scope(pending.options, self.properties["time_scope"]), last=True)
         if hand:
             self.notes.append(self._keep_hand_edits(changed))
         self.obj.update_tag(refresh={'OBJECT'})

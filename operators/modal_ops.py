@@ -141,6 +141,7 @@ class _Slide:
 
     bl_options = {'REGISTER', 'UNDO', 'BLOCKING', 'GRAB_CURSOR_X'}
     edit = ""
+    records_last = True  # its stack entry goes last, where the drag showed it (also when F9 runs execute again)
 
     def rigs(self, context):
         """The active armature only: a slider (and its redo) edits one rig."""

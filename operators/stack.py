@@ -472,10 +472,11 @@ class Recorder:
             self.base_copy = None
         self.obj = None
 
-    def commit(self, edit: str, values: dict, bones, changed: bool, mapping=None, scope: dict | None = None
-               ) -> list[str]:
+    def commit(self, edit: str, values: dict, bones, changed: bool, mapping=None, scope: dict | None = None,
+               last: bool = False) -> list[str]:
         """Add the entry (the edit as run, with its values by property name; `mapping` the edit's, to tell hand
-        edits). Returns notes for the user."""
+        edits). `last`: the entry goes last whatever its stage (a live edit or slider: the result the user saw while
+        dragging, on the keys as they were, is the result kept). Returns notes for the user."""
         obj, self.obj = self.obj, None
         if obj is None:
             return []
@@ -508,7 +509,12 @@ class Recorder:
         # after every entry: it goes last, where those frames mean what they meant, not at its stage.
         narrowed = bool(scope and (scope.get("frames") or scope.get("key_frames")))
         values = profile.overrides(obj, values)  # the rig's root and arm chains as the edit used them, kept
-        at = insert(stack, edit, values, bones, scope=scope, at=len(stack.entries) if narrowed else None)
+        staged = _stage_index(stack, edit)
+        if last and staged < len(stack.entries) and not narrowed:
+            later = edit_ops_label(stack.entries[staged].edit)
+            notes.append(f"{edit_ops_label(edit)} is kept last in the edit stack, as you saw it while dragging (at "
+                         f"its stage, before {later}, it would give other keys: move it up to run it there)")
+        at = insert(stack, edit, values, bones, scope=scope, at=len(stack.entries) if narrowed or last else None)
         if at < len(stack.entries) - 1:  # a stage before entries already there: the stack runs again in order
             try:
                 notes += recompute(obj, check=False)
@@ -529,6 +535,22 @@ class Recorder:
         return renamed + notes
 
 
+def _stage_index(stack, edit: str) -> int:
+    """Where a new entry of this edit goes: at its stage (after every entry of an earlier or the same stage), or at
+    the end of a stack the user ordered."""
+    entries = stack.entries
+    at = len(entries)
+    if not stack.user_ordered:
+        rank = STAGES.index(edit)
+        while at > 0 and STAGES.index(entries[at - 1].edit) > rank:
+            at -= 1
+    return at
+
+
+def edit_ops_label(edit: str) -> str:
+    return EDITS[edit].bl_label
+
+
 def insert(stack, edit: str, values: dict, bones, at: int | None = None, scope: dict | None = None) -> int:
     """Add an entry with these values; where the stage order puts it (unless the user ordered the stack, then at
     the end), or at `at`. `scope`: the time scope as the edit ran ({"time_scope", "frames", "key_frames"}), kept so
@@ -536,11 +558,7 @@ def insert(stack, edit: str, values: dict, bones, at: int | None = None, scope: 
     index."""
     entries = stack.entries
     if at is None:
-        at = len(entries)
-        if not stack.user_ordered:
-            rank = STAGES.index(edit)
-            while at > 0 and STAGES.index(entries[at - 1].edit) > rank:
-                at -= 1
+        at = _stage_index(stack, edit)
     _quiet[0] += 1
     try:
         entry = entries.add()

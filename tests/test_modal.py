@@ -385,3 +385,32 @@ def test_a_stack_entry_recomputes_on_the_transitions_its_time_scope_reached(ext,
     entry.amplitude.factor = slid_factor = tool.values["factor"]
     assert entry.amplitude.factor == pytest.approx(slid_factor)
     assert bu.differences(slid, keys(bu, obj), ignore_props=True) == []
+
+
+def test_enter_keeps_the_keys_the_drag_showed_its_entry_last_even_before_its_stage(ext, scene, blender, bu, modal):
+    """A slider's result is the keys the animator judged while dragging: on a stack whose extent comes after the
+    amplitude's stage, the amplitude entry goes last (with a note saying how to run it at its stage), the keys do not
+    change at Enter, and the stack recomputes to the same keys; the redo panel's execute records it last too."""
+    bpy = blender
+    obj = arm_rig(bu)
+    call_op(bpy, obj, "extent", method='SHOULDER', factor=1.6)
+    tool = tool_for(modal, obj, "amplitude", x=0)
+    drag(tool, 100)
+    seen = keys(bu, obj)
+    assert tool.handle(ev("RET")) == 'FINISHED'
+    assert bu.differences(seen, keys(bu, obj)) == [], "Enter changed no key"
+    ad = obj.animation_data
+    stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+    assert [e.edit for e in stack.entries] == ["extent", "amplitude"]
+    assert any("kept last in the edit stack" in n and "Extent" in n for n in tool.live.notes), tool.live.notes
+    st = importlib.import_module(ext.__name__ + ".operators.stack")
+    st.recompute(obj)
+    assert bu.differences(seen, keys(bu, obj)) == [], "the stack gives the kept keys again"
+    # the slide operator's execute (what F9 runs again) also records last; the plain operator at its stage
+    for idname, order in (("amplitude_slide", ["extent", "amplitude"]), ("amplitude", ["amplitude", "extent"])):
+        other = arm_rig(bu)
+        call_op(bpy, other, "extent", method='SHOULDER', factor=1.6)
+        call_op(bpy, other, idname, factor=2.0)
+        ad = other.animation_data
+        stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+        assert [e.edit for e in stack.entries] == order, idname
