@@ -9,7 +9,8 @@ them into its PropertyGroups):
   slots); `name` and `owner` are its name and the edited action's name when it was kept (so a deleted original can
   be told from one inherited by a copy); `fingerprint` is the digest of the slot's keys recorded after each edit's
   write; `hand_edited` is set when an edit finds the keys changed since the last one; `nla` lists what the edits
-  changed on NLA strips in tweak mode (the strip's action range, the later strips Blender pushed), as they were.
+  changed on NLA strips in tweak mode (the strip's action range, the later strips Blender pushed), as they were,
+  with every other strip of the rig as it was (Blender syncs the strips of the same action on tweak exit).
 - on each kept original, `aesthetic_original_of`: a pointer back to the action it is the original of. `action.copy()`
   copies the ID properties, so a copy of an edited action holds its source's entries; they are not its own (the
   original points back to the source) and are ignored: the copy takes its own original at its first edit.
@@ -250,9 +251,21 @@ def record(mapping) -> None:
 
 
 # -- NLA strips an edit changed in tweak mode -------------------------------------------------------------------
+_ENDS_KEPT = 64  # the action ends the edits gave that a record remembers (a stack slider gives one per drag step)
+
+
+def _span(s, start=None, end=None) -> dict:
+    return dict(frame_start=s.frame_start if start is None else start, frame_end=s.frame_end if end is None else end,
+                action_frame_start=s.action_frame_start, action_frame_end=s.action_frame_end, scale=s.scale,
+                repeat=s.repeat)
+
+
 def remember_strips(obj, track, strip, before: dict, moved: dict) -> None:
     """Record how the tweaked strip (its action range and scene range) and the later strips Blender pushed were
-    before an edit changed them, unless an earlier edit since the original was kept already recorded them."""
+    before an edit changed them, unless an earlier edit since the original was kept already recorded them. Every
+    other strip of the rig is recorded too (`others`), and the action end this edit gave (`ends`): when tweak mode is
+    left Blender syncs the length of each strip playing the same action to the action's new end and pushes the strips
+    after it along their tracks, which a restore puts back as well (see `_put_strips_back`)."""
     ad = obj.animation_data
     entry = _own_entry(ad.action, ad.action_slot)
     if entry is None:
@@ -260,34 +273,87 @@ def remember_strips(obj, track, strip, before: dict, moved: dict) -> None:
     records = json.loads(entry.get("nla", "[]"))
     mine = next((r for r in records if (r["object"], r["track"], r["strip"]) == (obj.name, track.name, strip.name)),
                 None)
-    if mine is None:
-        mine = dict(object=obj.name, track=track.name, strip=strip.name, later={}, **before)
+    if mine is None:  # the strips as they were just before this edit (the pushed ones: where they were)
+        others = [dict(track=t.name, strip=s.name, **_span(s, *(moved.get(s.name, (None, None)) if t == track
+                                                                 else (None, None))))
+                  for t in ad.nla_tracks for s in t.strips if s != strip]
+        mine = dict(object=obj.name, track=track.name, strip=strip.name, later={}, others=others, ends=[], **before)
         records.append(mine)
     for name, span in moved.items():
         mine["later"].setdefault(name, span)
+    if "ends" in mine:
+        mine["ends"] = [e for e in mine["ends"] if abs(e - strip.action_frame_end) > 1e-3][1 - _ENDS_KEPT:] + \
+            [strip.action_frame_end]
     entry["nla"] = json.dumps(records)
 
 
 def _put_strips_back(obj, action, entry) -> list[str]:
-    notes = []
+    """Put the strips an edit (or Blender, for it) changed back as the first record has them: the tweaked strip's
+    action range; the other strips playing the same action, when their action range is one an edit gave (Blender
+    synced it on tweak exit; another range was set by the animator: left, and said); the strips pushed along a track,
+    when they only moved later (a strip moved earlier or resized since: left, and said)."""
     ad = obj.animation_data
-    for r in json.loads(entry.get("nla", "[]")) if entry is not None else []:
-        track = ad.nla_tracks.get(r["track"]) if r["object"] == obj.name else None
-        strip = track.strips.get(r["strip"]) if track is not None else None
-        if strip is None or strip.action != action:
+    records = [r for r in (json.loads(entry.get("nla", "[]")) if entry is not None else []) if r["object"] == obj.name]
+    ends = [e for r in records for e in r.get("ends", [])]
+    first: dict = {}  # (track, strip) -> (its earliest record, whether a record's own tweaked strip)
+    for r in records:
+        first.setdefault((r["track"], r["strip"]), (r, True))
+        others = r.get("others")
+        if others is None:  # recorded before `others`: only the strips pushed along the tweaked strip's track
+            others = [dict(track=r["track"], strip=n, frame_start=a, frame_end=b) for n, (a, b) in r["later"].items()]
+        for o in others:
+            first.setdefault((o["track"], o["strip"]), (o, False))
+    found = {}
+    for (t, n), (r, own) in first.items():
+        track = ad.nla_tracks.get(t)
+        strip = track.strips.get(n) if track is not None else None
+        if strip is not None:
+            found[t, n] = (track, strip, r, own)
+    notes, left = [], []
+    for (t, n), (track, strip, r, own) in found.items():  # lengths first, so the strips after them have room
+        if strip.action != action or "action_frame_end" not in r:
             continue
-        strip.action_frame_start, strip.action_frame_end = r["action_frame_start"], r["action_frame_end"]
-        notes.append(f"the NLA strip '{strip.name}' plays action frames {strip.action_frame_start:g}-"
-                     f"{strip.action_frame_end:g} again, to scene frame {strip.frame_end:g}")
-        back = []
-        for name, (start, end) in sorted(r["later"].items(), key=lambda item: item[1][0]):
-            later = track.strips.get(name)
-            if later is not None and later.frame_start != start:
-                later.frame_start_ui = start  # moves the strip, keeping its length
-                back.append(f"{name} ({later.frame_start:g}-{later.frame_end:g})")
-        if back:
-            notes.append(f"the strips after it on track '{track.name}' are back where they were: {', '.join(back)}")
-    return notes
+        was = (r["action_frame_start"], r["action_frame_end"])
+        now = (strip.action_frame_start, strip.action_frame_end)
+        if max(abs(a - b) for a, b in zip(was, now)) < 1e-4:
+            continue
+        # An edit (or Blender's sync after it) only moves the end, to an end an edit gave, at the same scale and
+        # repeats; anything else the animator set since, and is theirs to keep.
+        ours = abs(now[0] - was[0]) < 1e-4 and any(abs(now[1] - e) < 1e-3 for e in ends) and \
+            abs(strip.scale - r.get("scale", strip.scale)) < 1e-6 and \
+            abs(strip.repeat - r.get("repeat", strip.repeat)) < 1e-6
+        if not (ours or (own and "ends" not in r)):  # a record from before `ends` put its own strip back always
+            left.append(f"the NLA strip '{n}' on track '{t}' plays action frames {now[0]:g}-{now[1]:g}, which no edit "
+                        f"gave (changed since the edit): left as it is; before the first edit it played "
+                        f"{was[0]:g}-{was[1]:g}")
+            continue
+        strip.action_frame_start, strip.action_frame_end = was
+        if own:
+            notes.append(f"the NLA strip '{n}' plays action frames {was[0]:g}-{was[1]:g} again, to scene frame "
+                         f"{strip.frame_end:g}")
+        else:  # Blender lengthened it when tweak mode was left
+            notes.append(f"the NLA strip '{n}' on track '{t}', which plays the same action, plays action frames "
+                         f"{was[0]:g}-{was[1]:g} again")
+    back: dict[str, list] = {}
+    for (t, n), (track, strip, r, own) in sorted(found.items(), key=lambda item: item[1][2]["frame_start"]):
+        if own or abs(strip.frame_start - r["frame_start"]) < 1e-4:
+            continue
+        length = r["frame_end"] - r["frame_start"]
+        if strip.frame_start < r["frame_start"] or abs(strip.frame_end - strip.frame_start - length) > 1e-3:
+            left.append(f"the NLA strip '{n}' on track '{t}' was moved or resized since the edit: left at "
+                        f"{strip.frame_start:g}-{strip.frame_end:g} (it was at {r['frame_start']:g}-"
+                        f"{r['frame_end']:g})")
+            continue
+        strip.frame_start_ui = r["frame_start"]  # moves the strip, keeping its length (not into another strip)
+        back.setdefault(t, []).append(strip)
+    for t, strips in back.items():
+        where = ", ".join(f"{s.name} ({s.frame_start:g}-{s.frame_end:g})" for s in strips)
+        stuck = [s.name for s in strips if abs(s.frame_start - first[t, s.name][0]["frame_start"]) > 1e-4]
+        what = "the strips after it on track" if any(r["track"] == t for r in records) else \
+            "the strips Blender pushed along track"
+        notes.append(f"{what} '{t}' are back where they were: {where}" if not stuck else
+                     f"{what} '{t}' were moved back as far as there was room: {where}")
+    return notes + left
 
 
 def strips_as_kept(obj, action, slot) -> None:

@@ -190,3 +190,68 @@ def test_restore_in_tweak_mode_puts_the_strips_back(ext, bu, blender, capfd):
     assert [(s.frame_start, s.frame_end, s.action_frame_start, s.action_frame_end) for s in (s1, s2)] == spans
     # Blender 4.4 names a new strip after its action whatever name it is given: use the name it got.
     assert "plays action frames 1-32 again" in out and f"back where they were: {s2.name} (35-66)" in out, out
+
+
+def test_revert_in_tweak_mode_puts_back_the_other_strips_of_the_same_action(ext, bu, blender, capfd):
+    """Found by a reviewer: one action in two strips on a track ('Main' at 1, 'Later' at 40) and a third on another
+    track ('Other', followed by a strip of another action). Blender syncs the length of every strip playing the
+    tweaked action when tweak mode is left, and pushes the strips after them along: Revert puts them all back."""
+    obj = keyed(bu)  # keys on frames 1-32
+    ad, action = obj.animation_data, obj.animation_data.action
+    main = to_strip(bu, obj, start=1.0)
+    track = next(t for t in ad.nla_tracks if main.name in t.strips)
+    later = track.strips.new("Later", 40, action)  # the same clip played again later on the track
+    other_track = ad.nla_tracks.new()
+    other = other_track.strips.new("Other", 10, action)  # and once more on another track
+    after = other_track.strips.new("After", 45, action.copy())  # another action, after it
+    strips = (main, later, other, after)
+    def spans():
+        return [(s.frame_start, s.frame_end, s.action_frame_start, s.action_frame_end) for s in strips]
+
+    before, keys = spans(), bu.snapshot(action)
+    assert before == [(1, 32, 1, 32), (40, 71, 1, 32), (10, 41, 1, 32), (45, 76, 1, 32)]
+    for s in strips:
+        s.select = False
+    tweak(obj, main)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    end = main.action_frame_end
+    assert end > 41 and later.frame_start >= main.frame_end, "the edit lengthened Main and Blender pushed Later"
+    ad.use_tweak_mode = False  # an everyday move: Blender syncs Later's and Other's length, and pushes After
+    assert later.action_frame_end == end and other.action_frame_end == end and after.frame_start >= other.frame_end
+    tweak(obj, main)
+    capfd.readouterr()
+    assert call(blender, "restore_original", obj) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert bu.differences(keys, bu.snapshot(action), ignore_props=True) == []
+    assert spans() == before
+    assert f"the NLA strip '{main.name}' plays action frames 1-32 again" in out, out
+    assert f"the NLA strip 'Later' on track '{track.name}', which plays the same action, plays action frames 1-32 " \
+           "again" in out, out
+    assert f"the NLA strip 'Other' on track '{other_track.name}', which plays the same action" in out, out
+    assert f"the strips after it on track '{track.name}' are back where they were: Later (40-71)" in out, out
+    assert f"the strips Blender pushed along track '{other_track.name}' are back where they were: " \
+           f"{after.name} (45-76)" in out, out
+
+
+def test_revert_leaves_a_strip_of_the_same_action_the_animator_changed_and_says_so(ext, bu, blender, capfd):
+    obj = keyed(bu)
+    ad, action = obj.animation_data, obj.animation_data.action
+    main = to_strip(bu, obj, start=1.0)
+    track = next(t for t in ad.nla_tracks if main.name in t.strips)
+    later = track.strips.new("Later", 40, action)
+    main.select = later.select = False
+    tweak(obj, main)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    ad.use_tweak_mode = False
+    later.action_frame_start, later.action_frame_end = 5, 20  # the animator plays part of the clip there
+    at = (later.frame_start, later.frame_end)
+    tweak(obj, main)
+    capfd.readouterr()
+    assert call(blender, "restore_original", obj) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert (main.frame_start, main.frame_end, main.action_frame_start, main.action_frame_end) == (1, 32, 1, 32)
+    assert (later.frame_start, later.frame_end, later.action_frame_start, later.action_frame_end) == (*at, 5, 20)
+    assert f"the NLA strip 'Later' on track '{track.name}' plays action frames 5-20, which no edit gave (changed " \
+           "since the edit): left as it is; before the first edit it played 1-32" in out, out
+    assert f"the NLA strip 'Later' on track '{track.name}' was moved or resized since the edit: left at " \
+           f"{at[0]:g}-{at[1]:g} (it was at 40-71)" in out, out

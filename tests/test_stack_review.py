@@ -185,3 +185,29 @@ def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, ble
     assert stack(obj).message == "" and spans() == before
     stack(obj).entries[0].succession.offset = 0.3
     assert spans() != before
+
+
+def test_a_full_run_after_leaving_tweak_mode_puts_back_the_other_strip_of_the_action(ext, bu, blender, st):
+    """Blender synced 'Later' (the same action) to the lengthened action when tweak mode was left: a full run starts
+    from the original strips, that one included."""
+    from test_live import arm_rig
+
+    obj = arm_rig(bu)  # keys 1-64
+    ad = obj.animation_data
+    action = ad.action
+    track = ad.nla_tracks.new()
+    strip = track.strips.new("Main", 1, action)
+    later = track.strips.new("Later", 80, action)
+    ad.action = None
+    ad.nla_tracks.active = track
+    strip.select, later.select = True, False
+    ad.use_tweak_mode = True
+    spans = lambda: [(s.name, s.frame_start, s.frame_end, s.action_frame_start, s.action_frame_end)  # noqa: E731
+                     for s in track.strips]
+    before = spans()
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    ad.use_tweak_mode = False
+    assert later.action_frame_end == strip.action_frame_end > 64, "Blender synced Later's length"
+    ad.use_tweak_mode = True
+    stack(obj).entries[0].succession.offset = 0.0  # a full run from the original: the strips as they were
+    assert stack(obj).message == "" and spans() == before
