@@ -612,6 +612,22 @@ def _state(action, cb, slot, read: dict | None = None) -> tuple:
 _END_NOTES = ("end moved", "now runs to frame", "now plays action frames", "moved later to make room")
 
 
+def _end_notes(notes: list[str], before: float, after: float) -> list[str]:
+    """The entries' notes about the action's end said once, against the keys as they were before this run (each
+    entry's own note measures from the keys it ran on, from the base up): nothing when the end did not move."""
+    plain = [n for n in notes if not any(w in n for w in _END_NOTES)]
+    if abs(after - before) < 1e-6:
+        return plain
+    last = {}
+    for n in notes:  # of the strip and scene notes, the last entry's tells where things are now
+        kind = next((w for w in _END_NOTES if w in n), None)
+        if kind is not None and kind != "end moved":
+            last[kind] = n
+    moved = f"the action's end moved {abs(after - before):.1f} frame(s) {'later' if after > before else 'earlier'}, " \
+            f"to frame {after:.1f}"
+    return plain + [moved] + list(last.values())
+
+
 def _end(cb) -> float:
     return max((fc.range()[1] for fc in cb.fcurves), default=0.0)
 
@@ -723,8 +739,7 @@ def recompute(obj, check: bool = True) -> list[str]:
         forget_reedit()
         raise
     _as_left(cb, before)
-    if abs(_end(cb) - end_before) < 1e-6:  # the end did not move since the stack last ran: nothing new to say
-        notes = [n for n in notes if not any(w in n for w in _END_NOTES)]
+    notes = _end_notes(notes, end_before, _end(cb))
     _record_keys(obj, stack)
     r["fingerprint"] = stack.fingerprint
     stack.message = ""
@@ -816,6 +831,11 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None, s
     action, cb = fa.channelbag_of(obj)
     slot = obj.animation_data.action_slot
     stack = own_stack(action, slot)
+    stored = stack_of(action, slot)
+    if stack is None and stored is not None and broken(stored) and len(stored.entries):
+        # (a new stack here would drop its entries without a word, and take the edited keys as the original)
+        raise fa.MappingError(f"The edit stack's original of '{action.name}' was deleted, so the stack cannot run "
+                              "and takes no new entries: Apply clears it and keeps the keys, then add again")
     had_original = originals.original_of_action(action, slot) is not None
     created = stack is None
     if created:

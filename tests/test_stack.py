@@ -655,6 +655,10 @@ def test_a_deleted_original_leaves_the_keys_and_apply_clears_the_stack(ext, bu, 
     assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
     with pytest.raises(RuntimeError, match="original of 'Wave' was deleted"):
         op(blender, "stack_remove", obj)
+    with pytest.raises(RuntimeError, match="original of 'Wave' was deleted.*takes no new entries"):
+        op(blender, "stack_add", obj, edit='tension')  # (it made a new stack, dropping the entries without a word)
+    assert [e.edit for e in stack(obj).entries] == ["amplitude"] and st.broken(stack(obj))
+    assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
     assert op(blender, "stack_apply", obj) == {"FINISHED"}
     assert len(obj.animation_data.action.aesthetic_stack.stacks) == 0
     assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
@@ -717,3 +721,22 @@ def test_copies_that_know_the_keys_write_only_the_arrays_that_differ_and_are_exa
     fa.set_curve_keys(fc, state, fa.curve_keys(fc))
     now = fa.curve_keys(fc)
     assert all(x.tobytes() == y.tobytes() for x, y in zip(now[0] + now[1], state[0] + state[1]))
+
+
+def test_the_ends_notes_of_a_stack_run_measure_from_the_keys_before_it(ext, bu, blender, st, capfd):
+    """Duplicating a succession lengthens the action once more and Removing the copy shortens it again: each report
+    says so once, against the keys as they were before the operation (not each entry's own view from the base)."""
+    obj, _ = fresh(bu)
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    end = lambda: max(fc.range()[1] for fc in bu.channelbag(obj).fcurves)  # noqa: E731
+    one = end()
+    capfd.readouterr()
+    assert op(blender, "stack_duplicate", obj) == {"FINISHED"}
+    two, out = end(), capfd.readouterr().out
+    assert two > one + 1
+    assert out.count("end moved") == 1 and f"moved {two - one:.1f} frame(s) later, to frame {two:.1f}" in out, out
+    stack(obj).active = 1
+    assert op(blender, "stack_remove", obj) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert abs(end() - one) < 1e-6
+    assert out.count("end moved") == 1 and f"moved {two - one:.1f} frame(s) earlier, to frame {one:.1f}" in out, out
