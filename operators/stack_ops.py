@@ -16,7 +16,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from ..aesthetic_edits import script
-from . import compat
+from . import compat, preferences
 from . import fcurve_adapter as fa
 from . import scripts
 from . import stack as edit_stack
@@ -102,10 +102,18 @@ class AESTHETIC_OT_stack_add(_StackOperator, bpy.types.Operator):
 
     edit: EnumProperty(name="Edit", items=[(e, e.title(), f"Add a {e} edit") for e in EDITS])
 
-    def execute(self, context):
+    def invoke(self, context, event):  # the panel's button and F3: the preferences' defaults, as the edits take
+        return self.add_entry(context, preferences.get(context))
+
+    def execute(self, context):  # scripts: the operator's own defaults, whatever the preferences say
+        return self.add_entry(context, None)
+
+    def add_entry(self, context, prefs):
         obj = context.active_object
         chosen = sorted(pb.name for pb in obj.pose.bones if compat.pose_bone_selected(pb))
         values = {k: v for k, v in defaults_of(self.edit).items() if k in edit_stack.parameter_names(self.edit)}
+        if prefs is not None and "tolerance" in values:
+            values["tolerance"] = prefs.tolerance
         target = values.pop("target")
         entry = script.ScriptEntry(self.edit, target, chosen or None, True, values)
         return _add(self, obj, [entry], f"Added {self.edit} to the edit stack")

@@ -740,3 +740,28 @@ def test_the_ends_notes_of_a_stack_run_measure_from_the_keys_before_it(ext, bu, 
     out = capfd.readouterr().out
     assert abs(end() - one) < 1e-6
     assert out.count("end moved") == 1 and f"moved {two - one:.1f} frame(s) earlier, to frame {one:.1f}" in out, out
+
+
+def test_add_edit_from_the_panel_takes_the_preferred_tolerance_scripts_the_default(ext, bu, blender, st):
+    """The panel's Add Edit (invoke) gives the entry the preferences' key pose tolerance, as the edit buttons and
+    sliders do; a script's call (execute) keeps the operator's default. Background mode runs execute for
+    INVOKE_DEFAULT, so invoke is driven through the registered class with a stand-in for the operator."""
+    from types import SimpleNamespace
+
+    prefs_mod = importlib.import_module(ext.__name__ + ".operators.preferences")
+    prefs = prefs_mod.get(blender.context)
+    prefs.tolerance = 12.0
+    try:
+        obj, _ = fresh(bu)
+        blender.context.view_layer.objects.active = obj
+        cls = blender.types.AESTHETIC_OT_stack_add
+        reports = []
+        stand_in = SimpleNamespace(edit='amplitude', report=lambda kind, text: reports.append(text))
+        stand_in.add_entry = lambda context, p: cls.add_entry(stand_in, context, p)
+        with blender.context.temp_override(object=obj, active_object=obj):
+            assert cls.invoke(stand_in, blender.context, None) == {'FINISHED'}, reports
+            assert op(blender, "stack_add", obj, edit='amplitude') == {'FINISHED'}
+        entries = stack(obj).entries
+        assert [round(e.amplitude.tolerance, 3) for e in entries] == [12.0, 4.0]
+    finally:
+        prefs.tolerance = 4.0
