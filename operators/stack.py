@@ -60,8 +60,11 @@ def _on_change(self, context) -> None:
         return
     stack = action.aesthetic_stack.stacks[int(found.group(1))]
     obj = rig_playing(context, action, stack.slot_handle)
-    if obj is None:
-        stack.message = "No rig plays this action slot: the keys are recomputed when one does and you edit again"
+    if obj is None:  # (keeping the change would leave entries the keys do not show, for Apply or a preset to take)
+        undone = _roll_back(action, stack)
+        stack.message = ("No rig plays this action slot, so the stack cannot run: the change was undone (assign the "
+                         "action, or enter tweak mode on its strip, and change it again)" if undone else
+                         "No rig plays this action slot: the keys are recomputed when one does and you edit again")
         return
     try:
         recompute(obj)

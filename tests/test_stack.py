@@ -765,3 +765,28 @@ def test_add_edit_from_the_panel_takes_the_preferred_tolerance_scripts_the_defau
         assert [round(e.amplitude.tolerance, 3) for e in entries] == [12.0, 4.0]
     finally:
         prefs.tolerance = 4.0
+
+
+def test_a_change_while_no_rig_plays_the_slot_is_undone_and_said(ext, bu, blender, st):
+    """Outside tweak mode no rig plays the strip's action: a change to an entry cannot run, so it is undone (the
+    entries stay what the keys show, for Apply and presets) and the panel says why."""
+    obj, _ = fresh(bu)
+    ad = obj.animation_data
+    action = ad.action
+    track = ad.nla_tracks.new()
+    strip = track.strips.new("Main", 1, action)
+    ad.action = None
+    ad.nla_tracks.active = track
+    strip.select = True
+    ad.use_tweak_mode = True
+    assert call(blender, "succession", obj, only_selected=False, offset=0.3) == {"FINISHED"}
+    shown = bu.snapshot(action)
+    ad.use_tweak_mode = False
+    s = next(x for x in action.aesthetic_stack.stacks)
+    s.entries[0].succession.offset = 0.1
+    assert s.entries[0].succession.offset == pytest.approx(0.3) and "0.3" in s.entries[0].name
+    assert "cannot run: the change was undone" in s.message
+    ad.use_tweak_mode = True
+    assert same(bu, shown, bu.snapshot(action)) == []
+    assert op(blender, "stack_apply", obj) == {"FINISHED"}
+    assert same(bu, shown, bu.snapshot(action)) == []
