@@ -13,7 +13,9 @@
 - (no target) the floor of Blender's Python API on the same keys: every curve's co read and set again with
   `foreach_get`/`foreach_set` and one `update()` each, as any edit that moves every key pays before computing anything
   (Keyframe `co` and handles have RNA accessor functions, so `foreach_*` goes key by key, not as one memory copy);
-  beside `scale_average` it shows how much of the 2x and 3x budgets the API alone takes;
+  beside `scale_average` it shows how much of the 2x and 3x budgets the API alone takes; and every key array of
+  every curve read once (co, handles, types, interpolation, easing, key type, easing parameters), what telling any
+  hand edit costs, as the edit stack does before and after it runs;
 - peak memory of a 2 M-key amplitude edit in a fresh process: the growth of VmHWM over the resident size just before
   the edit, vs the growth building the action caused: at most 2.5x. "Just before the edit" is after Blender has
   evaluated the scene once with the new action, as every session showing it has: that evaluation keeps Blender's
@@ -119,6 +121,22 @@ def _raw_write(fcurves) -> None:
         fc.update()
 
 
+_ALL_ARRAYS = (("co", 2, np.float32), ("handle_left", 2, np.float32), ("handle_right", 2, np.float32),
+               ("interpolation", 1, np.int32), ("easing", 1, np.int32), ("handle_left_type", 1, np.int32),
+               ("handle_right_type", 1, np.int32), ("type", 1, np.int32), ("back", 1, np.float32),
+               ("amplitude", 1, np.float32), ("period", 1, np.float32))
+
+
+def _raw_read_all(fcurves) -> None:
+    """Every key array of every curve read once: what telling any hand edit of the keys costs (the edit stack's
+    check before it runs; its fingerprint after)."""
+    for fc in fcurves:
+        kp = fc.keyframe_points
+        for name, width, dtype in _ALL_ARRAYS:
+            buf = np.empty(width * len(kp), dtype=dtype)
+            kp.foreach_get(name, buf)
+
+
 def _scale_average(editor, rig, obj, source) -> float:
     rig.fresh_copy(obj, source)
     editor.show(obj)
@@ -159,6 +177,7 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                 rig.fresh_copy(obj, source)
                 fcurves = rig.fcurves_of(obj)
                 add("raw get, set and update", _timed(lambda: _raw_write(fcurves)))
+                add("raw read of every array", _timed(lambda: _raw_read_all(fcurves)))
                 if modal is not None:  # one modal step: a mouse move, the recompute and the write
                     rig.fresh_copy(obj, source)
                     tool = modal.SlideTool(obj, "amplitude", dict(only_selected=False), 0)
@@ -266,6 +285,9 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
         if "raw get, set and update" in cases:  # what any edit of every key pays to Blender's API (no target)
             row(f"{name}: floor, raw foreach_get + foreach_set co + update() vs scale_average",
                 cases["raw get, set and update"], cases["scale_average"], None, old_cases.get("raw get, set and update"))
+        if "raw read of every array" in cases:
+            row(f"{name}: floor, raw foreach_get of all 11 key arrays (a hand-edit check) vs scale_average",
+                cases["raw read of every array"], cases["scale_average"], None, old_cases.get("raw read of every array"))
         if "modal amplitude drag" in cases:
             row(f"{name}: modal drag step (amplitude) vs scale_average", cases["modal amplitude drag"],
                 cases["scale_average"], 2.0, old_cases.get("modal amplitude drag"))

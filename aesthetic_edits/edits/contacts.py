@@ -30,7 +30,7 @@ from .. import rotations as rot
 from ..contacts import (Contact, IkControl, LimbChain, detect_foot_contacts, find_ik_controls, find_leg_chains, fk,
                         fk_remembered, foot_signals, parse_user_contacts, sample_frames, weights)
 from ..hierarchy import Target
-from ..kinematics import pose_matrices, rotation
+from ..kinematics import pose_matrices, relative_rest, rotation
 from ..limbs import find_arm_chains
 from ..skeleton import side_of
 from ..properties import EditReport, MovementProperty, Parameter
@@ -333,9 +333,10 @@ def _orthonormal(m: np.ndarray) -> np.ndarray:
     e = np.matmul(x.transpose(0, 2, 1), x)
     e[:, [0, 1, 2], [0, 1, 2]] -= 1.0
     far = ~(np.abs(e).reshape(len(x), 9).max(axis=1) <= _POLAR_DONE)
-    u, _, vt = np.linalg.svd(flat[far])
     x = x.copy() if x is flat else x
-    x[far] = u @ vt
+    if far.any():  # (LAPACK only when needed: each call has a fixed cost, large where its threads wait for a core)
+        u, _, vt = np.linalg.svd(flat[far])
+        x[far] = u @ vt
     return x.reshape(m.shape)
 
 
@@ -378,7 +379,7 @@ def _lower_hips(rep, original, legs, blend: float, report: EditReport, known: di
         basis_rot = np.broadcast_to(sk.rest[sk.index(root), :3, :3], (len(t), 3, 3))
     else:
         pm = pose_matrices(rep, [parent], t)[parent]
-        basis_rot = (pm @ (np.linalg.inv(sk.rest[sk.index(parent)]) @ sk.rest[sk.index(root)]))[:, :3, :3]
+        basis_rot = (pm @ relative_rest(sk.rest[sk.index(parent)], sk.rest[sk.index(root)]))[:, :3, :3]
     delta = np.einsum("nji,nj->ni", basis_rot, -x[:, None] * up)  # world offset into the location's frame
     changed = np.abs(delta).max(axis=1) > 0
     if not changed.any():
@@ -615,7 +616,7 @@ def _locals(rep, original, limb: LimbChain, T, new_world: dict, m: dict) -> dict
     out = {}
     for bone in order:
         p = sk.parent(bone)
-        rel = (np.linalg.inv(sk.rest[sk.index(p)]) @ sk.rest[sk.index(bone)]) if p is not None else sk.rest[
+        rel = relative_rest(sk.rest[sk.index(p)], sk.rest[sk.index(bone)]) if p is not None else sk.rest[
             sk.index(bone)]
         base = (world[p] if p is not None else np.eye(3)) @ _orthonormal(rel[:3, :3])
         if bone in new_world:
@@ -679,7 +680,7 @@ def _hold_control(rep, original, control: IkControl, contacts, blend: float) -> 
     moved = set()
     parent = sk.parent(control.bone)
     rest = sk.rest[sk.index(control.bone)]
-    rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ rest if parent is not None else rest
+    rel = relative_rest(sk.rest[sk.index(parent)], rest) if parent is not None else rest
     for track in (loc, r):
         if track is None:
             continue

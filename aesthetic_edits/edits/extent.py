@@ -25,7 +25,7 @@ import numpy as np
 from .. import memo
 from .. import rotations as rot
 from ..hierarchy import Action, Target
-from ..kinematics import pose_matrices
+from ..kinematics import pose_matrices, relative_rest
 from ..limbs import LOOKED_FOR, ArmChain, chains_of, check_chains, find_arm_chains
 from ..properties import EditReport, MovementProperty, Parameter, per_pose
 from ..representation import Script, UnderlyingRepresentation
@@ -130,7 +130,7 @@ def torso_frames(rep: UnderlyingRepresentation, chain: ArmChain, times: np.ndarr
     else:
         frames = (evaluate or (lambda bones, t: pose_matrices(rep, bones, t)))([parent, top, bottom], times)
         up = frames[top][:, :3, 3] - frames[bottom][:, :3, 3]
-        rel = np.linalg.inv(sk.rest[sk.index(parent)]) @ sk.rest[sk.index(chain.upper)]
+        rel = relative_rest(sk.rest[sk.index(parent)], sk.rest[sk.index(chain.upper)])
         upper = frames[parent] @ rel  # the upper arm's frame with no rotation of its own
         shoulder, centre, upper_rot = upper[:, :3, 3], frames[bottom][:, :3, 3], upper[:, :3, :3]
     up = up / np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-12)
@@ -272,9 +272,9 @@ def _reach(action: Action, rep, chain: ArmChain, reached: dict, factor: np.ndarr
         if sk.lengths[sk.index(b)] <= 1e-6:
             raise ValueError(f"bone '{b}' has zero length; reach extent needs real arm bones")
     # Rest frames relative along the chain (rigs may have unposed helper bones between, like Rigify's MCH-hand_fk).
-    rel_f = np.linalg.inv(sk.rest[sk.index(chain.upper)]) @ sk.rest[sk.index(chain.fore)]
+    rel_f = relative_rest(sk.rest[sk.index(chain.upper)], sk.rest[sk.index(chain.fore)])
     if chain.hand is not None:
-        rel_h = np.linalg.inv(sk.rest[sk.index(chain.fore)]) @ sk.rest[sk.index(chain.hand)]
+        rel_h = relative_rest(sk.rest[sk.index(chain.fore)], sk.rest[sk.index(chain.hand)])
     else:  # the wrist is the forearm's tail
         rel_h = np.eye(4)
         rel_h[1, 3] = sk.lengths[sk.index(chain.fore)]
