@@ -341,7 +341,7 @@ class LiveEdit:
         for c, key in enumerate(keys):
             co[:, 1] = track.values[:, c]
             self._co[key] = co.tobytes()
-            if again or key not in self._rest or self._rest[key][1]:
+            if again or key not in self._rest or self._rest[key][2] is not None:
                 self._rest[key] = _rest(self._mapping.curves[key])
 
     def _hand_changed(self, rest_of=None, co: bool = True, full: bool = True) -> list:
@@ -359,20 +359,17 @@ class LiveEdit:
 
     def _rest_changed(self, key, fc, full: bool = True) -> bool:
         """`full=False`: only the handle types (and handles), what a write that keeps the keys' count depends on (it
-        leaves interpolation and easing as they are)."""
+        leaves interpolation, easing and the key types as they are)."""
         was = self._rest.get(key)
         if was is None:
             return True
         if full:
-            return _rest(fc, was[1]) != was
+            return _rest(fc) != was
         kp = fc.keyframe_points
         n = len(kp)
-        types = np.empty(2 * n, dtype=np.int32)
-        kp.foreach_get("handle_left_type", types[:n])
-        kp.foreach_get("handle_right_type", types[n:])
-        if types.tobytes() != was[0][:8 * n] or len(was[0]) != 16 * n + (16 * n if was[1] else 0):
+        if _types(kp, n) != was[0]:
             return True
-        return was[1] and _rest(fc, True) != was
+        return was[2] is not None and _handles(kp, n) != was[2]
 
     def _refuse_hand_edits(self, rest_of=(), co: bool = True, full: bool = True) -> None:
         """Refuse (RuntimeError) keys moved by hand anywhere, and other hand edits on the curves of `rest_of` (those
@@ -542,27 +539,39 @@ def _co(fc) -> np.ndarray:
 _REST_FIELDS = {"handle_left_type", "handle_right_type", "interpolation", "easing"}
 _FREE_OR_ALIGNED = np.zeros(8, dtype=bool)
 _FREE_OR_ALIGNED[[0, 3]] = True  # handle types update() leaves where they are (by their foreach values)
+_OTHER_INTS = ("interpolation", "easing", "type")  # (the key type: keyframe, breakdown, ...)
+_OTHER_FLOATS = ("back", "amplitude", "period")  # the easing parameters
 
 
-def _rest(fc, handles: bool | None = None) -> tuple[bytes, bool]:
-    """What a hand edit can change on a curve besides the keys' co, as bytes: the handle types, interpolation and
-    easing (raw arrays, quick to read), and the handles themselves where some are free or aligned (update()
-    recomputes the others from the co, and dragging one makes it aligned); and whether handles are in it.
-    `handles`: whether to read the handles, if known (a check against a `_rest` taken earlier: if the types are
-    the same, so is that answer)."""
+def _types(kp, n: int) -> bytes:
+    types = np.empty(2 * n, dtype=np.int32)
+    kp.foreach_get("handle_left_type", types[:n])
+    kp.foreach_get("handle_right_type", types[n:])
+    return types.tobytes()
+
+
+def _handles(kp, n: int) -> bytes:
+    handles = np.empty(4 * n, dtype=np.float32)
+    kp.foreach_get("handle_left", handles[:2 * n])
+    kp.foreach_get("handle_right", handles[2 * n:])
+    return handles.tobytes()
+
+
+def _rest(fc) -> tuple[bytes, bytes, bytes | None]:
+    """What a hand edit can change on a curve besides the keys' co, as bytes: the handle types; the interpolation,
+    easing, key type and easing parameters; and the handles themselves where some are free or aligned (None
+    otherwise: update() recomputes the others from the co, and dragging one makes it aligned)."""
     kp = fc.keyframe_points
     n = len(kp)
-    ints = np.empty(4 * n, dtype=np.int32)
-    for row, name in enumerate(("handle_left_type", "handle_right_type", "interpolation", "easing")):
-        kp.foreach_get(name, ints[row * n:(row + 1) * n])
-    if handles is None:
-        handles = bool(_FREE_OR_ALIGNED[np.clip(ints[:2 * n], 0, len(_FREE_OR_ALIGNED) - 1)].any())
-    if not handles:
-        return ints.tobytes(), False
-    floats = np.empty(4 * n, dtype=np.float32)
-    kp.foreach_get("handle_left", floats[:2 * n])
-    kp.foreach_get("handle_right", floats[2 * n:])
-    return ints.tobytes() + floats.tobytes(), True
+    types = _types(kp, n)
+    ints = np.empty((len(_OTHER_INTS), n), dtype=np.int32)
+    floats = np.empty((len(_OTHER_FLOATS), n), dtype=np.float32)
+    for row, name in enumerate(_OTHER_INTS):
+        kp.foreach_get(name, ints[row])
+    for row, name in enumerate(_OTHER_FLOATS):
+        kp.foreach_get(name, floats[row])
+    free = _FREE_OR_ALIGNED[np.clip(np.frombuffer(types, dtype=np.int32), 0, len(_FREE_OR_ALIGNED) - 1)].any()
+    return types, ints.tobytes() + floats.tobytes(), _handles(kp, n) if free else None
 
 
 def _names(keys) -> str:

@@ -258,12 +258,17 @@ def prepare(obj, edits: list[MovementProperty], options: EditOptions,
     if options.frames is not None or options.key_frames is not None:
         target = target.in_time(options.frames, options.key_frames)
         if not target.pose_mask(action).any():
+            ends = (f"{', '.join(f'{p.time:g}' for p in action.poses[:8])}{' ...' if len(action.poses) > 8 else ''}")
+            if options.frames is None and options.key_frames is not None:
+                # (a selected key at a pose's frame can still end no transition: its channel holds through there)
+                raise ValueError(f"no transition of '{action.name}' ends at the selected keys: each edits its "
+                                 "channel's transitions that end at a key selected on that channel, and the channels "
+                                 "with selected keys hold there or are inside a move (select keys where a channel "
+                                 f"stops moving; the action's poses end at frames {ends})")
             where = ("within action frames " + ", ".join(f"{a:g}-{b:g}" for a, b in options.frames)
-                     if options.frames else "within the chosen frames" if options.frames is not None
-                     else "at the selected keys")
+                     if options.frames else "within the chosen frames")
             raise ValueError(f"no pose of '{action.name}' ends {where}: nothing to edit there "
-                             f"(its poses end at frames {', '.join(f'{p.time:g}' for p in action.poses[:8])}"
-                             f"{' ...' if len(action.poses) > 8 else ''})")
+                             f"(its poses end at frames {ends})")
     for edit in edits:
         check_ramps(edit, action, target)
     old_end = max(float(t.times[-1]) for t in rep.tracks)

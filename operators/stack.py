@@ -856,7 +856,8 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None, s
             present = sorted(b for b in e.bones if b in bones_here)
             missing = sorted(set(e.bones) - bones_here)
             if not present:
-                notes.append(f"{e.edit} skipped: none of its bones is on '{obj.name}' ({', '.join(missing[:4])})"
+                notes.append(f"{e.edit} skipped: none of its bones is on '{obj.name}' ({', '.join(missing[:4])}"
+                             f"{f' and {len(missing) - 4} more' if len(missing) > 4 else ''})"
                              if missing else f"{e.edit} skipped: it names no bone")
                 continue
             if missing:

@@ -554,9 +554,10 @@ def test_a_rig_with_its_motion_in_strips_only_hears_how_to_edit_it(ext, scene, b
 
 
 def test_handles_types_and_interpolation_changed_by_hand_during_a_session_are_hand_edits(ext, scene, blender, live):
-    """A key whose handles the user makes FREE and moves, a handle type, an interpolation or an easing changed by
-    hand between two updates (the co unchanged) is a hand edit like a moved key: the next update refuses, naming
-    the curve, and changes nothing; cancel keeps the hand-edited keys as a copy before putting the keys back."""
+    """A key whose handles the user makes FREE and moves, or whose handle type changed by hand between two updates
+    (the co unchanged) is a hand edit like a moved key: the next update refuses, naming the curve, and changes
+    nothing; an interpolation, easing or key type is refused where the update rewrites the curve whole and left as
+    set elsewhere; cancel keeps the hand-edited keys as a copy before putting the keys back."""
     import blendutil as bu
     from aesthetic_edits import rotations as rot
 
@@ -582,9 +583,12 @@ def test_handles_types_and_interpolation_changed_by_hand_during_a_session_are_ha
     def easing(key):
         key.easing = 'EASE_IN'
 
+    def breakdown(key):
+        key.type = 'BREAKDOWN'
+
     # handle types (what the write's handles depend on) everywhere; interpolation and easing where keys are added
     # or removed (a succession's retimed curves are rewritten whole); elsewhere the update leaves them as they are
-    cases = [(1, free, True), (2, vector, True), (3, constant, False), (0, easing, False)]
+    cases = [(1, free, True), (2, vector, True), (3, constant, False), (0, easing, False), (2, breakdown, False)]
     for index, change, refused in cases:
         session = live.LiveEdit(obj, "amplitude", factor=1.3, only_selected=False)
         values = dict(factor=1.6)
@@ -592,7 +596,7 @@ def test_handles_types_and_interpolation_changed_by_hand_during_a_session_are_ha
         change(fc.keyframe_points[4])
         edited = bu.snapshot(obj.animation_data.action)
         key = fc.keyframe_points[4]
-        kept = (key.interpolation, key.easing)
+        kept = (key.interpolation, key.easing, key.type)
         if refused:
             with pytest.raises(RuntimeError, match=r"hips.*changed outside the live edit"):
                 session.update(**values)
@@ -600,7 +604,7 @@ def test_handles_types_and_interpolation_changed_by_hand_during_a_session_are_ha
         else:
             session.update(**values)
             key = fc.keyframe_points[4]
-            assert (key.interpolation, key.easing) == kept, "the update leaves the hand edit as it is"
+            assert (key.interpolation, key.easing, key.type) == kept, "the update leaves the hand edit as it is"
         session.cancel()
         copy = blender.data.actions.get("FreeAct [hand edits]")
         assert copy is not None, f"{change.__name__}: the hand edit is kept as a copy"
@@ -612,12 +616,13 @@ def test_handles_types_and_interpolation_changed_by_hand_during_a_session_are_ha
 
     wave = no_holds(bu)
     path = 'pose.bones["forearm.R"].rotation_quaternion'
-    for change in (constant, easing):
+    for change in (constant, easing, breakdown):
         session = live.LiveEdit(wave, "succession", offsets="0.05, 0.15, 0.1", only_selected=False)
         track = next(t for t in session._mapping.representation.tracks if t.dof.data_path == path)
         assert len(track.times) != len(track._original[0]), "the succession split the curve's keys"
         fc = next(f for f in bu.channelbag(wave).fcurves if f.data_path == path and f.array_index == 1)
-        key = next(k for k in fc.keyframe_points if k.interpolation == 'BEZIER' and k.easing == 'AUTO')
+        key = next(k for k in fc.keyframe_points if k.interpolation == 'BEZIER' and k.easing == 'AUTO' and
+                   k.type == 'KEYFRAME')
         change(key)
         with pytest.raises(RuntimeError, match=r"forearm\.R.*changed outside the live edit"):
             session.update(offsets="0.1, 0.2, 0.05")

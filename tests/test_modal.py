@@ -204,6 +204,24 @@ def test_the_default_time_scope_follows_the_editor_the_slider_starts_in(ext, sce
     assert modal.default_time_scope(SimpleNamespace(area=None, scene=scene), obj, None) == 'PREVIEW'
 
 
+def test_selected_keys_where_the_channel_holds_say_so(ext, scene, blender, bu, modal):
+    """A key selected where its channel holds (a pose of the other channels ends there, so the frame is a pose's) ends
+    no transition of its channel: the refusal says that, not that no pose ends there."""
+    obj = bu.make_rig("Hold")
+    bu.new_action(obj, "HoldAct")
+    frames = np.array([1, 12, 24, 36], float)
+    bu.key_bone(obj, "hips", frames, np.radians([[0, 0, 0], [30, 0, 0], [30, 0, 0], [0, 0, 0]]))  # holds 12-24
+    bu.key_bone(obj, "spine", frames, np.radians([[0, 0, 0], [10, 0, 0], [-20, 0, 0], [0, 0, 0]]))
+    for fc in bu.channelbag(obj).fcurves:
+        for kp in fc.keyframe_points:
+            kp.select_control_point = '"hips"' in fc.data_path and kp.co[0] == 24.0
+    before = keys(bu, obj)
+    with pytest.raises(ValueError, match=r"no transition of 'HoldAct' ends at the selected keys.*hold there.*"
+                                         r"poses end at frames 12, 24, 36"):
+        tool_for(modal, obj, "amplitude", time_scope='SELECTED_KEYS')
+    assert bu.differences(before, keys(bu, obj)) == []
+
+
 def _moved_frames(before: dict, after: dict) -> set[float]:
     """Frames of keys whose value or handles differ between two snapshots (blendutil.snapshot's key arrays)."""
     moved = set()

@@ -448,13 +448,16 @@ def test_a_preset_maps_bones_by_name_and_says_what_is_missing(ext, bu, blender, 
     path = presets.preset_folder() / "Arms.json"
     script = ext.aesthetic_edits.script
     path.write_text(script.dumps([script.ScriptEntry("amplitude", "", ["spine", "Tail"], True, {"factor": 1.5}),
-                                  script.ScriptEntry("succession", "", ["Tail"], True, {"offset": 0.2})]))
+                                  script.ScriptEntry("succession", "", ["Tail"], True, {"offset": 0.2}),
+                                  script.ScriptEntry("tension", "", [f"T{i}" for i in range(6)], True,
+                                                     {"value": 0.9})]))
     a, _ = fresh(bu, "A")
     b, _ = fresh(bu, "B")
     capfd.readouterr()
     assert op(blender, "stack_preset_apply", a, name="Arms") == {"FINISHED"}
     out = capfd.readouterr().out
     assert "no bones Tail on 'A', edited the other 1" in out and "succession skipped: none of its bones" in out
+    assert "tension skipped: none of its bones is on 'A' (T0, T1, T2, T3 and 2 more)" in out, out
     assert [e.edit for e in stack(a).entries] == ["amplitude"] and st.bones_of(stack(a).entries[0]) == {"spine"}
     assert call(blender, "amplitude", b, ["spine"], factor=1.5) == {"FINISHED"}
     assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
