@@ -835,10 +835,7 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None, s
     slot = obj.animation_data.action_slot
     stack = own_stack(action, slot)
     stored = stack_of(action, slot)
-    if stack is None and stored is not None and broken(stored) and len(stored.entries):
-        # (a new stack here would drop its entries without a word, and take the edited keys as the original)
-        raise fa.MappingError(f"The edit stack's original of '{action.name}' was deleted, so the stack cannot run "
-                              "and takes no new entries: Apply clears it and keeps the keys, then add again")
+    replaced = stack is None and stored is not None and broken(stored) and len(stored.entries) > 0
     had_original = originals.original_of_action(action, slot) is not None
     created = stack is None
     if created:
@@ -888,4 +885,7 @@ def add_entries(obj, entries: list[script.ScriptEntry], at: int | None = None, s
             if not had_original and original is not None:
                 originals.release(action, slot, original)
         raise
+    if replaced:  # as an edit's own entry does (`Recorder.commit`): said, never without a word
+        notes.insert(0, "the edit stack whose original was deleted is replaced: these edits start a new one on the "
+                        "keys as they were, which are its original now")
     return notes

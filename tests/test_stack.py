@@ -646,6 +646,22 @@ def test_targets_follow_a_renamed_action(ext, bu, blender, st):
     assert same(bu, bu.snapshot(a.animation_data.action), bu.snapshot(b.animation_data.action)) == []
 
 
+def test_add_edit_on_a_stack_whose_original_was_deleted_starts_a_new_one_and_says_so(ext, bu, blender, st, capfd):
+    """As an edit button does: the broken stack's entries cannot run, so a new stack starts on the keys as they are
+    (its original), with a note, never without a word (it was silent); Revert gives those keys."""
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    assert call(blender, "succession", obj, only_selected=False, offset=0.2) == {"FINISHED"}
+    edited = bu.snapshot(obj.animation_data.action)
+    blender.data.actions.remove(blender.data.actions["Wave [original]"])
+    capfd.readouterr()
+    assert op(blender, "stack_add", obj, edit='tension') == {"FINISHED"}
+    assert "the edit stack whose original was deleted is replaced" in capfd.readouterr().out
+    assert [e.edit for e in stack(obj).entries] == ["tension"] and not st.broken(stack(obj))
+    assert op(blender, "restore_original", obj) == {"FINISHED"}
+    assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == [], "its original is the keys as they were"
+
+
 def test_a_deleted_original_leaves_the_keys_and_apply_clears_the_stack(ext, bu, blender, st):
     obj, _ = fresh(bu)
     assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
@@ -658,10 +674,6 @@ def test_a_deleted_original_leaves_the_keys_and_apply_clears_the_stack(ext, bu, 
     assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
     with pytest.raises(RuntimeError, match="original of 'Wave' was deleted"):
         op(blender, "stack_remove", obj)
-    with pytest.raises(RuntimeError, match="original of 'Wave' was deleted.*takes no new entries"):
-        op(blender, "stack_add", obj, edit='tension')  # (it made a new stack, dropping the entries without a word)
-    assert [e.edit for e in stack(obj).entries] == ["amplitude"] and st.broken(stack(obj))
-    assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
     assert op(blender, "stack_apply", obj) == {"FINISHED"}
     assert len(obj.animation_data.action.aesthetic_stack.stacks) == 0
     assert same(bu, edited, bu.snapshot(obj.animation_data.action)) == []
