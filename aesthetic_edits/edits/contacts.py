@@ -388,7 +388,8 @@ def _lower_hips(rep, original, legs, blend: float, report: EditReport, known: di
     track.values[changed] += delta[changed]
     track.handle_left[changed, :, 1] += delta[changed]
     track.handle_right[changed, :, 1] += delta[changed]
-    report.notes.append(f"hips lowered by up to {drop.max() / max(_leg_length(sk, chains[0]), 1e-9):.1%} of a "
+    share = drop.max() / max(_leg_length(sk, chains[0]), 1e-9)
+    report.notes.append(f"hips lowered by up to {f'{share:.1%}' if share >= 0.0005 else 'less than 0.1%'} of a "
                         "leg's length where a leg could not reach its contact")
     return {root}
 
