@@ -261,7 +261,7 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
 
     def row(label, ours, theirs, target, old=None, unit_scale=1e3):
         ratio = ours / theirs if theirs else float("nan")
-        met = "yes" if ratio <= target else "NO"
+        met = "-" if target is None else "yes" if ratio <= target else "NO"
         if not np.isfinite(ours) or target is None:
             met, ratio = "-", ratio if target is None else float("nan")
         goal = "-" if target is None else f"{target:.1f}x"
@@ -283,10 +283,10 @@ def table(now: dict, before: dict | None, memory_now: dict, memory_before: dict 
                 row(f"{name} ({keys}): LiveEdit.update {_label(edit, first)} vs scale_average", cases[case],
                     cases["scale_average"], 2.0, old_cases.get(case))
         if "raw get, set and update" in cases:  # what any edit of every key pays to Blender's API (no target)
-            row(f"{name}: floor, raw foreach_get + foreach_set co + update() vs scale_average",
+            row(f"{name}: floor (no target): get, set co and update() vs scale_average",
                 cases["raw get, set and update"], cases["scale_average"], None, old_cases.get("raw get, set and update"))
         if "raw read of every array" in cases:
-            row(f"{name}: floor, raw foreach_get of all 11 key arrays (a hand-edit check) vs scale_average",
+            row(f"{name}: floor (no target): read all 11 key arrays vs scale_average",
                 cases["raw read of every array"], cases["scale_average"], None, old_cases.get("raw read of every array"))
         if "modal amplitude drag" in cases:
             row(f"{name}: modal drag step (amplitude) vs scale_average", cases["modal amplitude drag"],
