@@ -163,7 +163,7 @@ class _Slide:
         if not self.properties.is_property_set("time_scope"):
             self.time_scope = default_time_scope(context, obj, bones)
         values = {name: getattr(self, name) for name in properties_of(self.edit)}
-        scale = context.preferences.system.ui_scale if context.preferences else 1.0
+        scale = (context.preferences.system.ui_scale if context.preferences else 0.0) or 1.0  # (0 with no window)
         fps = context.scene.render.fps / context.scene.render.fps_base
         try:
             tool = SlideTool(obj, self.edit, values, event.mouse_x, ui_scale=scale, fps=fps,
@@ -232,11 +232,14 @@ class _Drawing:
         self.area.tag_redraw()
 
     def _status(self, header, context) -> None:
+        """The status bar's draw while the slider runs (`status_text_set` puts it in place of the status bar
+        header's own `draw(self, context)`): its items drawn on the header's layout."""
+        layout = header.layout
         for key, text in self.tool.slider.status():
             icon = _ICONS.get(key)
-            header.label(text=text if icon else f"{key}: {text}", icon=icon or 'NONE')
+            layout.label(text=text if icon else f"{key}: {text}", icon=icon or 'NONE')
         if self.tool.message:
-            header.label(text=self.tool.message, icon='ERROR')
+            layout.label(text=self.tool.message, icon='ERROR')
 
     def end(self) -> None:
         if self.area is None or bpy.app.background:

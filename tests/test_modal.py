@@ -247,8 +247,18 @@ def test_the_status_bar_lists_each_key_with_its_icon(ext, scene, blender, bu, mo
     drawing = object.__new__(modal._Drawing)  # its drawing parts need a window; the status callable does not
     drawing.tool = tool
     drawn = []
-    header = SimpleNamespace(label=lambda text="", icon='NONE': drawn.append((text, icon)))
-    drawing._status(header, blender.context)
+    # As Blender calls it: `status_text_set` puts the callable in place of the status bar header's draw, which
+    # Blender calls with the header (a Header: its `layout` draws) and the context.
+    header = SimpleNamespace(layout=SimpleNamespace(label=lambda text="", icon='NONE': drawn.append((text, icon))))
+    from bl_ui.space_statusbar import STATUSBAR_HT_header
+
+    workspace = blender.data.workspaces[0]
+    workspace.status_text_set(drawing._status)
+    try:
+        STATUSBAR_HT_header.draw(header, blender.context)
+    finally:
+        workspace.status_text_set(None)
+    assert STATUSBAR_HT_header.draw is STATUSBAR_HT_header._draw_orig, "None puts the status bar back"
     icons = dict((icon, text) for text, icon in drawn)
     assert icons['EVENT_RETURN'] == "Confirm" and icons['EVENT_ESC'] == "Cancel"
     assert icons['EVENT_TAB'].startswith("Next parameter") and icons['EVENT_E'] == "Enable overshoot"
