@@ -18,6 +18,7 @@ from bpy.props import BoolProperty, IntProperty
 
 from ..aesthetic_edits.contacts import parse_user_contacts
 from ..aesthetic_edits.edits import Contacts
+from .fcurve_adapter import read_only_message
 
 CONTACTS_PROP = "aesthetic_contacts"
 
@@ -98,6 +99,23 @@ def _active_bone(context):
     return obj, pb
 
 
+def _writable(cls, obj) -> bool:
+    """Contacts are stored on the action: a linked (or overridden) one cannot keep them (the change would be lost
+    when the file is saved), so the operators say why, as the edits do."""
+    message = read_only_message(obj, obj.animation_data.action)
+    if message:
+        cls.poll_message_set(message)
+        return False
+    return True
+
+
+def _refused(op, obj) -> bool:
+    message = read_only_message(obj, obj.animation_data.action) if obj is not None and obj.animation_data else None
+    if message:
+        op.report({'ERROR'}, message)
+    return bool(message)
+
+
 class AESTHETIC_OT_add_contact(bpy.types.Operator):
     """Keep the active bone where it is over the preview range (or this frame) through aesthetic edits"""
 
@@ -114,10 +132,12 @@ class AESTHETIC_OT_add_contact(bpy.types.Operator):
         if pb is None:
             cls.poll_message_set("Select an animated armature and make a pose bone active")
             return False
-        return True
+        return _writable(cls, obj)
 
     def execute(self, context):
         obj, pb = _active_bone(context)
+        if _refused(self, obj):
+            return {'CANCELLED'}
         scene = context.scene
         if self.first or self.last:
             first, last = self.first, self.last
@@ -147,11 +167,16 @@ class AESTHETIC_OT_clear_contacts(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         obj = context.active_object
-        return obj is not None and obj.type == 'ARMATURE' and obj.animation_data is not None and \
-            obj.animation_data.action is not None
+        if not (obj is not None and obj.type == 'ARMATURE' and obj.animation_data is not None and
+                obj.animation_data.action is not None):
+            cls.poll_message_set("Select an armature with an action")
+            return False
+        return _writable(cls, obj)
 
     def execute(self, context):
         obj, pb = _active_bone(context)
+        if _refused(self, obj):
+            return {'CANCELLED'}
         action = obj.animation_data.action
         if self.all_bones:
             write_contacts(action, {})

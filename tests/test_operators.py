@@ -210,6 +210,35 @@ def test_refuses_linked_read_only_action(ext, bu, blender, tmp_path):
     refused(ext, blender, rig, "linked from")
 
 
+def test_contacts_are_not_set_on_a_linked_action(ext, bu, blender, tmp_path):
+    """Add and Clear Contacts store on the action: on a linked one the change would be lost when the file is saved
+    (it was, silently), so both poll False with the reason and refuse from scripts, changing nothing."""
+    obj = keyed(bu, "Lib")
+    lib_action = obj.animation_data.action
+    lib_action.use_fake_user = True
+    lib_action.name = "LibWave"
+    ext.operators.contacts.add_contact(lib_action, "spine", 10, 20)
+    path = tmp_path / "library.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))
+    blender.ops.wm.read_homefile(use_empty=True)
+    with blender.data.libraries.load(str(path), link=True) as (src, dst):
+        dst.actions = ["LibWave"]
+    linked = blender.data.actions["LibWave"]
+    rig = bu.make_rig()
+    rig.animation_data_create()
+    rig.animation_data.action = linked
+    if rig.animation_data.action_slot is None and len(linked.slots):
+        rig.animation_data.action_slot = linked.slots[0]
+    blender.context.view_layer.objects.active = rig
+    ops = blender.ops.aesthetic
+    with blender.context.temp_override(object=rig, active_object=rig, active_pose_bone=rig.pose.bones["spine"]):
+        assert not ops.add_contact.poll() and not ops.clear_contacts.poll()
+        for call_op in (lambda: ops.add_contact(first=30, last=40), lambda: ops.clear_contacts(all_bones=True)):
+            with pytest.raises(RuntimeError, match="linked from .* read-only"):
+                call_op()
+    assert ext.operators.contacts.read_contacts(linked) == {"spine": [[10.0, 20.0]]}
+
+
 def test_refuses_unknown_target_label(ext, bu, blender):
     obj = keyed(bu)
     before = bu.snapshot(obj.animation_data.action)
