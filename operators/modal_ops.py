@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import edit_ops, preferences
+from . import compat, edit_ops, preferences
 from . import fcurve_adapter as fa
 from .live import LiveEdit, properties_of
 from .slider import CANCEL, CHANGED, CONFIRM, PASS, Parameter, Slider
@@ -65,11 +65,17 @@ class SlideTool:
         starts = {name: start for name, start in SLID[edit] if start is not None}
         if edit == "succession":  # per-pose offsets would override the offset the slider drags
             starts["offsets"] = ""
+        if edit == "tension" and "value" not in properties:
+            held = _uniform_tension(obj, properties.get("only_selected", True))
+            if held is not None:  # the tension the transitions have: the slider starts from no change
+                starts["value"] = held
+        self._starts = None
         values = {**properties, **starts}
         self.live = LiveEdit(obj, edit, **values)
         self.slider = Slider(parameters_of(edit, fps, frames), {name: self.live.properties[name]
                                                                  for name, _ in SLID[edit]}, ui_scale=ui_scale)
         self.slider.start(mouse_x)
+        self._starts = dict(self.slider.values)
         self.message = ""
         self.on_change = None  # called after each recompute (the operator redraws the header and the status bar)
 
@@ -80,6 +86,10 @@ class SlideTool:
 
     def handle(self, event) -> str:
         answer = self.slider.handle(event)
+        if answer == CONFIRM and self.slider.values == self._starts:  # never moved (or moved back): nothing to keep
+            self.live.cancel()
+            self.message = ""
+            return 'CANCELLED'
         if answer == CONFIRM:
             self.live.confirm(undo_push=False)  # the operator's UNDO option makes the one undo step
             return 'FINISHED'
@@ -108,9 +118,25 @@ class SlideTool:
         return 'RUNNING_MODAL'
 
     def header_text(self) -> str:
-        name = self.slider.parameter.label
-        text = f"{edit_label(self.edit)} {name}: {self.slider.text()}"
+        name, edit = self.slider.parameter.label, edit_label(self.edit)
+        text = f"{edit if name == edit else f'{edit} {name}'}: {self.slider.text()}"  # (not "Tension Tension")
         return f"{text}   ({self.message})" if self.message else text
+
+
+def _uniform_tension(obj, only_selected: bool) -> float | None:
+    """The tension every transition of the bones a tension slider edits has, if they all have one and the same
+    (set by an earlier tension edit), else None."""
+    try:
+        action, _ = fa.channelbag_of(obj)
+    except fa.MappingError:
+        return None
+    chosen = {pb.name for pb in obj.pose.bones if compat.pose_bone_selected(pb)} if only_selected else None
+    values = set()
+    for path, entry in fa.tension_entries(action, obj.animation_data.action_slot).items():
+        bone, _ = fa.bone_of_path(path)
+        if chosen is None or bone in chosen:
+            values.update(float(v) for v in entry.get("values", ()))
+    return values.pop() if len(values) == 1 else None
 
 
 def edit_label(edit: str) -> str:

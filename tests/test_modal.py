@@ -14,7 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from test_live import arm_rig, call_op, keys
+from test_live import arm_rig, call_op, keys, props
 
 FPS = 24
 
@@ -442,3 +442,31 @@ def test_enter_keeps_the_keys_the_drag_showed_its_entry_last_even_before_its_sta
         ad = other.animation_data
         stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
         assert [e.edit for e in stack.entries] == order, idname
+
+
+def test_a_tension_slider_starts_from_the_tension_set_and_enter_unmoved_keeps_nothing(ext, scene, blender, bu, modal):
+    """After Tension 0.9 the tension slider starts at 0.9 (it used to set 0.5 as it opened), the header names the
+    parameter once, and Enter before any drag keeps nothing: the tension, keys and stack are as they were."""
+    obj = arm_rig(bu)
+    call_op(blender, obj, "tension", value=0.9)
+    action = obj.animation_data.action
+    stored = props(action).get("aesthetic_tension")
+    before = keys(bu, obj)
+    tool = tool_for(modal, obj, "tension", x=0)
+    assert tool.values["value"] == pytest.approx(0.9)
+    assert tool.header_text().startswith("Tension: 0.9")
+    assert props(action).get("aesthetic_tension") == stored, "opening the slider changed no tension"
+    assert tool.handle(ev("RET")) == 'CANCELLED'
+    ad = obj.animation_data
+    stack = next(s for s in action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+    assert [e.edit for e in stack.entries] == ["tension"]
+    assert props(action).get("aesthetic_tension") == stored and bu.differences(before, keys(bu, obj)) == []
+    # moved and moved back is no change either; moved and confirmed keeps the new value
+    tool = tool_for(modal, obj, "amplitude", x=0)
+    drag(tool, 90, 0)
+    assert tool.handle(ev("RET")) == 'CANCELLED' and bu.differences(before, keys(bu, obj)) == []
+    tool = tool_for(modal, obj, "tension", x=0)
+    drag(tool, -60)
+    assert tool.handle(ev("RET")) == 'FINISHED'
+    assert [e.edit for e in stack.entries] == ["tension", "tension"]
+    assert props(action)["aesthetic_tension"] != stored
