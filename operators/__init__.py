@@ -13,8 +13,17 @@ def _classes():
         yield from module.classes
 
 
+def _one_line_tooltip(cls) -> None:
+    """A docstring written over several lines is the tooltip as one line (Blender shows it as written, with the
+    source's line breaks and indentation)."""
+    doc = cls.__dict__.get("__doc__") or ""
+    if "bl_description" not in cls.__dict__ and "\n" in doc.strip():
+        cls.bl_description = " ".join(doc.split())
+
+
 def register() -> None:
     for cls in _classes():
+        _one_line_tooltip(cls)
         bpy.utils.register_class(cls)
     for module in _modules:  # properties on Blender's own types (the edit stack on Action, the rig profile)
         if hasattr(module, "register_properties"):

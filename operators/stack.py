@@ -249,7 +249,8 @@ def describe(entry) -> str:
     if values.get("target"):
         text += f" @ {values['target']}"
     if not entry.all_bones:
-        text += f" ({len(bones_of(entry))} bones)"
+        n = len(bones_of(entry))
+        text += f" ({n} bone{'' if n == 1 else 's'})"
     return text
 
 

@@ -119,6 +119,10 @@ class AESTHETIC_OT_stack_add(_StackOperator, bpy.types.Operator):
         return _add(self, obj, [entry], f"Added {self.edit} to the edit stack")
 
 
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}{'' if n == 1 else 's'}"
+
+
 def _add(op, obj, entries, done: str, **where) -> set[str]:
     """Add entries to the rig's stack (`edit_stack.add_entries`) and report what happened, as an operator returns."""
     try:
@@ -280,7 +284,8 @@ class AESTHETIC_OT_stack_preset_save(_StackOperator, bpy.types.Operator):
     name: StringProperty(name="Name", default="My Style")
     with_bones: BoolProperty(name="Keep Bones", default=True,
                              description="Keep each entry's bones (mapped by name when applied); off: every bone")
-    overwrite: BoolProperty(name="Overwrite", default=False)
+    overwrite: BoolProperty(name="Overwrite", default=False, options={'SKIP_SAVE'},
+                            description="Replace a preset of this name (asked again each time)")
 
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self)
@@ -297,7 +302,7 @@ class AESTHETIC_OT_stack_preset_save(_StackOperator, bpy.types.Operator):
             return {'CANCELLED'}
         entries = [edit_stack.as_script_entry(e, action.name, self.with_bones) for e in stack.entries]
         path.write_text(script.dumps(entries), encoding="utf-8")
-        self.report({'INFO'}, f"Saved the edit stack ({len(entries)} edits) as preset '{self.name}'")
+        self.report({'INFO'}, f"Saved the edit stack ({_count(len(entries), 'edit')}) as preset '{self.name}'")
         return {'FINISHED'}
 
 
@@ -320,7 +325,7 @@ class AESTHETIC_OT_stack_preset_apply(_StackOperator, bpy.types.Operator):
         except (OSError, fa.MappingError, ValueError, KeyError) as error:
             self.report({'ERROR'}, f"Preset '{self.name}': {message_of(error)}")
             return {'CANCELLED'}
-        self.report({'WARNING'} if notes else {'INFO'}, f"Applied preset '{self.name}' ({len(entries)} edits)"
+        self.report({'WARNING'} if notes else {'INFO'}, f"Applied preset '{self.name}' ({_count(len(entries), 'edit')})"
                     + (f": {'; '.join(notes)}" if notes else ""))
         return {'FINISHED'}
 

@@ -200,3 +200,13 @@ def test_without_mujoco_the_simulate_row_says_why(ext, scene, blender, panels, b
     log = drawn(panels, blender, obj)
     assert ("operator", "aesthetic.simulate", 'INVOKE_DEFAULT', True) in log  # greyed by its row, still listed
     assert ("label", "MuJoCo is not installed (test)", 'ERROR') in log
+
+
+def test_every_operator_has_a_one_line_tooltip(ext, blender):
+    """Blender shows an operator's description as written: a docstring over several lines would put its line breaks
+    and source indentation in the tooltip."""
+    ops = [name for name in dir(blender.ops.aesthetic) if not name.startswith("_")]
+    assert len(ops) > 20
+    for name in ops:
+        text = getattr(blender.ops.aesthetic, name).get_rna_type().description
+        assert text and "\n" not in text and "  " not in text, (name, text)

@@ -805,3 +805,13 @@ def test_a_change_while_no_rig_plays_the_slot_is_undone_and_said(ext, bu, blende
     assert same(bu, shown, bu.snapshot(action)) == []
     assert op(blender, "stack_apply", obj) == {"FINISHED"}
     assert same(bu, shown, bu.snapshot(action)) == []
+
+
+def test_preset_overwrite_is_asked_each_time_and_counts_read_right(ext, bu, blender, st):
+    """Blender remembers a dialog's options between calls unless they skip saving: Overwrite, once ticked, would
+    overwrite the next preset of that name without asking. One bone is "1 bone"."""
+    rna = blender.ops.aesthetic.stack_preset_save.get_rna_type()
+    assert rna.properties["overwrite"].is_skip_save
+    obj, _ = fresh(bu)
+    assert call(blender, "amplitude", obj, ["spine"], factor=1.5) == {"FINISHED"}
+    assert stack(obj).entries[0].name.endswith("(1 bone)"), stack(obj).entries[0].name
