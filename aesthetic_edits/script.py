@@ -158,7 +158,8 @@ def parse(text: str, vocabulary: dict[str, dict[str, Property]], name: str = "sc
         raise ScriptError(f"{name}: not an edit script: the {kind} cannot be read ({error})") from None
     if not isinstance(data, dict):
         raise ScriptError(f"{name}: not an edit script: expected a table with version = {VERSION} and [[edit]] "
-                          "tables")
+                          "tables" if toml else f"{name}: not an edit script: expected a JSON object with "
+                          f"\"version\": {VERSION} and an \"edit\" list, got {type(data).__name__}")
     if data.get("format") == FORMAT:
         data = _from_first_layout(name, data)
     return _script(name, data, vocabulary, simulate, text)

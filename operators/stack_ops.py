@@ -320,7 +320,7 @@ class AESTHETIC_OT_stack_preset_apply(_StackOperator, bpy.types.Operator):
             path = preset_path(self.name)
             if not path.exists():
                 raise ValueError(f"No preset named '{self.name}' (presets: {', '.join(preset_names()) or 'none'})")
-            entries = script.loads(path.read_text(encoding="utf-8"), scripts.vocabulary(), name=path.name)
+            entries = scripts.read(path).entries  # (a preset is an edit script: the same checks and messages)
             notes = scripts.add_to_stack(context.active_object, entries)
         except (OSError, fa.MappingError, ValueError, KeyError) as error:
             self.report({'ERROR'}, f"Preset '{self.name}': {message_of(error)}")

@@ -104,7 +104,7 @@ def test_bad_scripts_name_the_script_the_key_and_what_was_expected(bad, message)
 
 
 def test_json_that_is_not_a_table_is_refused():
-    with pytest.raises(script.ScriptError, match="style.toml: not an edit script: expected a table"):
+    with pytest.raises(script.ScriptError, match="style.toml: not an edit script: expected a JSON object .* got list"):
         parse("[3]", toml=False)
 
 

@@ -815,3 +815,15 @@ def test_preset_overwrite_is_asked_each_time_and_counts_read_right(ext, bu, blen
     obj, _ = fresh(bu)
     assert call(blender, "amplitude", obj, ["spine"], factor=1.5) == {"FINISHED"}
     assert stack(obj).entries[0].name.endswith("(1 bone)"), stack(obj).entries[0].name
+
+
+@pytest.mark.parametrize("content, message", [(b"[1, 2]", "JSON"), ("Étape".encode("latin-1"), "not UTF-8 text"),
+                                              (b"{", "the JSON cannot be read")])
+def test_a_corrupt_preset_file_says_what_is_wrong_with_it(ext, bu, blender, st, presets, content, message, capfd):
+    """A preset is a JSON edit script: read as one (not guessed as TOML), with the scripts' own messages."""
+    (presets.preset_folder() / "Broken.json").write_bytes(content)
+    obj, before = fresh(bu)
+    with pytest.raises(RuntimeError, match=message):
+        op(blender, "stack_preset_apply", obj, name="Broken")
+    assert same(bu, before, bu.snapshot(obj.animation_data.action)) == []
+    assert "TOML" not in str(capfd.readouterr())
