@@ -28,6 +28,7 @@ import json
 import math
 import tomllib
 from dataclasses import dataclass, field
+from typing import Callable
 
 FORMAT = "aesthetic-edits-script"  # the marker of the 0.1.0 preset layout, still read
 VERSION = 1
@@ -48,6 +49,7 @@ class Property:
     low: float = -math.inf
     high: float = math.inf
     items: tuple[str, ...] = ()
+    parse: Callable[[str], object] | None = None  # a text property's own reading (raises ValueError), checked early
 
 
 @dataclass
@@ -324,6 +326,11 @@ def check(where: str, prop: Property, value):
         return value
     if not isinstance(value, str):
         raise ScriptError(f"{where}: expected text, got {value!r}")
+    if prop.parse is not None:  # (Per-Pose Offsets, arm chains: refused before any shot is opened, as a number is)
+        try:
+            prop.parse(value)
+        except ValueError as error:
+            raise ScriptError(f"{where}: {error}") from None
     return value
 
 

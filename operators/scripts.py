@@ -6,9 +6,10 @@ panel's Load Script, a preset and a batch shot.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-from ..aesthetic_edits import script
+from ..aesthetic_edits import limbs, script
 from . import compat, edit_ops
 from . import fcurve_adapter as fa
 from . import stack as edit_stack
@@ -27,11 +28,22 @@ def script_property(deferred) -> script.Property:
     return script.Property(kind, kw.get("min", float("-inf")), kw.get("max", float("inf")), items)
 
 
+def _offsets(text: str) -> list[float]:
+    return [edit_ops._SuccessionByPose._check_offset(v) for v in edit_ops.parse_offsets(text)]
+
+
+_TEXT_PARSERS = {("succession", "offsets"): _offsets, ("extent", "arm_chains"): limbs.parse_arm_chains}
+
+
 def vocabulary() -> dict[str, dict[str, script.Property]]:
-    """Each edit operator's properties by name, as scripts and presets set them (with `only_selected`)."""
+    """Each edit operator's properties by name, as scripts and presets set them (with `only_selected`); the text
+    fields an edit reads itself (Per-Pose Offsets, arm chains) are read when the script is checked too."""
     out = {}
     for edit in edit_stack.EDITS:
         props = {name: script_property(d) for name, d in edit_stack.parameter_definitions(edit).items()}
+        for (owner, name), parse in _TEXT_PARSERS.items():
+            if owner == edit and name in props:
+                props[name] = dataclasses.replace(props[name], parse=parse)
         out[edit] = dict(props, only_selected=script.Property("BOOLEAN"))
     return out
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -161,6 +162,21 @@ def test_a_bad_script_stops_apply_before_any_shot_is_opened(shots, tmp_path):
     assert done.returncode == 2
     assert "bad.json: edit[1].factor: expected a number between 0 and 10, got 99" in done.stderr
     assert not (tmp_path / "out").exists(), "nothing is written for a bad script"
+
+
+@pytest.mark.parametrize("table, message", [
+    ('type = "succession"\noffsets = "0.2, abc"', "edit[1].offsets: Per-Pose Offsets: 'abc' is not a number"),
+    ('type = "succession"\noffsets = "nan"', "edit[1].offsets: Per-Pose Offsets:"),
+    ('type = "succession"\noffsets = "100"', "edit[1].offsets: Per-Pose Offsets:"),
+    ('type = "extent"\narm_chains = "a, b, c, d, e"', "edit[1].arm_chains: arm chain 'a, b, c, d, e' needs"),
+])
+def test_check_reads_the_text_fields_an_edit_reads(ext, table, message, tmp_path):
+    """Per-Pose Offsets and arm chains are read when the script is checked, as numbers are: a bad one stops the run
+    before any shot is opened (check passed them, and apply then failed on every shot)."""
+    path = tmp_path / "bad.toml"
+    path.write_text(f"version = 1\n[[edit]]\n{table}\n", encoding="utf-8")
+    with pytest.raises(ext.aesthetic_edits.script.ScriptError, match=re.escape(message)):
+        ext.operators.scripts.read(path)
 
 
 def test_usage_errors_exit_2():
