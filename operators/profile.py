@@ -82,7 +82,8 @@ def rig_profile(obj) -> Profile:
     arms: tuple = ()
     try:
         arms = tuple(parse_arm_chains(obj.aesthetic_arm_chains) if arms_over else find_arm_chains(skeleton))
-        check_chains(skeleton, list(arms), set(animated))  # as Extent checks them
+        if arms_over:  # as Extent checks them: the chains given (those found by name run as found, a collar too)
+            check_chains(skeleton, list(arms), set(animated))
     except (ValueError, KeyError) as error:
         warning = warning or f"Arm Chains: {error.args[0] if error.args else error}"
     if not arms and warning is None:

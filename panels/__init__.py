@@ -64,9 +64,12 @@ def _draw_profile(layout, obj) -> None:
         return
     roots = ", ".join(found.roots) or "-"
     body.label(text=f"Root: {roots}" + (" (set)" if found.root_overridden else ""), icon='BONE_DATA')
-    for chain in found.arms:
-        body.label(text=f"Arm {chain.side}: {' > '.join(chain.bones)}" + (" (set)" if found.arms_overridden else ""),
-                   icon='CON_KINEMATIC')
+    for n, chain in enumerate(found.arms):
+        # As the Arm Chains field takes it (upper, forearm[, hand]), so a shown chain can be typed there
+        side = chain.side if chain.side in ("L", "R") else str(n + 1)
+        text = ", ".join(b for b in (chain.upper, chain.fore, chain.hand) if b)
+        body.label(text=f"Arm {side}: {text}" + (f" (collar {chain.collar})" if chain.collar else "")
+                   + (" (set)" if found.arms_overridden else ""), icon='CON_KINEMATIC')
     if found.warning:
         body.label(text=found.warning, icon='ERROR')
     body.prop(obj, "aesthetic_root")

@@ -13,6 +13,8 @@ import importlib
 
 import pytest
 
+from test_edits_blender import rigify, rigify_file  # noqa: F401  (the module's generated Rigify rig)
+
 from test_keeping_work import linked_override
 from test_live import arm_rig
 
@@ -103,7 +105,11 @@ def test_the_sidebar_shows_the_edits_the_profile_and_the_simulate_pass(ext, scen
     labels = [entry[1] for entry in log if entry[0] == "label"]
     assert "Gesture" in labels
     assert "Root: hips" in labels
-    assert any(t.startswith("Arm L: shoulder.L > upper_arm.L > forearm.L > hand.L") for t in labels), labels
+    shown = next(t for t in labels if t.startswith("Arm L: "))
+    assert shown == "Arm L: upper_arm.L, forearm.L, hand.L (collar shoulder.L)", shown
+    # as the Arm Chains field takes it: the shown chain typed there is the same arm
+    typed = ext.aesthetic_edits.limbs.parse_arm_chains(shown[len("Arm L: "):].split(" (")[0])
+    assert [(c.upper, c.fore, c.hand) for c in typed] == [("upper_arm.L", "forearm.L", "hand.L")]
     assert "aesthetic.simulate" in ops and ("operator", "aesthetic.simulate", 'INVOKE_DEFAULT', True) in log
     assert ("prop", "aesthetic_arm_chains") in log
     assert ("menu", "AESTHETIC_MT_stack_presets") in log  # the edit stack is drawn (panels/stack_ui.py)
@@ -122,7 +128,7 @@ def test_without_arms_the_profile_warns_and_an_override_is_used_by_extent(ext, s
             blender.ops.aesthetic.extent(only_selected=False, factor=1.5)
     obj.aesthetic_arm_chains = "Bicep.L, Lower.L, Paw.L; Bicep.R, Lower.R, Paw.R"
     labels = [e[1] for e in drawn(panels, blender, obj) if e[0] == "label"]
-    assert "Arm L: Bicep.L > Lower.L > Paw.L (set)" in labels
+    assert "Arm L: Bicep.L, Lower.L, Paw.L (set)" in labels
     assert not any(t.startswith("No arm chains") for t in labels)
     before = obj.animation_data.action.copy()
     with blender.context.temp_override(object=obj, active_object=obj, selected_pose_bones=list(obj.pose.bones)):
@@ -210,3 +216,16 @@ def test_every_operator_has_a_one_line_tooltip(ext, blender):
     for name in ops:
         text = getattr(blender.ops.aesthetic, name).get_rna_type().description
         assert text and "\n" not in text and "  " not in text, (name, text)
+
+
+def test_the_profile_of_a_rigify_rig_shows_no_false_error(ext, rigify, blender, panels):
+    """The chains found by name run as Extent runs them (a collar linked through Rigify's helper bones): the profile
+    checks only chains the user set, as Extent does, so a Rigify rig's found arms are no error."""
+    import blendutil as bu
+    from test_extent_blender import key_ik_arms
+
+    bu.new_action(rigify, "IK")
+    key_ik_arms(bu, rigify)
+    found = ext.operators.profile.rig_profile(rigify)
+    assert found.warning is None, found.warning
+    assert {c.side for c in found.arms} == {"L", "R"}
