@@ -222,9 +222,9 @@ class _Slide:
                 for name, value in tool.values.items():  # the redo panel (F9) re-runs execute with these
                     setattr(self, name, value)
                 notes = tool.live.notes
-                self.report({'WARNING'} if notes else {'INFO'}, f"{self.bl_label}: " + (
-                    "; ".join(notes) if notes else ", ".join(
-                        f"{p.label} {p.text(tool.values[p.name])}" for p in tool.slider.parameters)))
+                values = ", ".join(f"{p.label} {p.text(tool.values[p.name])}" for p in tool.slider.parameters)
+                self.report({'WARNING'} if notes else {'INFO'}, f"{self.bl_label}: {values}" + (
+                    f" ({'; '.join(notes)})" if notes else ""))  # the values kept, and what to know about them
             elif tool.live.notes:
                 self.report({'WARNING'}, "; ".join(tool.live.notes))
         return {answer}

@@ -238,6 +238,17 @@ def bones_of(entry) -> frozenset[str] | None:
     return None if entry.all_bones else frozenset(json.loads(entry.bones or "[]"))
 
 
+def _offset_text(seconds: float) -> str:
+    from . import preferences
+
+    prefs = preferences.get()
+    scene = bpy.context.scene
+    if prefs is not None and prefs.offset_unit == 'FRAMES' and scene is not None:
+        frames = seconds * scene.render.fps / scene.render.fps_base
+        return f"{frames:.3g} frame{'' if abs(frames) == 1 else 's'}"
+    return f"{seconds:.3g} s"
+
+
 def describe(entry) -> str:
     """A short label for the list: the edit and its main value."""
     values = values_of(entry)
@@ -245,7 +256,10 @@ def describe(entry) -> str:
     text = f"{entry.edit.title()}"
     if entry.edit == "extent":
         text += f" {values['method'].title()}"
-    text += f" {values[main]:.3g}"
+    if entry.edit == "succession":  # in the unit the preferences give offsets in (as the slider shows them)
+        text += f" {_offset_text(values[main])}"
+    else:
+        text += f" {values[main]:.3g}"
     if values.get("target"):
         text += f" @ {values['target']}"
     if not entry.all_bones:

@@ -146,6 +146,28 @@ def test_offsets_in_frames_when_the_preferences_say_so(ext, scene, blender, bu, 
     tool.handle(ev("ESC"))
 
 
+def test_the_stack_entry_names_its_offset_in_the_preferred_unit(ext, scene, blender, bu, modal):
+    """With offsets in frames the entry a succession slider leaves reads in frames too (it read 0.125, seconds
+    without a unit); in seconds it says so."""
+    prefs = importlib.import_module(ext.__name__ + ".operators.preferences").get(blender.context)
+    prefs.offset_unit = 'FRAMES'
+    try:
+        obj = arm_rig(bu)
+        tool = modal.SlideTool(obj, "succession", {"only_selected": False}, 0, fps=FPS, frames=True)
+        tool.handle(ev("THREE"))
+        assert tool.handle(ev("RET")) == 'FINISHED'
+        ad = obj.animation_data
+        stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+        assert stack.entries[0].name == "Succession 3 frames", stack.entries[0].name
+    finally:
+        prefs.offset_unit = 'SECONDS'
+    other = arm_rig(bu)
+    call_op(blender, other, "succession", offset=0.125)
+    ad = other.animation_data
+    stack = next(s for s in ad.action.aesthetic_stack.stacks if s.slot_handle == ad.action_slot_handle)
+    assert stack.entries[0].name == "Succession 0.125 s", stack.entries[0].name
+
+
 def test_preview_range_edits_only_the_transitions_ending_in_it(ext, scene, blender, bu, modal):
     obj = arm_rig(bu)  # keys at 1, 12, 20, 30, 44, 52, 64
     before = {k: v for k, v in keys(bu, obj).items()}
