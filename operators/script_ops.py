@@ -14,7 +14,7 @@ from . import fcurve_adapter as fa
 from . import scripts
 from . import stack as edit_stack
 from .edit_ops import message_of
-from .stack_ops import _stack, _StackOperator
+from .stack_ops import _stack_as_stored, _StackOperator
 
 
 class AESTHETIC_OT_script_load(_StackOperator, ImportHelper, bpy.types.Operator):
@@ -56,9 +56,10 @@ class AESTHETIC_OT_script_export(_StackOperator, ExportHelper, bpy.types.Operato
     filter_glob: StringProperty(default="*.toml", options={'HIDDEN'})
     with_bones: BoolProperty(name="Keep Bones", default=True,
                              description="Keep each entry's bones (mapped by name when run); off: every bone")
+    reads_only = True  # (a linked action's stack too)
 
     def execute(self, context):
-        _, action, stack = _stack(context)
+        _, action, stack = _stack_as_stored(context)
         entries = [edit_stack.as_script_entry(e, action.name, self.with_bones) for e in stack.entries]
         text = script.dumps_toml(script.EditScript(entries, description=f"edit stack of '{action.name}'"))
         try:

@@ -27,8 +27,9 @@ _PRESET_NAME = re.compile(r"^[\w][\w .()\-]{0,63}$")
 _ROOT_PACKAGE = __package__.rsplit(".", 1)[0]
 
 
-def why_not(context, need_stack: bool = True, need_entry: bool = False) -> str | None:
-    """Why the stack operators cannot run on the context (for their polls), or None."""
+def why_not(context, need_stack: bool = True, need_entry: bool = False, reads_only: bool = False) -> str | None:
+    """Why the stack operators cannot run on the context (for their polls), or None. `reads_only`: an operator that
+    only reads the stack (Save Preset, Export Script) runs on a linked action's too."""
     obj = context.active_object
     if obj is None or obj.type != 'ARMATURE':
         return "Select an armature"
@@ -36,7 +37,8 @@ def why_not(context, need_stack: bool = True, need_entry: bool = False) -> str |
     if ad is None or ad.action is None or ad.action_slot is None:
         return "The armature has no action (or no slot assigned)"
     action = ad.action
-    if action.library is not None or not action.is_editable or action.override_library is not None:
+    if not reads_only and (action.library is not None or not action.is_editable or
+                           action.override_library is not None):
         return f"Action '{action.name}' is linked from a library: make it local to edit its stack"
     if not need_stack:
         return None
@@ -56,14 +58,22 @@ def _stack(context):
     return obj, ad.action, edit_stack.own_stack(ad.action, ad.action_slot)
 
 
+def _stack_as_stored(context):
+    """The stack to read (a preset, a script): as stored, made nobody's own (a linked action's cannot be)."""
+    obj = context.active_object
+    ad = obj.animation_data
+    return obj, ad.action, edit_stack.stack_of(ad.action, ad.action_slot)
+
+
 class _StackOperator:
     bl_options = {'REGISTER', 'UNDO'}
     need_stack = True
     need_entry = False
+    reads_only = False
 
     @classmethod
     def poll(cls, context):
-        reason = why_not(context, cls.need_stack, cls.need_entry)
+        reason = why_not(context, cls.need_stack, cls.need_entry, cls.reads_only)
         if reason:
             cls.poll_message_set(reason)
             return False
@@ -286,12 +296,13 @@ class AESTHETIC_OT_stack_preset_save(_StackOperator, bpy.types.Operator):
                              description="Keep each entry's bones (mapped by name when applied); off: every bone")
     overwrite: BoolProperty(name="Overwrite", default=False, options={'SKIP_SAVE'},
                             description="Replace a preset of this name (asked again each time)")
+    reads_only = True
 
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self)
 
     def execute(self, context):
-        _, action, stack = _stack(context)
+        _, action, stack = _stack_as_stored(context)
         try:
             path = preset_path(self.name)
         except ValueError as error:

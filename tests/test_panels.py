@@ -167,8 +167,6 @@ def test_every_button_polls_with_a_reason(ext, scene, blender, panels, bu, tmp_p
         ops += [o + "_slide" for o in ops]
     with bpy.context.temp_override(active_object=obj, object=obj, selected_pose_bones=[]):
         for idname in ops:
-            if idname in ("aesthetic.clear_contacts", "aesthetic.add_contact"):
-                continue
             group, name = idname.split(".")
             op = getattr(getattr(bpy.ops, group), name)
             assert not op.poll(), f"{idname} polls True with {case}"
@@ -229,3 +227,36 @@ def test_the_profile_of_a_rigify_rig_shows_no_false_error(ext, rigify, blender, 
     found = ext.operators.profile.rig_profile(rigify)
     assert found.warning is None, found.warning
     assert {c.side for c in found.arms} == {"L", "R"}
+
+
+def test_a_linked_actions_stack_can_be_saved_as_a_preset_and_exported_not_changed(ext, blender, tmp_path):
+    """Save Preset and Export Script only read the stack: they run on a linked action's; changing it does not."""
+    import blendutil as bu
+    from test_operators import call, keyed
+
+    obj = keyed(bu, "Lib")
+    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
+    obj.animation_data.action.use_fake_user = True
+    obj.animation_data.action.name = "LibWave"
+    path = tmp_path / "library.blend"
+    blender.ops.wm.save_as_mainfile(filepath=str(path))
+    blender.ops.wm.read_homefile(use_empty=True)
+    with blender.data.libraries.load(str(path), link=True) as (src, dst):
+        dst.actions = ["LibWave"]
+    linked = blender.data.actions["LibWave"]
+    rig = bu.make_rig()
+    rig.animation_data_create()
+    rig.animation_data.action = linked
+    if rig.animation_data.action_slot is None and len(linked.slots):
+        rig.animation_data.action_slot = linked.slots[0]
+    blender.context.view_layer.objects.active = rig
+    presets = importlib.import_module(ext.__name__ + ".operators.stack_ops")
+    ops = blender.ops.aesthetic
+    script = tmp_path / "linked.toml"
+    with blender.context.temp_override(active_object=rig, object=rig):
+        assert ops.stack_preset_save.poll() and ops.script_export.poll()
+        assert not ops.stack_add.poll() and not ops.stack_apply.poll()
+        assert ops.stack_preset_save(name="FromLinked", overwrite=True) == {"FINISHED"}
+        assert ops.script_export(filepath=str(script)) == {"FINISHED"}
+    assert "amplitude" in script.read_text() and presets.preset_path("FromLinked").is_file()
+    presets.preset_path("FromLinked").unlink()
