@@ -324,13 +324,16 @@ def curve_plot(obj: bpy.types.Object, actions: Sequence[bpy.types.Action], chann
     fig_w = width_px / dpi
     fig, axes = plt.subplots(n, 1, figsize=(fig_w, max(2.4, 2.3 * n) + 0.4), dpi=dpi, sharex=True, squeeze=False)
     colors = ["#444444", "#d1495b", "#2e86ab", "#66a182", "#edae49", "#7b4b94"]
+    styles = ["-", "-", "--", "-.", ":", (0, (5, 1, 1, 1))]
     for ax, ch in zip(axes[:, 0], channels):
         for k, (m, label) in enumerate(zip(maps, labels)):
             vals, fcs = _evaluate_channel(m, ch, frames)
             if vals is None:
                 continue
             color = colors[k % len(colors)]
-            ax.plot(frames, vals, "-", color=color, lw=2.0 if k else 2.4, alpha=0.9 if k else 0.75, label=label)
+            # Each later line thinner and dashed over the ones before: one that lies on another still shows
+            ax.plot(frames, vals, styles[k % len(styles)], color=color, lw=max(3.6 - 0.5 * k, 1.2),
+                    alpha=0.9 if k else 0.75, label=label, zorder=2 + k)
             kf = _key_frames(fcs)
             if len(kf):
                 kv, _ = _evaluate_channel(m, ch, kf)
@@ -345,11 +348,12 @@ def curve_plot(obj: bpy.types.Object, actions: Sequence[bpy.types.Action], chann
                 if ax is axes[-1, 0]:
                     ax.annotate(m.name, (m.frame, 0.0), xycoords=("data", "axes fraction"), xytext=(2, 2),
                                 textcoords="offset points", ha="left", va="bottom", fontsize=8, color="#666")
-    axes[0, 0].legend(loc="best", fontsize=9)
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=min(len(names), 6), fontsize=9, frameon=False)  # off the curves
     axes[-1, 0].set_xlabel("frame")
     if title:
         fig.suptitle(title, fontsize=12)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.savefig(path, dpi=dpi, facecolor="white")
     plt.close(fig)
