@@ -107,14 +107,7 @@ def machine_line(bpy: ModuleType) -> str:
 
 
 # -- 1. mapping round trip ----------------------------------------------------------------------------------------
-def raw_round_trip(fcurves: list[FCurve]) -> None:
-    """The floor: bulk-read and bulk-write every key's (frame, value), one update() per curve."""
-    for fc in fcurves:
-        kp = fc.keyframe_points
-        buf = np.empty(2 * len(kp), dtype=np.float32)
-        kp.foreach_get("co", buf)
-        kp.foreach_set("co", buf)
-        fc.update()
+raw_round_trip = targets.raw_round_trip  # the floor: every key's co read and written in bulk, update() per curve
 
 
 def _get_set(kp, names: tuple[str, ...], dtype: type, width: int) -> None:

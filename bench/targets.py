@@ -110,9 +110,10 @@ def _raw_get_co(fcurves) -> None:
         kp.foreach_get("co", buf)
 
 
-def _raw_write(fcurves) -> None:
-    """The least a write of every key through Blender's Python API costs: each curve's co set in one foreach_set
-    (the keys it has, so nothing moves) and one update(), as any edit that moves every key must do."""
+def raw_round_trip(fcurves) -> None:
+    """The least a write of every key through Blender's Python API costs: each curve's co read and set in one
+    foreach_get/foreach_set (the keys it has, so nothing moves) and one update(), as any edit that moves every key
+    must do (also the mapping section's floor, bench/__main__)."""
     for fc in fcurves:
         kp = fc.keyframe_points
         buf = np.empty(2 * len(kp), dtype=np.float32)
@@ -176,7 +177,7 @@ def measure(bpy, ext, actions: dict, reps: int, progress) -> dict:
                     add("scale_average", _scale_average(editor, rig, obj, source))
                 rig.fresh_copy(obj, source)
                 fcurves = rig.fcurves_of(obj)
-                add("raw get, set and update", _timed(lambda: _raw_write(fcurves)))
+                add("raw get, set and update", _timed(lambda: raw_round_trip(fcurves)))
                 add("raw read of every array", _timed(lambda: _raw_read_all(fcurves)))
                 if modal is not None:  # one modal step: a mouse move, the recompute and the write
                     rig.fresh_copy(obj, source)

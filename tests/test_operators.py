@@ -190,8 +190,12 @@ def test_refuses_keys_in_an_inactive_rotation_mode(ext, bu, blender):
     refused(ext, blender, obj, "rotates in QUATERNION mode")
 
 
-def test_refuses_linked_read_only_action(ext, bu, blender, tmp_path):
+def linked_rig(bu, blender, tmp_path, prepare=None):
+    """A local rig playing the action 'LibWave' linked from a library file (read-only here); `prepare(obj)` runs on
+    the library's rig before it is saved (an edit, a contact). Returns (rig, linked action)."""
     obj = keyed(bu, "Lib")
+    if prepare is not None:
+        prepare(obj)
     lib_action = obj.animation_data.action
     lib_action.use_fake_user = True
     lib_action.name = "LibWave"
@@ -207,29 +211,20 @@ def test_refuses_linked_read_only_action(ext, bu, blender, tmp_path):
     rig.animation_data.action = linked
     if rig.animation_data.action_slot is None and len(linked.slots):
         rig.animation_data.action_slot = linked.slots[0]
+    blender.context.view_layer.objects.active = rig
+    return rig, linked
+
+
+def test_refuses_linked_read_only_action(ext, bu, blender, tmp_path):
+    rig, _ = linked_rig(bu, blender, tmp_path)
     refused(ext, blender, rig, "linked from")
 
 
 def test_contacts_are_not_set_on_a_linked_action(ext, bu, blender, tmp_path):
     """Add and Clear Contacts store on the action: on a linked one the change would be lost when the file is saved
     (it was, silently), so both poll False with the reason and refuse from scripts, changing nothing."""
-    obj = keyed(bu, "Lib")
-    lib_action = obj.animation_data.action
-    lib_action.use_fake_user = True
-    lib_action.name = "LibWave"
-    ext.operators.contacts.add_contact(lib_action, "spine", 10, 20)
-    path = tmp_path / "library.blend"
-    blender.ops.wm.save_as_mainfile(filepath=str(path))
-    blender.ops.wm.read_homefile(use_empty=True)
-    with blender.data.libraries.load(str(path), link=True) as (src, dst):
-        dst.actions = ["LibWave"]
-    linked = blender.data.actions["LibWave"]
-    rig = bu.make_rig()
-    rig.animation_data_create()
-    rig.animation_data.action = linked
-    if rig.animation_data.action_slot is None and len(linked.slots):
-        rig.animation_data.action_slot = linked.slots[0]
-    blender.context.view_layer.objects.active = rig
+    rig, linked = linked_rig(bu, blender, tmp_path,
+                             lambda obj: ext.operators.contacts.add_contact(obj.animation_data.action, "spine", 10, 20))
     ops = blender.ops.aesthetic
     with blender.context.temp_override(object=rig, active_object=rig, active_pose_bone=rig.pose.bones["spine"]):
         assert not ops.add_contact.poll() and not ops.clear_contacts.poll()

@@ -232,24 +232,10 @@ def test_the_profile_of_a_rigify_rig_shows_no_false_error(ext, rigify, blender, 
 def test_a_linked_actions_stack_can_be_saved_as_a_preset_and_exported_not_changed(ext, blender, tmp_path):
     """Save Preset and Export Script only read the stack: they run on a linked action's; changing it does not."""
     import blendutil as bu
-    from test_operators import call, keyed
+    from test_operators import call, linked_rig
 
-    obj = keyed(bu, "Lib")
-    assert call(blender, "amplitude", obj, only_selected=False, factor=1.5) == {"FINISHED"}
-    obj.animation_data.action.use_fake_user = True
-    obj.animation_data.action.name = "LibWave"
-    path = tmp_path / "library.blend"
-    blender.ops.wm.save_as_mainfile(filepath=str(path))
-    blender.ops.wm.read_homefile(use_empty=True)
-    with blender.data.libraries.load(str(path), link=True) as (src, dst):
-        dst.actions = ["LibWave"]
-    linked = blender.data.actions["LibWave"]
-    rig = bu.make_rig()
-    rig.animation_data_create()
-    rig.animation_data.action = linked
-    if rig.animation_data.action_slot is None and len(linked.slots):
-        rig.animation_data.action_slot = linked.slots[0]
-    blender.context.view_layer.objects.active = rig
+    rig, _ = linked_rig(bu, blender, tmp_path, lambda obj: call(blender, "amplitude", obj, only_selected=False,
+                                                                 factor=1.5))
     presets = importlib.import_module(ext.__name__ + ".operators.stack_ops")
     ops = blender.ops.aesthetic
     script = tmp_path / "linked.toml"

@@ -164,19 +164,26 @@ def test_the_stack_follows_a_bone_renamed_after_its_entries(ext, bu, blender, st
     assert not any("[hand edits]" in a.name for a in blender.data.actions)
 
 
-def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, blender, st):
+def two_strips(bu, later_at: float):
+    """The small arm rig (keys 1-64) with its action in two strips on one track, 'Main' at 1 and 'Later' at
+    `later_at`, tweaking Main. Returns (rig, its animation data, the track)."""
     from test_live import arm_rig
 
-    obj = arm_rig(bu)  # keys 1-64
+    obj = arm_rig(bu)
     ad = obj.animation_data
     action = ad.action
     track = ad.nla_tracks.new()
     strip = track.strips.new("Main", 1, action)
-    later = track.strips.new("Later", 70, action)
+    later = track.strips.new("Later", later_at, action)
     ad.action = None
     ad.nla_tracks.active = track
     strip.select, later.select = True, False
     ad.use_tweak_mode = True
+    return obj, ad, track
+
+
+def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, blender, st):
+    obj, ad, track = two_strips(bu, 70)
     spans = lambda: [(s.name, s.frame_start, s.frame_end, s.action_frame_end) for s in track.strips]  # noqa: E731
     before = spans()
     assert call(blender, "succession", obj, only_selected=False, offset=0.3) == {"FINISHED"}
@@ -190,18 +197,8 @@ def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, ble
 def test_a_full_run_after_leaving_tweak_mode_puts_back_the_other_strip_of_the_action(ext, bu, blender, st):
     """Blender synced 'Later' (the same action) to the lengthened action when tweak mode was left: a full run starts
     from the original strips, that one included."""
-    from test_live import arm_rig
-
-    obj = arm_rig(bu)  # keys 1-64
-    ad = obj.animation_data
-    action = ad.action
-    track = ad.nla_tracks.new()
-    strip = track.strips.new("Main", 1, action)
-    later = track.strips.new("Later", 80, action)
-    ad.action = None
-    ad.nla_tracks.active = track
-    strip.select, later.select = True, False
-    ad.use_tweak_mode = True
+    obj, ad, track = two_strips(bu, 80)
+    strip, later = track.strips["Main"], track.strips["Later"]
     spans = lambda: [(s.name, s.frame_start, s.frame_end, s.action_frame_start, s.action_frame_end)  # noqa: E731
                      for s in track.strips]
     before = spans()
