@@ -548,7 +548,8 @@ def test_every_stack_button_polls_sensibly(ext, bu, blender, st, tmp_path):
     rig.animation_data.action_slot = dst.actions[0].slots[0]
     assert dst.actions[0].library is not None and len(dst.actions[0].aesthetic_stack.stacks) == 1
     linked = polls(blender, rig)
-    assert not any(linked.values()), linked
+    # a linked action's stack can be read (a preset saved from it), not changed
+    assert {n for n, ok in linked.items() if ok} == {"stack_preset_save"}, linked
 
 
 # -- the panel -----------------------------------------------------------------------------------------------------
