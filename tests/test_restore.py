@@ -225,10 +225,10 @@ def test_revert_in_tweak_mode_puts_back_the_other_strips_of_the_same_action(ext,
     assert bu.differences(keys, bu.snapshot(action), ignore_props=True) == []
     assert spans() == before
     assert f"the NLA strip '{main.name}' plays action frames 1-32 again" in out, out
-    assert f"the NLA strip 'Later' on track '{track.name}', which plays the same action, plays action frames 1-32 " \
-           "again" in out, out
-    assert f"the NLA strip 'Other' on track '{other_track.name}', which plays the same action" in out, out
-    assert f"the strips after it on track '{track.name}' are back where they were: Later (40-71)" in out, out
+    assert f"the NLA strip '{later.name}' on track '{track.name}', which plays the same action, plays action " \
+           "frames 1-32 again" in out, out
+    assert f"the NLA strip '{other.name}' on track '{other_track.name}', which plays the same action" in out, out
+    assert f"the strips after it on track '{track.name}' are back where they were: {later.name} (40-71)" in out, out
     assert f"the strips Blender pushed along track '{other_track.name}' are back where they were: " \
            f"{after.name} (45-76)" in out, out
 
@@ -251,7 +251,7 @@ def test_revert_leaves_a_strip_of_the_same_action_the_animator_changed_and_says_
     out = capfd.readouterr().out
     assert (main.frame_start, main.frame_end, main.action_frame_start, main.action_frame_end) == (1, 32, 1, 32)
     assert (later.frame_start, later.frame_end, later.action_frame_start, later.action_frame_end) == (*at, 5, 20)
-    assert f"the NLA strip 'Later' on track '{track.name}' plays action frames 5-20, which no edit gave (changed " \
-           "since the edit): left as it is; before the first edit it played 1-32" in out, out
-    assert f"the NLA strip 'Later' on track '{track.name}' was moved or resized since the edit: left at " \
+    assert f"the NLA strip '{later.name}' on track '{track.name}' plays action frames 5-20, which no edit gave " \
+           "(changed since the edit): left as it is; before the first edit it played 1-32" in out, out
+    assert f"the NLA strip '{later.name}' on track '{track.name}' was moved or resized since the edit: left at " \
            f"{at[0]:g}-{at[1]:g} (it was at 40-71)" in out, out

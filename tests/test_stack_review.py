@@ -166,7 +166,7 @@ def test_the_stack_follows_a_bone_renamed_after_its_entries(ext, bu, blender, st
 
 def two_strips(bu, later_at: float):
     """The small arm rig (keys 1-64) with its action in two strips on one track, 'Main' at 1 and 'Later' at
-    `later_at`, tweaking Main. Returns (rig, its animation data, the track)."""
+    `later_at`, tweaking Main. Returns (rig, its animation data, the track, Main, Later)."""
     from test_live import arm_rig
 
     obj = arm_rig(bu)
@@ -179,11 +179,11 @@ def two_strips(bu, later_at: float):
     ad.nla_tracks.active = track
     strip.select, later.select = True, False
     ad.use_tweak_mode = True
-    return obj, ad, track
+    return obj, ad, track, strip, later  # (Blender 4.4 names a new strip after its action, whatever name is given)
 
 
 def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, blender, st):
-    obj, ad, track = two_strips(bu, 70)
+    obj, ad, track, _, _ = two_strips(bu, 70)
     spans = lambda: [(s.name, s.frame_start, s.frame_end, s.action_frame_end) for s in track.strips]  # noqa: E731
     before = spans()
     assert call(blender, "succession", obj, only_selected=False, offset=0.3) == {"FINISHED"}
@@ -197,8 +197,7 @@ def test_turning_a_succession_down_shortens_the_tweaked_strip_again(ext, bu, ble
 def test_a_full_run_after_leaving_tweak_mode_puts_back_the_other_strip_of_the_action(ext, bu, blender, st):
     """Blender synced 'Later' (the same action) to the lengthened action when tweak mode was left: a full run starts
     from the original strips, that one included."""
-    obj, ad, track = two_strips(bu, 80)
-    strip, later = track.strips["Main"], track.strips["Later"]
+    obj, ad, track, strip, later = two_strips(bu, 80)
     spans = lambda: [(s.name, s.frame_start, s.frame_end, s.action_frame_start, s.action_frame_end)  # noqa: E731
                      for s in track.strips]
     before = spans()
