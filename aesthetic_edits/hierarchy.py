@@ -157,6 +157,8 @@ class Action:
         # A pose found within a window ends its transitions anywhere from its start to its time.
         self.pose_starts = self.pose_times.copy() if pose_starts is None else np.asarray(pose_starts, np.float64)
         self.loop = None  # a Loop when the action loops (set by build_action)
+        # The pose markers by name -> frame, also those at no pose's end (to say so when one is asked for)
+        self.marker_frames = {n: f / 1000 for f, n in (pose_names or {}).items()}
         self.cycles: list[Cycle] = []
         self.poses: list[Pose] = []
         if structure is None:

@@ -726,3 +726,17 @@ def test_reach_solves_an_arm_keyed_together_once_for_all_its_tracks(monkeypatch)
     assert len(solves) > arms
     for t, values in zip(action.tracks, once):
         assert t.values.tobytes() == values.tobytes()
+
+
+def test_a_reference_marker_where_no_pose_ends_says_so():
+    """A pose marker on the first key (the state before the first pose) names no pose: asking for it says where the
+    marker is and where the poses end, not that no marker names it."""
+    v = np.zeros((3, 3))
+    v[:, 1] = [10, 20, 40]
+    track = make_track(0, "spine", "rotation_euler", [1, 11, 21], v)
+    action = build_action("x", UnderlyingRepresentation(humanoid(), [track], 24.0), {1.0: "neutral", 11.0: "middle"})
+    with pytest.raises(ValueError, match=r"the pose marker 'neutral' is at frame 1, where no pose of 'x' ends: put it "
+                                         r"on a pose's frame \(11, 21\)"):
+        run(action, Amplitude(factor=0.5, reference="neutral"))
+    with pytest.raises(ValueError, match="no pose named 'nothing'"):
+        run(action, Amplitude(factor=0.5, reference="nothing"))

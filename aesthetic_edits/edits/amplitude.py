@@ -66,6 +66,12 @@ class Amplitude(MovementProperty):
             if reference not in ("AVERAGE", "REST"):
                 named = [p for p in action.poses if p.name == reference]
                 if not named:
+                    at = getattr(action, "marker_frames", {}).get(reference)
+                    if at is not None:  # (the first key, say, is the state before the first pose: no pose ends there)
+                        ends = ", ".join(f"{p.time:g}" for p in action.poses[:8]) + (
+                            " ..." if len(action.poses) > 8 else "")
+                        raise ValueError(f"the pose marker '{reference}' is at frame {at:g}, where no pose of "
+                                         f"'{action.name}' ends: put it on a pose's frame ({ends})")
                     raise ValueError(f"no pose named '{reference}' in action '{action.name}' (name poses with pose "
                                      "markers)")
             jobs, before = [], []
