@@ -49,6 +49,14 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
+def _set_differing(kp, names, arrays, now=None) -> None:
+    """foreach_set each named array, skipping those bit-identical to what `now` says the keys hold (each key array
+    is independent of the others, so the result is the same to the bit)."""
+    for k, (name, buf) in enumerate(zip(names, arrays)):
+        if now is None or not _same(buf, now[k]):
+            kp.foreach_set(name, buf)
+
+
 def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]],
                    now: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> None:
     """Put back keys read with `curve_keys`, to the bit (no `update()`: the arrays are what Blender had). `now`: the
@@ -61,10 +69,8 @@ def set_curve_keys(fc, state: tuple[list[np.ndarray], list[np.ndarray]],
     if len(kp) != n:
         kp.clear()
         kp.add(n)
-    for name, buf, was in zip(_NAMES + list(_SELECT), list(arrays) + list(selection),
-                              (list(now[0]) + list(now[1])) if known else [None] * (len(_NAMES) + len(_SELECT))):
-        if was is None or not _same(buf, was):
-            kp.foreach_set(name, buf)
+    _set_differing(kp, _NAMES + list(_SELECT), list(arrays) + list(selection),
+                   list(now[0]) + list(now[1]) if known else None)
 
 
 # -- whole channelbags: fingerprints and exact copies (for the kept originals) ------------------------------------
@@ -144,9 +150,7 @@ def copy_channelbag(src, dst, known: dict | None = None) -> None:
         n = len(fc.keyframe_points)
         now = (known or {}).get(key)
         if now is not None and len(target.keyframe_points) == n and len(now[0]) == 2 * n:
-            for name, buf, was in zip(_NAMES, source, now):
-                if not _same(buf, was):
-                    target.keyframe_points.foreach_set(name, buf)
+            _set_differing(target.keyframe_points, _NAMES, source, now)
             continue
         if len(target.keyframe_points) == n and _holds(target, source):
             continue

@@ -15,7 +15,7 @@ import bpy
 
 from . import compat, edit_ops, preferences
 from . import fcurve_adapter as fa
-from .live import LiveEdit, properties_of
+from .live import EDITS, LiveEdit, properties_of
 from .slider import CANCEL, CHANGED, CONFIRM, PASS, Parameter, Slider
 
 # Per edit: the parameters a slide drags, in Tab order, and the value each starts from (the edit's neutral value,
@@ -69,7 +69,6 @@ class SlideTool:
             held = _uniform_tension(obj, properties.get("only_selected", True))
             if held is not None:  # the tension the transitions have: the slider starts from no change
                 starts["value"] = held
-        self._starts = None
         values = {**properties, **starts}
         self.live = LiveEdit(obj, edit, **values)
         self.slider = Slider(parameters_of(edit, fps, frames), {name: self.live.properties[name]
@@ -140,12 +139,7 @@ def _uniform_tension(obj, only_selected: bool) -> float | None:
 
 
 def edit_label(edit: str) -> str:
-    return edit_ops_class(edit).bl_label
-
-
-def edit_ops_class(edit: str):
-    return {"succession": edit_ops.AESTHETIC_OT_succession, "amplitude": edit_ops.AESTHETIC_OT_amplitude,
-            "extent": edit_ops.AESTHETIC_OT_extent, "tension": edit_ops.AESTHETIC_OT_tension}[edit]
+    return EDITS[edit].bl_label
 
 
 def default_time_scope(context, obj, bones) -> str:

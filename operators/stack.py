@@ -529,8 +529,8 @@ class Recorder:
         values = profile.overrides(obj, values)  # the rig's root and arm chains as the edit used them, kept
         staged = _stage_index(stack, edit)
         if last and staged < len(stack.entries) and not narrowed:
-            later = edit_ops_label(stack.entries[staged].edit)
-            notes.append(f"{edit_ops_label(edit)} is kept last in the edit stack, as you saw it while dragging (at "
+            later = EDITS[stack.entries[staged].edit].bl_label
+            notes.append(f"{EDITS[edit].bl_label} is kept last in the edit stack, as you saw it while dragging (at "
                          f"its stage, before {later}, it would give other keys: move it up to run it there)")
         at = insert(stack, edit, values, bones, scope=scope, at=len(stack.entries) if narrowed or last else None)
         if at < len(stack.entries) - 1:  # a stage before entries already there: the stack runs again in order
@@ -563,10 +563,6 @@ def _stage_index(stack, edit: str) -> int:
         while at > 0 and STAGES.index(entries[at - 1].edit) > rank:
             at -= 1
     return at
-
-
-def edit_ops_label(edit: str) -> str:
-    return EDITS[edit].bl_label
 
 
 def insert(stack, edit: str, values: dict, bones, at: int | None = None, scope: dict | None = None) -> int:
